@@ -1,0 +1,25 @@
+// persona-client: command-line client of persona-server.
+//
+//   persona-client health --server=HOST:PORT
+//
+// Subcommands are documented in docs/api.md.
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "client/commands.h"
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "persona-client <stream|generate|info|health> --server=HOST:PORT [flags]");
+  std::vector<char*> positional = absl::ParseCommandLine(argc, argv);
+  if (positional.size() != 2) {
+    std::fprintf(stderr, "usage: %s\n", absl::ProgramUsageMessage().data());
+    return EXIT_FAILURE;
+  }
+  return persona::client::RunCommand(positional[1]);
+}

@@ -1,0 +1,30 @@
+// Process-wide libtorch runtime settings (threads, CPU capability), behind a
+// torch-free header so server/ and tools/ need not include libtorch.
+// Call ConfigureTorchRuntime() once from main() before the first model
+// operation; the getters are thread-safe.
+#ifndef PERSONA_CORE_MODEL_TORCH_RUNTIME_H_
+#define PERSONA_CORE_MODEL_TORCH_RUNTIME_H_
+
+#include <string>
+
+#include "absl/status/status.h"
+
+namespace persona::model {
+
+struct TorchRuntimeInfo {
+  std::string torch_version;
+  int intra_op_threads = 0;
+  int inter_op_threads = 0;
+  std::string cpu_capability;  // e.g. "AVX512".
+  bool cuda_available = false;
+  int cuda_device_count = 0;
+};
+
+// Sets libtorch's intra-op thread count (0 = one per hardware thread).
+absl::Status ConfigureTorchRuntime(int intra_op_threads);
+
+TorchRuntimeInfo GetTorchRuntimeInfo();
+
+}  // namespace persona::model
+
+#endif  // PERSONA_CORE_MODEL_TORCH_RUNTIME_H_

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The test command (README, .ci/run): installs the packages, builds with
+# warnings as errors and runs the whole suite. Tests that need the real BEAT2
+# fixtures read ../shared/fixtures/beat2 (or $PERSONA_FIXTURES) and skip with
+# a message where they are absent.
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+"$root/scripts/install_deps.sh" build test
+"$root/scripts/build.sh" -DPERSONA_WERROR=ON "$@"
+
+build_dir="${PERSONA_BUILD_DIR:-$root/build}"
+cd "$build_dir"
+ctest --output-on-failure --timeout 1800 -j "${PERSONA_TEST_JOBS:-2}"

@@ -1,0 +1,16 @@
+// Command-line flags of persona-server (documented in docs/operations.md).
+#ifndef PERSONA_SERVER_SERVER_FLAGS_H_
+#define PERSONA_SERVER_SERVER_FLAGS_H_
+
+#include "absl/status/statusor.h"
+#include "server/server_options.h"
+
+namespace persona::server {
+
+// Builds ServerOptions from the parsed flags; rejects inconsistent values
+// with a message naming the flag.
+absl::StatusOr<ServerOptions> ServerOptionsFromFlags();
+
+}  // namespace persona::server
+
+#endif  // PERSONA_SERVER_SERVER_FLAGS_H_
