@@ -14,10 +14,104 @@ target_link_libraries(persona_util PUBLIC
   ${CMAKE_DL_LIBS})
 add_library(persona::util ALIAS persona_util)
 
-# persona_model: the PersonaGest networks in libtorch. The only library (with
-# persona_train) whose sources include libtorch headers.
+# persona_model_api: torch-free model surface (config, checkpoint format,
+# the GestureModel interface the engine programs against).
+add_library(persona_model_api STATIC
+  model/gesture_model.cc
+  model/model_config.cc
+  model/safetensors.cc)
+persona_target_defaults(persona_model_api)
+target_link_libraries(persona_model_api PUBLIC persona_util persona_motion
+  nlohmann_json::nlohmann_json absl::span)
+add_library(persona::model_api ALIAS persona_model_api)
+
+# persona_model: the PersonaGest networks in libtorch. With persona_train the
+# only libraries whose sources include libtorch headers; their headers under
+# model/nn/ and model/{generation,checkpoint}.h are for core/model and
+# core/train only.
 add_library(persona_model STATIC
+  model/checkpoint.cc
+  model/generation.cc
+  model/nn/generators.cc
+  model/nn/layers.cc
+  model/nn/persona_net.cc
+  model/nn/rvq_vae.cc
+  model/nn/whisper_encoder.cc
+  model/torch_gesture_model.cc
   model/torch_runtime.cc)
 persona_target_defaults(persona_model)
-target_link_libraries(persona_model PUBLIC persona_util PRIVATE ${TORCH_LIBRARIES})
+target_link_libraries(persona_model PUBLIC persona_model_api persona_audio ${TORCH_LIBRARIES})
 add_library(persona::model ALIAS persona_model)
+
+# ---- Motion, audio and dataset layer (docs/data.md). No torch, no gRPC.
+if(PERSONA_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "PERSONA_BUILD_FUZZERS needs clang (scripts/fuzz.sh sets CC=clang CXX=clang++)")
+  endif()
+  # Coverage instrumentation for libFuzzer in the libraries the fuzz targets
+  # link; the targets themselves add -fsanitize=fuzzer (tests/fuzz/).
+  set(PERSONA_FUZZ_INSTRUMENT -fsanitize=fuzzer-no-link)
+endif()
+
+# persona_npy: .npy/.npz files and whole-file I/O.
+add_library(persona_npy STATIC
+  util/file_io.cc
+  util/npy.cc)
+persona_target_defaults(persona_npy)
+target_compile_options(persona_npy PRIVATE ${PERSONA_FUZZ_INSTRUMENT})
+target_link_libraries(persona_npy PUBLIC persona_util absl::span PRIVATE PkgConfig::LIBZIP)
+add_library(persona::npy ALIAS persona_npy)
+
+# persona_motion: SMPL-X layout, rotations, BEAT2 npz, body-part features,
+# normalisation and forward kinematics.
+add_library(persona_motion STATIC
+  motion/body_parts.cc
+  motion/motion_clip.cc
+  motion/normalizer.cc
+  motion/rotation.cc
+  motion/skeleton.cc)
+persona_target_defaults(persona_motion)
+target_compile_options(persona_motion PRIVATE ${PERSONA_FUZZ_INSTRUMENT})
+target_link_libraries(persona_motion PUBLIC persona_npy persona_util absl::span)
+add_library(persona::motion ALIAS persona_motion)
+
+# persona_audio: audio files, resampling, PCM streams and the feature front end.
+add_library(persona_audio STATIC
+  audio/audio_file.cc
+  audio/features.cc
+  audio/pcm_decoder.cc
+  audio/resampler.cc)
+persona_target_defaults(persona_audio)
+target_compile_options(persona_audio PRIVATE ${PERSONA_FUZZ_INSTRUMENT})
+target_link_libraries(persona_audio
+  PUBLIC persona_util absl::span absl::synchronization
+  PRIVATE persona_npy PkgConfig::SNDFILE PkgConfig::SAMPLERATE PkgConfig::FFTW3F)
+add_library(persona::audio ALIAS persona_audio)
+
+# persona_data: BEAT2 dataset loading (TextGrid, phones, sem, split csv) and
+# the synthetic BEAT2-layout generator for tests.
+add_library(persona_data STATIC
+  data/beat2_dataset.cc
+  data/phonemes.cc
+  data/sem_file.cc
+  data/synthetic_dataset.cc
+  data/textgrid.cc)
+persona_target_defaults(persona_data)
+target_compile_options(persona_data PRIVATE ${PERSONA_FUZZ_INSTRUMENT})
+target_link_libraries(persona_data PUBLIC persona_motion persona_audio persona_npy persona_util)
+add_library(persona::data ALIAS persona_data)
+
+# persona_engine: the streaming engine (sessions, sliding windows, overlap-
+# add, the inference worker). Torch-free and gRPC-free.
+add_library(persona_engine STATIC
+  engine/engine.cc
+  engine/frame_assembler.cc
+  engine/inference_worker.cc
+  engine/overlap_add.cc
+  engine/profile.cc
+  engine/session.cc
+  engine/window_plan.cc)
+persona_target_defaults(persona_engine)
+target_link_libraries(persona_engine PUBLIC persona_model_api persona_audio persona_motion
+  absl::synchronization absl::time absl::status absl::statusor)
+add_library(persona::engine ALIAS persona_engine)

@@ -37,3 +37,64 @@ persona_add_tests(server_binary_tests
   LIBS persona::util
   LABELS integration)
 add_dependencies(server_binary_tests persona-server persona-client)
+
+# ---- Motion, audio and dataset layer (docs/data.md).
+persona_add_tests(npy_tests
+  SOURCES core/util/npy_test.cc
+  LIBS persona::npy)
+
+# A deterministic GestureModel for engine and server tests (torch-free).
+add_library(persona_fake_model STATIC testing/fake_gesture_model.cc)
+persona_target_defaults(persona_fake_model)
+target_link_libraries(persona_fake_model PUBLIC persona::model_api persona::audio absl::synchronization)
+
+persona_add_tests(model_api_tests
+  SOURCES core/model/model_config_test.cc core/model/safetensors_test.cc
+  LIBS persona::model_api)
+
+persona_add_tests(model_tests
+  SOURCES core/model/generation_test.cc
+  LIBS persona::model)
+
+persona_add_tests(engine_tests
+  SOURCES core/engine/window_plan_test.cc core/engine/engine_test.cc
+  LIBS persona::engine persona_fake_model)
+
+persona_add_tests(motion_tests
+  SOURCES
+    core/motion/body_parts_test.cc
+    core/motion/motion_clip_test.cc
+    core/motion/normalizer_test.cc
+    core/motion/rotation_test.cc
+    core/motion/skeleton_test.cc
+    core/motion/smplx_layout_test.cc
+  LIBS persona::motion)
+
+persona_add_tests(audio_tests
+  SOURCES
+    core/audio/audio_file_test.cc
+    core/audio/features_test.cc
+    core/audio/pcm_decoder_test.cc
+    core/audio/resampler_test.cc
+    core/audio/streaming_pipeline_test.cc
+  LIBS persona::audio persona::npy)
+
+persona_add_tests(data_tests
+  SOURCES
+    core/data/beat2_dataset_test.cc
+    core/data/phonemes_test.cc
+    core/data/sem_file_test.cc
+    core/data/synthetic_dataset_test.cc
+    core/data/textgrid_test.cc
+  LIBS persona::data)
+
+# Feature front-end throughput (Google Benchmark); run by hand, not by ctest:
+#   taskset -c 0 build/bin/persona_data_bench --benchmark_repetitions=5
+add_executable(persona_data_bench bench/features_benchmark.cc)
+persona_target_defaults(persona_data_bench)
+target_link_libraries(persona_data_bench PRIVATE persona_testing persona::audio persona::motion benchmark::benchmark)
+
+# libFuzzer targets (clang only): scripts/fuzz.sh builds and runs them.
+if(PERSONA_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()

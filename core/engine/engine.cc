@@ -1,0 +1,129 @@
+#include "core/engine/engine.h"
+
+#include "absl/strings/str_cat.h"
+#include "core/util/status_macros.h"
+
+namespace persona::engine {
+
+absl::Status ValidateSessionOptions(const SessionOptions& options, const model::ModelConfig& config) {
+  const AudioFormat& audio = options.audio;
+  if (audio.sample_rate_hz < 8000 || audio.sample_rate_hz > 48000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("sample rate ", audio.sample_rate_hz, " Hz not supported (8000..48000)"));
+  }
+  if (audio.num_channels < 1 || audio.num_channels > 8) {
+    return absl::InvalidArgumentError(absl::StrCat("channel count ", audio.num_channels, " not supported (1..8)"));
+  }
+  if (options.speaker_index < 0 || options.speaker_index >= config.num_speakers()) {
+    return absl::InvalidArgumentError(absl::StrCat("speaker index ", options.speaker_index, " out of range"));
+  }
+  PERSONA_RETURN_IF_ERROR(options.profile.plan.Validate());
+  if (options.profile.plan.window_frames != config.window_frames) {
+    return absl::InvalidArgumentError("profile window does not match the model's window");
+  }
+  if (options.style_clip.has_value()) {
+    PERSONA_RETURN_IF_ERROR(Annotate(options.style_clip->Validate("style reference"), "style reference"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<Engine>> Engine::Create(std::unique_ptr<model::GestureModel> model,
+                                                       const EngineOptions& options, EngineObserver* observer) {
+  if (model == nullptr) return absl::InvalidArgumentError("no model");
+  if (options.max_sessions < 1 || options.worker.max_batch_size < 1 || options.worker.max_queued_jobs < 1) {
+    return absl::InvalidArgumentError("max_sessions, max_batch_size and max_queued_jobs must be >= 1");
+  }
+  // Silence: the features of digital zeros, for pre-roll and end padding.
+  PERSONA_ASSIGN_OR_RETURN(audio::FrameFeatures silence, audio::ComputeFeatures(std::vector<float>(16000, 0.0f)));
+  std::vector<float> silence_row(silence.Frame(15), silence.Frame(15) + audio::kFrameFeatureDims);
+  auto worker = std::make_unique<InferenceWorker>(std::move(model), options.worker, observer);
+  return std::unique_ptr<Engine>(new Engine(std::move(worker), options, observer, std::move(silence_row)));
+}
+
+Engine::Engine(std::unique_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer,
+               std::vector<float> silence_features)
+    : options_(options),
+      observer_(observer),
+      worker_(std::move(worker)),
+      silence_features_(std::move(silence_features)),
+      profiles_(BuiltInProfiles(worker_->model_config())),
+      registry_(std::make_shared<Registry>()) {}
+
+Engine::~Engine() {
+  std::vector<std::shared_ptr<Session>> open;
+  {
+    absl::MutexLock lock(&registry_->mu);
+    registry_->accepting = false;
+    for (auto& [id, weak] : registry_->open) {
+      if (auto session = weak.lock()) open.push_back(std::move(session));
+    }
+  }
+  // Outside the registry lock: cancelling calls back into it.
+  for (auto& session : open) session->Cancel();
+}
+
+absl::StatusOr<StreamProfile> Engine::Profile(const std::string& name) const {
+  for (const StreamProfile& profile : profiles_) {
+    if (profile.name == name) return profile;
+  }
+  return absl::InvalidArgumentError(absl::StrCat("unknown profile '", name, "' (quality or low_latency)"));
+}
+
+absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions options,
+                                                              std::shared_ptr<FrameSink> sink) {
+  PERSONA_RETURN_IF_ERROR(ValidateSessionOptions(options, model_config()));
+  uint64_t id = 0;
+  int active = 0;
+  {
+    absl::MutexLock lock(&registry_->mu);
+    if (!registry_->accepting) return absl::UnavailableError("server is draining; no new sessions");
+    if (registry_->active >= options_.max_sessions) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("session limit reached (", options_.max_sessions, " active)"));
+    }
+    id = registry_->next_id++;
+    active = ++registry_->active;
+  }
+  if (observer_ != nullptr) observer_->OnActiveSessions(active);
+  std::weak_ptr<Registry> registry = registry_;
+  EngineObserver* observer = observer_;
+  auto on_closed = [registry, observer](uint64_t closed_id) {
+    auto shared = registry.lock();
+    if (shared == nullptr) return;
+    int remaining = 0;
+    {
+      absl::MutexLock lock(&shared->mu);
+      remaining = --shared->active;
+      shared->open.erase(closed_id);
+    }
+    if (observer != nullptr) observer->OnActiveSessions(remaining);
+  };
+  auto session = std::make_shared<Session>(id, std::move(options), options_.session, worker_.get(),
+                                           std::move(sink), observer_, silence_features_, on_closed);
+  {
+    absl::MutexLock lock(&registry_->mu);
+    registry_->open[id] = session;
+  }
+  if (absl::Status started = session->Start(session); !started.ok()) {
+    session->Cancel();
+    return started;
+  }
+  return session;
+}
+
+void Engine::StopAcceptingSessions() {
+  absl::MutexLock lock(&registry_->mu);
+  registry_->accepting = false;
+}
+
+bool Engine::accepting_sessions() const {
+  absl::MutexLock lock(&registry_->mu);
+  return registry_->accepting;
+}
+
+int Engine::active_sessions() const {
+  absl::MutexLock lock(&registry_->mu);
+  return registry_->active;
+}
+
+}  // namespace persona::engine

@@ -1,0 +1,85 @@
+// Engine: the streaming service core below the RPC edge. It owns the
+// inference worker (and through it the model), opens sessions, enforces the
+// session limit and refuses new sessions while draining.
+//
+// Thread-safe. Sessions may outlive the Engine (their RPCs still running):
+// destroying the Engine cancels every open session first, after which their
+// calls return FAILED_PRECONDITION.
+#ifndef PERSONA_CORE_ENGINE_ENGINE_H_
+#define PERSONA_CORE_ENGINE_ENGINE_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "core/engine/engine_observer.h"
+#include "core/engine/inference_worker.h"
+#include "core/engine/profile.h"
+#include "core/engine/session.h"
+
+namespace persona::engine {
+
+struct EngineOptions {
+  int max_sessions = 64;
+  WorkerOptions worker;
+  SessionLimits session;
+};
+
+class Engine {
+ public:
+  // `observer` may be null; otherwise it must outlive the Engine and every
+  // session it opens.
+  static absl::StatusOr<std::unique_ptr<Engine>> Create(std::unique_ptr<model::GestureModel> model,
+                                                        const EngineOptions& options,
+                                                        EngineObserver* observer);
+  Engine(const Engine&) = delete;
+  Engine& operator=(const Engine&) = delete;
+  ~Engine();
+
+  // Opens a session delivering to `sink`. RESOURCE_EXHAUSTED at the session
+  // limit, UNAVAILABLE while draining, INVALID_ARGUMENT for bad options.
+  absl::StatusOr<std::shared_ptr<Session>> OpenSession(SessionOptions options, std::shared_ptr<FrameSink> sink);
+
+  // New sessions are refused from now on; open ones continue.
+  void StopAcceptingSessions();
+  bool accepting_sessions() const;
+  int active_sessions() const;
+  int queue_depth() const { return worker_->queue_depth(); }
+
+  const model::ModelConfig& model_config() const { return worker_->model_config(); }
+  std::string device() const { return worker_->device(); }
+  std::string precision() const { return worker_->precision(); }
+  const std::vector<StreamProfile>& profiles() const { return profiles_; }
+  absl::StatusOr<StreamProfile> Profile(const std::string& name) const;
+  const EngineOptions& options() const { return options_; }
+
+ private:
+  Engine(std::unique_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer,
+         std::vector<float> silence_features);
+
+  const EngineOptions options_;
+  EngineObserver* const observer_;
+  const std::unique_ptr<InferenceWorker> worker_;
+  const std::vector<float> silence_features_;
+  const std::vector<StreamProfile> profiles_;
+  // Shared with the sessions' close callbacks, which may run after ~Engine.
+  struct Registry {
+    absl::Mutex mu;
+    int active ABSL_GUARDED_BY(mu) = 0;
+    bool accepting ABSL_GUARDED_BY(mu) = true;
+    uint64_t next_id ABSL_GUARDED_BY(mu) = 1;
+    std::map<uint64_t, std::weak_ptr<Session>> open ABSL_GUARDED_BY(mu);
+  };
+  const std::shared_ptr<Registry> registry_;
+};
+
+// Validates the client-controlled parts of SessionOptions against the model.
+absl::Status ValidateSessionOptions(const SessionOptions& options, const model::ModelConfig& config);
+
+}  // namespace persona::engine
+
+#endif  // PERSONA_CORE_ENGINE_ENGINE_H_

@@ -1,0 +1,37 @@
+// EngineObserver: hooks through which the engine reports what operators
+// chart (batch sizes, queue waits, lags, sessions). The server implements it
+// with Prometheus; core/ stays free of any metrics library. Every method may
+// be called concurrently from the worker and the RPC threads, so
+// implementations must be thread-safe and fast. Defaults do nothing.
+#ifndef PERSONA_CORE_ENGINE_ENGINE_OBSERVER_H_
+#define PERSONA_CORE_ENGINE_ENGINE_OBSERVER_H_
+
+#include <cstdint>
+
+namespace persona::engine {
+
+enum class SessionOutcome { kCompleted, kCancelled, kFailed };
+
+class EngineObserver {
+ public:
+  virtual ~EngineObserver() = default;
+  // One model call: its size and wall time.
+  virtual void OnBatch(int batch_size, double compute_seconds) {}
+  // A window waited this long in the queue.
+  virtual void OnQueueWait(double seconds) {}
+  virtual void OnQueueDepth(int depth) {}
+  // Frames delivered to a sink, with the lag of each: time since the audio
+  // that completes the frame arrived.
+  virtual void OnFramesEmitted(int64_t count) {}
+  virtual void OnFrameLag(double lag_seconds) {}
+  // First audio received -> first frame delivered.
+  virtual void OnFirstFrame(double latency_seconds) {}
+  virtual void OnAudioReceived(double seconds) {}
+  virtual void OnActiveSessions(int count) {}
+  // A session ended; its audio and model seconds give the real-time factor.
+  virtual void OnSessionEnded(SessionOutcome outcome, double audio_seconds, double compute_seconds) {}
+};
+
+}  // namespace persona::engine
+
+#endif  // PERSONA_CORE_ENGINE_ENGINE_OBSERVER_H_

@@ -1,0 +1,46 @@
+// What a streaming session produces, and the interface it delivers it to.
+#ifndef PERSONA_CORE_ENGINE_FRAME_SINK_H_
+#define PERSONA_CORE_ENGINE_FRAME_SINK_H_
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "core/motion/smplx_layout.h"
+
+namespace persona::engine {
+
+// One SMPL-X parameter frame at 30 fps.
+struct OutputFrame {
+  int64_t index = 0;              // 0, 1, 2, ... without gaps or repeats.
+  double time_code_seconds = 0;   // First audio sample of the frame / 16 kHz.
+  std::array<float, motion::kPoseDims> poses{};         // Axis-angle, 55 joints.
+  std::array<float, motion::kNumExpressions> expressions{};
+  std::array<float, 3> transl{};  // Metres.
+};
+
+struct SessionSummary {
+  int64_t frames = 0;
+  double audio_seconds = 0;
+  double compute_seconds = 0;             // This session's share of model time.
+  double first_frame_latency_seconds = 0; // First audio received -> first frame.
+};
+
+// Receives a session's output. Calls come from the engine's threads, one at
+// a time per session and in order: OnFrames (any number of times), then
+// exactly one of OnFinished or OnError. Implementations must not block
+// (queue and return) and must not call back into the session.
+class FrameSink {
+ public:
+  virtual ~FrameSink() = default;
+  virtual void OnFrames(std::vector<OutputFrame> frames) = 0;
+  virtual void OnFinished(const SessionSummary& summary) = 0;
+  virtual void OnError(const absl::Status& status) = 0;
+  // The session can take more audio again (see Session::PushAudio).
+  virtual void OnAudioCapacity() {}
+};
+
+}  // namespace persona::engine
+
+#endif  // PERSONA_CORE_ENGINE_FRAME_SINK_H_

@@ -1,0 +1,180 @@
+#include "core/engine/inference_worker.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+
+namespace persona::engine {
+
+bool SameDecodingOptions(const model::DecodingOptions& a, const model::DecodingOptions& b) {
+  return a.steps == b.steps && a.cmt_cfg_scale == b.cmt_cfg_scale && a.srt_cfg_scale == b.srt_cfg_scale &&
+         a.topk_filter == b.topk_filter && a.temperature == b.temperature &&
+         a.remask_alpha == b.remask_alpha && a.remask_beta == b.remask_beta &&
+         a.remask_random == b.remask_random;
+}
+
+InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, const WorkerOptions& options,
+                                 EngineObserver* observer)
+    : model_(std::move(model)),
+      options_(options),
+      observer_(observer),
+      config_(model_->config()),
+      device_(model_->device()),
+      precision_(model_->precision()),
+      needs_mel_(model_->needs_mel()) {
+  thread_ = std::thread([this] { Run(); });
+}
+
+InferenceWorker::~InferenceWorker() {
+  std::deque<Job> abandoned;
+  {
+    absl::MutexLock lock(&mu_);
+    stopping_ = true;
+  }
+  thread_.join();
+  {
+    absl::MutexLock lock(&mu_);
+    abandoned.swap(queue_);
+  }
+  const absl::Status stopped = absl::UnavailableError("inference worker stopped");
+  for (Job& job : abandoned) {
+    if (job.is_style) {
+      job.style_done(stopped);
+    } else {
+      job.window_done(stopped, JobStats{});
+    }
+  }
+}
+
+absl::Status InferenceWorker::Enqueue(Job job) {
+  job.enqueued = absl::Now();
+  int depth = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    if (stopping_) return absl::UnavailableError("inference worker is stopping");
+    if (static_cast<int>(queue_.size()) >= options_.max_queued_jobs) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "inference queue full (", options_.max_queued_jobs, " windows waiting); server overloaded"));
+    }
+    queue_.push_back(std::move(job));
+    depth = static_cast<int>(queue_.size());
+  }
+  if (observer_ != nullptr) observer_->OnQueueDepth(depth);
+  return absl::OkStatus();
+}
+
+absl::Status InferenceWorker::SubmitWindow(uint64_t owner, model::WindowRequest request, WindowCallback done) {
+  Job job;
+  job.owner = owner;
+  job.request = std::move(request);
+  job.window_done = std::move(done);
+  return Enqueue(std::move(job));
+}
+
+absl::Status InferenceWorker::SubmitStyle(uint64_t owner, motion::MotionClip clip, StyleCallback done) {
+  Job job;
+  job.owner = owner;
+  job.is_style = true;
+  job.clip = std::move(clip);
+  job.style_done = std::move(done);
+  return Enqueue(std::move(job));
+}
+
+void InferenceWorker::CancelOwner(uint64_t owner) {
+  int depth = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    for (auto it = queue_.begin(); it != queue_.end();) {
+      it = it->owner == owner ? queue_.erase(it) : it + 1;
+    }
+    depth = static_cast<int>(queue_.size());
+  }
+  if (observer_ != nullptr) observer_->OnQueueDepth(depth);
+}
+
+int InferenceWorker::queue_depth() const {
+  absl::MutexLock lock(&mu_);
+  return static_cast<int>(queue_.size());
+}
+
+int InferenceWorker::CountBatchableLocked() const {
+  int count = 0;
+  for (const Job& job : queue_) {
+    if (!job.is_style && SameDecodingOptions(job.request.decoding, queue_.front().request.decoding)) ++count;
+  }
+  return count;
+}
+
+void InferenceWorker::Run() {
+  while (true) {
+    std::vector<Job> batch;
+    int depth = 0;
+    {
+      absl::MutexLock lock(&mu_);
+      mu_.Await(absl::Condition(
+          +[](InferenceWorker* w) ABSL_EXCLUSIVE_LOCKS_REQUIRED(w->mu_) { return w->stopping_ || !w->queue_.empty(); },
+          this));
+      if (stopping_) return;
+      if (queue_.front().is_style) {
+        batch.push_back(std::move(queue_.front()));
+        queue_.pop_front();
+      } else {
+        // Give other sessions up to max_queue_delay (counted from the oldest
+        // job's arrival) to fill the batch.
+        const absl::Time deadline = queue_.front().enqueued + options_.max_queue_delay;
+        mu_.AwaitWithDeadline(
+            absl::Condition(
+                +[](InferenceWorker* w) ABSL_EXCLUSIVE_LOCKS_REQUIRED(w->mu_) {
+                  return w->stopping_ || w->CountBatchableLocked() >= w->options_.max_batch_size;
+                },
+                this),
+            deadline);
+        if (stopping_) return;
+        // CancelOwner may have emptied the queue while we waited.
+        if (queue_.empty() || queue_.front().is_style) continue;
+        const model::DecodingOptions key = queue_.front().request.decoding;
+        for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < options_.max_batch_size;) {
+          if (!it->is_style && SameDecodingOptions(it->request.decoding, key)) {
+            batch.push_back(std::move(*it));
+            it = queue_.erase(it);
+          } else {
+            ++it;
+          }
+        }
+      }
+      depth = static_cast<int>(queue_.size());
+    }
+    if (observer_ != nullptr) observer_->OnQueueDepth(depth);
+    if (batch.front().is_style) {
+      batch.front().style_done(model_->EncodeStyle(batch.front().clip));
+    } else {
+      RunWindows(std::move(batch));
+    }
+  }
+}
+
+void InferenceWorker::RunWindows(std::vector<Job> jobs) {
+  const absl::Time start = absl::Now();
+  std::vector<model::WindowRequest> requests;
+  requests.reserve(jobs.size());
+  for (Job& job : jobs) requests.push_back(std::move(job.request));
+  model::BatchTimings timings;
+  auto results = model_->GenerateWindows(requests, &timings);
+  const double compute = absl::ToDoubleSeconds(absl::Now() - start);
+  if (observer_ != nullptr) observer_->OnBatch(static_cast<int>(jobs.size()), compute);
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    JobStats stats;
+    stats.queue_seconds = absl::ToDoubleSeconds(start - jobs[i].enqueued);
+    stats.compute_seconds = compute / static_cast<double>(jobs.size());
+    stats.batch_size = static_cast<int>(jobs.size());
+    if (observer_ != nullptr) observer_->OnQueueWait(stats.queue_seconds);
+    if (results.ok()) {
+      jobs[i].window_done(std::move((*results)[i]), stats);
+    } else {
+      jobs[i].window_done(results.status(), stats);
+    }
+  }
+}
+
+}  // namespace persona::engine

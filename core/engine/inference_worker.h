@@ -1,0 +1,109 @@
+// InferenceWorker: the one thread that owns a device's GestureModel. Sessions
+// submit window jobs (and, once per session, a style-encoding job); the
+// worker batches ready windows from many sessions into one model call,
+// bounded by max_batch_size and max_queue_delay, in arrival order, so no
+// session starves: each session has at most one window queued at a time.
+//
+// The job queue is bounded: a submit beyond max_queued_jobs returns
+// RESOURCE_EXHAUSTED instead of growing. Callbacks run on the worker thread
+// after the model call, outside the worker's lock.
+//
+// Thread-safe: Submit*, CancelOwner and the getters may be called from any
+// thread; the model is touched only by the worker thread.
+#ifndef PERSONA_CORE_ENGINE_INFERENCE_WORKER_H_
+#define PERSONA_CORE_ENGINE_INFERENCE_WORKER_H_
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <thread>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "core/engine/engine_observer.h"
+#include "core/model/gesture_model.h"
+
+namespace persona::engine {
+
+struct WorkerOptions {
+  int max_batch_size = 16;                              // Windows per model call.
+  absl::Duration max_queue_delay = absl::Milliseconds(5);  // Wait for a fuller batch.
+  int max_queued_jobs = 256;                            // Then RESOURCE_EXHAUSTED.
+};
+
+// What the worker reports with each finished window.
+struct JobStats {
+  double queue_seconds = 0;    // Submit -> start of the model call.
+  double compute_seconds = 0;  // This job's share of the model call.
+  int batch_size = 0;
+};
+
+using WindowCallback = std::function<void(absl::StatusOr<model::WindowResult>, const JobStats&)>;
+using StyleCallback =
+    std::function<void(absl::StatusOr<std::shared_ptr<const model::StyleCondition>>)>;
+
+class InferenceWorker {
+ public:
+  // Starts the worker thread. `observer` may be null and must outlive this.
+  InferenceWorker(std::unique_ptr<model::GestureModel> model, const WorkerOptions& options,
+                  EngineObserver* observer);
+  InferenceWorker(const InferenceWorker&) = delete;
+  InferenceWorker& operator=(const InferenceWorker&) = delete;
+  // Stops the thread; jobs still queued get UNAVAILABLE.
+  ~InferenceWorker();
+
+  // Queues a window of session `owner`. RESOURCE_EXHAUSTED when the queue is
+  // full, UNAVAILABLE when stopping; the callback is then never called.
+  absl::Status SubmitWindow(uint64_t owner, model::WindowRequest request, WindowCallback done);
+  absl::Status SubmitStyle(uint64_t owner, motion::MotionClip clip, StyleCallback done);
+
+  // Drops `owner`'s queued jobs without calling their callbacks. A job already
+  // in the model still calls back (the owner ignores it).
+  void CancelOwner(uint64_t owner);
+
+  int queue_depth() const;
+  const model::ModelConfig& model_config() const { return config_; }
+  std::string device() const { return device_; }
+  std::string precision() const { return precision_; }
+  bool needs_mel() const { return needs_mel_; }
+
+ private:
+  struct Job {
+    uint64_t owner = 0;
+    bool is_style = false;
+    model::WindowRequest request;
+    motion::MotionClip clip;
+    WindowCallback window_done;
+    StyleCallback style_done;
+    absl::Time enqueued;
+  };
+
+  absl::Status Enqueue(Job job);
+  void Run();
+  // Jobs batchable with the queue head (same decoding options), in order.
+  int CountBatchableLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void RunWindows(std::vector<Job> jobs);
+
+  const std::unique_ptr<model::GestureModel> model_;
+  const WorkerOptions options_;
+  EngineObserver* const observer_;
+  const model::ModelConfig config_;
+  const std::string device_;
+  const std::string precision_;
+  const bool needs_mel_;
+
+  mutable absl::Mutex mu_;
+  std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread thread_;
+};
+
+// True when two windows can share one model call.
+bool SameDecodingOptions(const model::DecodingOptions& a, const model::DecodingOptions& b);
+
+}  // namespace persona::engine
+
+#endif  // PERSONA_CORE_ENGINE_INFERENCE_WORKER_H_

@@ -1,0 +1,46 @@
+// OverlapAdd: blends consecutive decoded windows into final frames with the
+// WindowPlan's normalised shifted-Hann envelopes (paper eq. for m_t), keeping
+// only the frames not yet final (at most one window), so memory is bounded
+// whatever the stream length.
+//
+// Not thread-safe; owned by one Session and used under its lock.
+#ifndef PERSONA_CORE_ENGINE_OVERLAP_ADD_H_
+#define PERSONA_CORE_ENGINE_OVERLAP_ADD_H_
+
+#include <cstdint>
+#include <deque>
+#include <vector>
+
+#include "absl/types/span.h"
+#include "core/engine/window_plan.h"
+
+namespace persona::engine {
+
+class OverlapAdd {
+ public:
+  OverlapAdd(const WindowPlan& plan, int dims);
+
+  // Adds window k's decoded frames (window_frames x dims, frame WindowStart(k)
+  // first). Windows must arrive in order 0, 1, 2, ...
+  void AddWindow(int64_t k, absl::Span<const float> frames);
+
+  // Moves the frames that are final and below `limit` (exclusive) into
+  // `out` (dims values each) and returns how many. With `end_of_stream`, every
+  // added frame below `limit` is final.
+  int64_t PopFinal(int64_t limit, bool end_of_stream, std::vector<float>* out);
+
+  int64_t next_frame() const { return next_frame_; }
+  size_t retained_frames() const { return weights_.size(); }
+
+ private:
+  WindowPlan plan_;
+  int dims_;
+  int64_t next_frame_ = 0;        // First frame not yet popped.
+  int64_t windows_added_ = 0;
+  std::deque<std::vector<double>> sums_;  // Frames next_frame_, next_frame_ + 1, ...
+  std::deque<double> weights_;
+};
+
+}  // namespace persona::engine
+
+#endif  // PERSONA_CORE_ENGINE_OVERLAP_ADD_H_

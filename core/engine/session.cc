@@ -1,0 +1,434 @@
+#include "core/engine/session.h"
+
+#include <algorithm>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "core/model/gesture_model.h"
+#include "core/util/status_macros.h"
+
+namespace persona::engine {
+namespace {
+
+constexpr int kMelBins = audio::kNumMels;
+
+double SamplesToSeconds(int64_t samples) { return static_cast<double>(samples) / audio::kSampleRateHz; }
+
+// Seeds differ per window but follow from the session seed alone.
+uint64_t WindowSeed(uint64_t session_seed, int64_t window) {
+  uint64_t x = session_seed + 0x9e3779b97f4a7c15ULL * static_cast<uint64_t>(window + 1);
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+}  // namespace
+
+Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limits,
+                 InferenceWorker* worker, std::shared_ptr<FrameSink> sink, EngineObserver* observer,
+                 std::vector<float> silence_features, std::function<void(uint64_t)> on_closed)
+    : id_(id),
+      options_(std::move(options)),
+      limits_(limits),
+      worker_(worker),
+      sink_(std::move(sink)),
+      observer_(observer),
+      silence_features_(std::move(silence_features)),
+      text_buckets_(worker_->model_config().text_buckets),
+      on_closed_(std::move(on_closed)),
+      decoder_(options_.audio.encoding, options_.audio.num_channels),
+      overlap_add_(options_.profile.plan, motion::kFrameFeatureDims),
+      assembler_(PostprocessOptions{}) {}
+
+Session::~Session() {
+  // The last owner let go without ending the stream: free its slot.
+  absl::MutexLock lock(&mu_);
+  if (!closed_) CloseLocked(SessionOutcome::kCancelled);
+}
+
+absl::Status Session::Start(std::weak_ptr<Session> self) {
+  absl::MutexLock lock(&mu_);
+  self_ = std::move(self);
+  PERSONA_ASSIGN_OR_RETURN(resampler_,
+                           audio::StreamingResampler::Create(options_.audio.sample_rate_hz, audio::kSampleRateHz));
+  if (options_.style_clip.has_value()) {
+    style_ready_ = false;
+    std::weak_ptr<Session> weak = self_;
+    PERSONA_RETURN_IF_ERROR(worker_->SubmitStyle(id_, *options_.style_clip, [weak](auto style) {
+      if (auto session = weak.lock()) session->OnStyleEncoded(std::move(style));
+    }));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Session::PushAudio(absl::string_view pcm, bool* pause) {
+  absl::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    if (closed_) return absl::FailedPreconditionError("session is closed");
+    if (ended_) return absl::FailedPreconditionError("audio after end of audio");
+    std::vector<float> mono;
+    status = decoder_.Decode(pcm, &mono);
+    if (status.ok()) status = PushMonoLocked(mono, pause);
+    if (!status.ok()) FailLocked(status, /*notify_sink=*/false);
+  }
+  Deliver();
+  return status;
+}
+
+absl::Status Session::PushSamples(absl::Span<const float> mono, bool* pause) {
+  absl::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    if (closed_) return absl::FailedPreconditionError("session is closed");
+    if (ended_) return absl::FailedPreconditionError("audio after end of audio");
+    status = PushMonoLocked(mono, pause);
+    if (!status.ok()) FailLocked(status, /*notify_sink=*/false);
+  }
+  Deliver();
+  return status;
+}
+
+absl::Status Session::PushMonoLocked(absl::Span<const float> mono, bool* pause) {
+  for (float sample : mono) {
+    if (!std::isfinite(sample)) return absl::InvalidArgumentError("audio holds NaN or Inf samples");
+  }
+  const double seconds_after =
+      static_cast<double>(resampler_->input_samples() + static_cast<int64_t>(mono.size())) /
+      options_.audio.sample_rate_hz;
+  if (seconds_after > limits_.max_stream_audio_seconds) {
+    return absl::OutOfRangeError(absl::StrCat("stream exceeds the maximum of ", limits_.max_stream_audio_seconds,
+                                              " s of audio"));
+  }
+  std::vector<float> resampled;
+  PERSONA_RETURN_IF_ERROR(resampler_->Process(mono, &resampled));
+  const absl::Time now = absl::Now();
+  if (first_audio_time_ == absl::InfinitePast() && !mono.empty()) first_audio_time_ = now;
+  FeedExtractorLocked(resampled);
+  arrivals_.emplace_back(features_.total_samples(), now);
+  if (observer_ != nullptr) observer_->OnAudioReceived(SamplesToSeconds(static_cast<int64_t>(resampled.size())));
+  MaybeSubmitLocked();
+  if (closed_) return absl::ResourceExhaustedError("inference queue full; server overloaded");
+  if (BufferedAudioSecondsLocked() > limits_.max_buffered_audio_seconds) paused_ = true;
+  if (pause != nullptr) *pause = paused_;
+  return absl::OkStatus();
+}
+
+void Session::FeedExtractorLocked(absl::Span<const float> samples_16k) {
+  features_.Push(samples_16k);
+  for (int64_t t = rms_first_frame_ + static_cast<int64_t>(rms_.size()); t < features_.num_frames_ready(); ++t) {
+    const float* frame = features_.Frame(t);
+    rms_.push_back(frame != nullptr ? frame[audio::kRmsFeature] : 0.0f);
+  }
+}
+
+absl::Status Session::AddWords(absl::Span<const WordTiming> words) {
+  absl::MutexLock lock(&mu_);
+  if (closed_) return absl::FailedPreconditionError("session is closed");
+  for (const WordTiming& word : words) {
+    if (!(word.start_seconds >= 0) || !(word.end_seconds >= word.start_seconds) ||
+        !std::isfinite(word.end_seconds)) {
+      return absl::InvalidArgumentError(absl::StrCat("word '", word.word, "' has bad times [",
+                                                     word.start_seconds, ", ", word.end_seconds, "]"));
+    }
+  }
+  if (words_.size() + words.size() > limits_.max_pending_words) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("more than ", limits_.max_pending_words, " pending transcript words"));
+  }
+  words_.insert(words_.end(), words.begin(), words.end());
+  return absl::OkStatus();
+}
+
+absl::Status Session::EndOfAudio() {
+  absl::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    if (closed_) return absl::FailedPreconditionError("session is closed");
+    if (ended_) return absl::FailedPreconditionError("end of audio sent twice");
+    status = decoder_.Finish();
+    std::vector<float> tail;
+    if (status.ok()) status = resampler_->Flush(&tail);
+    if (!status.ok()) {
+      FailLocked(status, /*notify_sink=*/false);
+    } else {
+      FeedExtractorLocked(tail);
+      features_.Finish();
+      FeedExtractorLocked({});
+      ended_ = true;
+      end_of_audio_time_ = absl::Now();
+      total_frames_ = features_.num_frames_ready();
+      window_count_ = total_frames_ == 0 ? 0 : options_.profile.plan.WindowCount(total_frames_);
+      if (total_frames_ == 0) {
+        EmitFinalLocked();
+      } else if (!in_flight_ && next_window_ >= window_count_) {
+        EmitFinalLocked();
+      } else {
+        MaybeSubmitLocked();
+      }
+    }
+  }
+  Deliver();
+  return status;
+}
+
+void Session::Cancel() {
+  absl::MutexLock lock(&mu_);
+  if (closed_) return;
+  outbox_.clear();
+  CloseLocked(SessionOutcome::kCancelled);
+}
+
+double Session::BufferedAudioSecondsLocked() const {
+  const int64_t consumed = std::max<int64_t>(
+      0, audio::MotionFrameStartSample(std::max<int64_t>(0, options_.profile.plan.WindowStart(next_window_))));
+  return SamplesToSeconds(features_.total_samples() - consumed);
+}
+
+double Session::received_audio_seconds() const {
+  absl::MutexLock lock(&mu_);
+  return SamplesToSeconds(features_.total_samples());
+}
+
+size_t Session::RetainedBytes() const {
+  absl::MutexLock lock(&mu_);
+  return features_.frame_features().capacity() * sizeof(float) + features_.mel_frames().capacity() * sizeof(float) +
+         overlap_add_.retained_frames() * motion::kFrameFeatureDims * sizeof(double) +
+         rms_.size() * sizeof(float) + arrivals_.size() * sizeof(arrivals_.front()) +
+         words_.capacity() * sizeof(WordTiming) + decoder_.bytes_pending();
+}
+
+model::WindowRequest Session::BuildRequestLocked(int64_t k) {
+  const WindowPlan& plan = options_.profile.plan;
+  const int64_t start = plan.WindowStart(k), frames = plan.window_frames;
+  model::WindowRequest request;
+  request.speaker_index = options_.speaker_index;
+  request.style = style_;
+  request.decoding = options_.profile.decoding;
+  request.seed = WindowSeed(options_.seed, k);
+
+  request.audio_features.resize(static_cast<size_t>(frames) * audio::kFrameFeatureDims);
+  for (int64_t i = 0; i < frames; ++i) {
+    const int64_t t = start + i;
+    // Pre-roll and the padding past the end of the audio are silence.
+    const float* row = (t < 0 || (total_frames_ >= 0 && t >= total_frames_)) ? nullptr : features_.Frame(t);
+    std::copy_n(row != nullptr ? row : silence_features_.data(), audio::kFrameFeatureDims,
+                request.audio_features.begin() + i * audio::kFrameFeatureDims);
+  }
+  if (worker_->needs_mel()) {
+    const int64_t first_mel = (audio::MotionFrameStartSample(std::max<int64_t>(start, 0)) + audio::kHopSamples - 1) /
+                              audio::kHopSamples;
+    const int64_t mel_rows = frames * audio::kMelFrameRateHz / audio::kMotionFrameRateHz;
+    const int64_t offset = start < 0 ? -start * audio::kMelFrameRateHz / audio::kMotionFrameRateHz : 0;
+    request.mel_frames.assign(static_cast<size_t>(mel_rows) * kMelBins, silence_features_[0]);
+    for (int64_t n = 0; n + offset < mel_rows; ++n) {
+      const float* row = features_.MelFrame(first_mel + n);
+      if (row == nullptr) continue;
+      std::copy_n(row, kMelBins, request.mel_frames.begin() + (n + offset) * kMelBins);
+    }
+  }
+  if (!words_.empty()) {
+    request.word_ids.assign(static_cast<size_t>(frames), 0);
+    for (int64_t i = 0; i < frames; ++i) {
+      const double time = static_cast<double>(start + i) / audio::kMotionFrameRateHz;
+      for (const WordTiming& word : words_) {
+        if (word.start_seconds <= time && time <= word.end_seconds) {
+          request.word_ids[i] = model::HashWord(word.word, text_buckets_);
+          break;
+        }
+      }
+    }
+  }
+  if (k > 0) {
+    const int hop_tokens = plan.hop_tokens(), locked = plan.locked_prefix_tokens();
+    for (int part = 0; part < motion::kNumBodyParts; ++part) {
+      const auto& previous = previous_tokens_[part];
+      request.locked_tokens[part].assign(previous.begin() + hop_tokens, previous.begin() + hop_tokens + locked);
+    }
+  }
+  return request;
+}
+
+void Session::MaybeSubmitLocked() {
+  if (closed_ || in_flight_ || !style_ready_) return;
+  const WindowPlan& plan = options_.profile.plan;
+  const int64_t k = next_window_;
+  if (window_count_ >= 0 && k >= window_count_) return;
+  if (!ended_ && features_.num_frames_ready() < plan.WindowEnd(k)) return;
+
+  model::WindowRequest request = BuildRequestLocked(k);
+  in_flight_ = true;
+  std::weak_ptr<Session> weak = self_;
+  const absl::Status submitted = worker_->SubmitWindow(
+      id_, std::move(request), [weak, k](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
+        if (auto session = weak.lock()) session->OnWindowDone(k, std::move(result), stats);
+      });
+  if (!submitted.ok()) {
+    in_flight_ = false;
+    FailLocked(submitted, /*notify_sink=*/true);
+    return;
+  }
+  // Window k + 1 starts at WindowStart(k + 1): older features are done with.
+  const int64_t keep_from = std::max<int64_t>(0, plan.WindowStart(k + 1));
+  features_.DiscardFramesBefore(keep_from);
+  features_.DiscardMelFramesBefore(audio::MotionFrameStartSample(keep_from) / audio::kHopSamples);
+  const double keep_seconds = static_cast<double>(keep_from) / audio::kMotionFrameRateHz;
+  words_.erase(std::remove_if(words_.begin(), words_.end(),
+                              [&](const WordTiming& w) { return w.end_seconds < keep_seconds; }),
+               words_.end());
+}
+
+void Session::OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style) {
+  {
+    absl::MutexLock lock(&mu_);
+    if (closed_) return;
+    if (!style.ok()) {
+      FailLocked(absl::InvalidArgumentError(absl::StrCat("style reference: ", style.status().message())),
+                 /*notify_sink=*/true);
+    } else {
+      style_ = *std::move(style);
+      style_ready_ = true;
+      MaybeSubmitLocked();
+    }
+  }
+  Deliver();
+}
+
+void Session::OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
+  {
+    absl::MutexLock lock(&mu_);
+    if (closed_ || k != next_window_) return;
+    in_flight_ = false;
+    compute_seconds_ += stats.compute_seconds;
+    if (!result.ok()) {
+      FailLocked(result.status(), /*notify_sink=*/true);
+    } else {
+      previous_tokens_ = result->content_tokens;
+      overlap_add_.AddWindow(k, result->motion_features);
+      ++next_window_;
+      EmitFinalLocked();
+      if (!closed_) {
+        MaybeSubmitLocked();
+        if (paused_ && BufferedAudioSecondsLocked() < limits_.max_buffered_audio_seconds / 2) {
+          paused_ = false;
+          outbox_.push_back(Outgoing(Outgoing::kCapacity));
+        }
+      }
+    }
+  }
+  Deliver();
+}
+
+void Session::EmitFinalLocked() {
+  const bool complete = ended_ && next_window_ >= window_count_;
+  const int64_t limit = ended_ ? total_frames_ : std::numeric_limits<int64_t>::max();
+  const int64_t first = overlap_add_.next_frame();
+  scratch_.clear();
+  const int64_t count = overlap_add_.PopFinal(limit, complete, &scratch_);
+  const absl::Time now = absl::Now();
+  Outgoing out;
+  out.frames.reserve(static_cast<size_t>(count));
+  for (int64_t i = 0; i < count; ++i) {
+    const int64_t t = first + i;
+    const float rms = t - rms_first_frame_ < static_cast<int64_t>(rms_.size()) ? rms_[t - rms_first_frame_] : 0.0f;
+    OutputFrame frame = assembler_.Next(t, scratch_.data() + i * motion::kFrameFeatureDims, rms);
+    frame.time_code_seconds = SamplesToSeconds(audio::MotionFrameStartSample(t));
+    out.frames.push_back(frame);
+    // Lag: since the arrival of the audio that completes frame t.
+    const int64_t needed = std::min(audio::MotionFrameStartSample(t + 1), features_.total_samples());
+    while (!arrivals_.empty() && arrivals_.front().first < needed) arrivals_.pop_front();
+    const absl::Time arrived = !arrivals_.empty() ? arrivals_.front().second : end_of_audio_time_;
+    if (observer_ != nullptr && arrived != absl::InfinitePast()) {
+      observer_->OnFrameLag(absl::ToDoubleSeconds(now - arrived));
+    }
+  }
+  while (!rms_.empty() && rms_first_frame_ < first + count) {
+    rms_.pop_front();
+    ++rms_first_frame_;
+  }
+  if (count > 0) {
+    if (frames_emitted_ == 0 && first_audio_time_ != absl::InfinitePast()) {
+      first_frame_latency_ = absl::ToDoubleSeconds(now - first_audio_time_);
+      if (observer_ != nullptr) observer_->OnFirstFrame(first_frame_latency_);
+    }
+    frames_emitted_ += count;
+    if (observer_ != nullptr) observer_->OnFramesEmitted(count);
+    outbox_.push_back(std::move(out));
+  }
+  if (complete) {
+    Outgoing finished(Outgoing::kFinished);
+    finished.summary.frames = frames_emitted_;
+    finished.summary.audio_seconds = SamplesToSeconds(features_.total_samples());
+    finished.summary.compute_seconds = compute_seconds_;
+    finished.summary.first_frame_latency_seconds = first_frame_latency_;
+    outbox_.push_back(std::move(finished));
+    CloseLocked(SessionOutcome::kCompleted);
+  }
+}
+
+void Session::FailLocked(const absl::Status& status, bool notify_sink) {
+  if (closed_) return;
+  if (notify_sink) {
+    Outgoing error(Outgoing::kError);
+    error.status = status;
+    outbox_.push_back(std::move(error));
+  }
+  CloseLocked(SessionOutcome::kFailed);
+}
+
+void Session::CloseLocked(SessionOutcome outcome) {
+  closed_ = true;
+  worker_->CancelOwner(id_);
+  if (observer_ != nullptr) {
+    observer_->OnSessionEnded(outcome, SamplesToSeconds(features_.total_samples()), compute_seconds_);
+  }
+  // Free the stream's buffers now rather than when the last reference goes.
+  features_ = audio::StreamingFeatureExtractor();
+  overlap_add_ = OverlapAdd(options_.profile.plan, motion::kFrameFeatureDims);
+  rms_.clear();
+  arrivals_.clear();
+  words_.clear();
+  words_.shrink_to_fit();
+  if (on_closed_) {
+    auto callback = std::move(on_closed_);
+    on_closed_ = nullptr;
+    callback(id_);
+  }
+}
+
+void Session::Deliver() {
+  {
+    absl::MutexLock lock(&mu_);
+    if (delivering_) return;
+    delivering_ = true;
+  }
+  while (true) {
+    Outgoing item;
+    {
+      absl::MutexLock lock(&mu_);
+      if (outbox_.empty()) {
+        delivering_ = false;
+        return;
+      }
+      item = std::move(outbox_.front());
+      outbox_.pop_front();
+    }
+    switch (item.kind) {
+      case Outgoing::kFrames:
+        sink_->OnFrames(std::move(item.frames));
+        break;
+      case Outgoing::kFinished:
+        sink_->OnFinished(item.summary);
+        break;
+      case Outgoing::kError:
+        sink_->OnError(item.status);
+        break;
+      case Outgoing::kCapacity:
+        sink_->OnAudioCapacity();
+        break;
+    }
+  }
+}
+
+}  // namespace persona::engine

@@ -1,0 +1,185 @@
+// Session: one speaker's live stream through the engine. It decodes and
+// resamples the client's PCM, extracts features incrementally, submits one
+// window at a time to the InferenceWorker (window k > 0 locks the last
+// tokens of window k - 1 as its prefix), blends decoded windows with
+// overlap-add, post-processes them and delivers each frame to its FrameSink
+// as soon as no later window can change it. Everything it retains is bounded
+// by the window size and max_buffered_audio_seconds, whatever the stream's
+// length.
+//
+// Thread-safe: the RPC layer calls PushAudio/AddWords/EndOfAudio/Cancel
+// from its threads while the worker delivers results on its own. Sink calls
+// are made without the session's lock held, one at a time and in order.
+#ifndef PERSONA_CORE_ENGINE_SESSION_H_
+#define PERSONA_CORE_ENGINE_SESSION_H_
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "absl/types/span.h"
+#include "core/audio/features.h"
+#include "core/audio/pcm_decoder.h"
+#include "core/audio/resampler.h"
+#include "core/engine/engine_observer.h"
+#include "core/engine/frame_assembler.h"
+#include "core/engine/frame_sink.h"
+#include "core/engine/inference_worker.h"
+#include "core/engine/overlap_add.h"
+#include "core/engine/profile.h"
+
+namespace persona::engine {
+
+struct AudioFormat {
+  int sample_rate_hz = 16000;  // 8000..48000
+  audio::PcmEncoding encoding = audio::PcmEncoding::kS16le;
+  int num_channels = 1;
+};
+
+// A transcript word with its time in the session's audio.
+struct WordTiming {
+  std::string word;
+  double start_seconds = 0;
+  double end_seconds = 0;
+};
+
+struct SessionOptions {
+  AudioFormat audio;
+  int speaker_index = 0;
+  std::optional<motion::MotionClip> style_clip;  // Encoded once, on the worker.
+  StreamProfile profile;
+  uint64_t seed = 0;
+};
+
+struct SessionLimits {
+  // Audio received but not yet consumed by a window. Beyond it PushAudio asks
+  // the caller to pause until FrameSink::OnAudioCapacity.
+  double max_buffered_audio_seconds = 30.0;
+  // Total audio per stream; more is OUT_OF_RANGE.
+  double max_stream_audio_seconds = 4 * 3600.0;
+  // Pending transcript words.
+  size_t max_pending_words = 4096;
+};
+
+class Session {
+ public:
+  // Use Engine::OpenSession. `on_closed` runs once, after the last sink call
+  // or cancellation.
+  Session(uint64_t id, SessionOptions options, const SessionLimits& limits,
+          InferenceWorker* worker, std::shared_ptr<FrameSink> sink, EngineObserver* observer,
+          std::vector<float> silence_features, std::function<void(uint64_t)> on_closed);
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+  ~Session();
+
+  // Submits the style reference, if any. Call once after construction.
+  absl::Status Start(std::weak_ptr<Session> self);
+
+  // Raw PCM bytes in the session's encoding, any split. Errors close the
+  // session (the caller reports them; the sink is not told): INVALID_ARGUMENT
+  // for NaN/Inf samples, FAILED_PRECONDITION after EndOfAudio or once closed,
+  // OUT_OF_RANGE past max_stream_audio_seconds, RESOURCE_EXHAUSTED when the
+  // inference queue is full. `*pause` becomes true when the caller should stop
+  // sending until FrameSink::OnAudioCapacity().
+  absl::Status PushAudio(absl::string_view pcm, bool* pause);
+  // The same for mono float samples at the session's sample rate.
+  absl::Status PushSamples(absl::Span<const float> mono, bool* pause);
+  // Transcript words for the semantic predictor (optional).
+  absl::Status AddWords(absl::Span<const WordTiming> words);
+  // No more audio. Every frame owed (round(30 D) for D seconds) follows, then
+  // OnFinished. INVALID_ARGUMENT for a partial trailing sample.
+  absl::Status EndOfAudio();
+  // Frees everything now; no sink call follows.
+  void Cancel();
+
+  uint64_t id() const { return id_; }
+  // Bytes this session holds for audio, features, windows and frames.
+  size_t RetainedBytes() const;
+  double received_audio_seconds() const;
+
+ private:
+  struct Outgoing {
+    enum Kind { kFrames, kFinished, kError, kCapacity };
+    Outgoing() = default;
+    explicit Outgoing(Kind k) : kind(k) {}
+    Kind kind = kFrames;
+    std::vector<OutputFrame> frames;
+    SessionSummary summary;
+    absl::Status status;
+  };
+
+  absl::Status PushMonoLocked(absl::Span<const float> mono, bool* pause) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void FeedExtractorLocked(absl::Span<const float> samples_16k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void MaybeSubmitLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  model::WindowRequest BuildRequestLocked(int64_t k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result, const JobStats& stats);
+  void OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style);
+  // Blends nothing new; moves final frames to the outbox (all remaining ones
+  // when the stream is complete) and finishes the session when done.
+  void EmitFinalLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void FailLocked(const absl::Status& status, bool notify_sink) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void CloseLocked(SessionOutcome outcome) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  double BufferedAudioSecondsLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Delivers the outbox to the sink; re-entrant calls return at once and
+  // their items go out with the outer call's.
+  void Deliver();
+
+  const uint64_t id_;
+  const SessionOptions options_;
+  const SessionLimits limits_;
+  // Used only while the session is open; the Engine cancels every open
+  // session before the worker goes away.
+  InferenceWorker* const worker_;
+  const std::shared_ptr<FrameSink> sink_;
+  EngineObserver* const observer_;  // Must outlive the session (the Engine's owner's).
+  const std::vector<float> silence_features_;  // Features of digital silence.
+  const int text_buckets_;
+  std::function<void(uint64_t)> on_closed_;
+  std::weak_ptr<Session> self_;
+
+  mutable absl::Mutex mu_;
+  audio::PcmDecoder decoder_ ABSL_GUARDED_BY(mu_);
+  std::unique_ptr<audio::StreamingResampler> resampler_ ABSL_GUARDED_BY(mu_);
+  audio::StreamingFeatureExtractor features_ ABSL_GUARDED_BY(mu_);
+  OverlapAdd overlap_add_ ABSL_GUARDED_BY(mu_);
+  FrameAssembler assembler_ ABSL_GUARDED_BY(mu_);
+  std::vector<float> scratch_ ABSL_GUARDED_BY(mu_);
+
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  bool ended_ ABSL_GUARDED_BY(mu_) = false;
+  bool style_ready_ ABSL_GUARDED_BY(mu_) = true;
+  bool in_flight_ ABSL_GUARDED_BY(mu_) = false;
+  bool paused_ ABSL_GUARDED_BY(mu_) = false;
+  std::shared_ptr<const model::StyleCondition> style_ ABSL_GUARDED_BY(mu_);
+  int64_t next_window_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t total_frames_ ABSL_GUARDED_BY(mu_) = -1;  // Known at end of audio.
+  int64_t window_count_ ABSL_GUARDED_BY(mu_) = -1;
+  std::array<std::vector<int32_t>, motion::kNumBodyParts> previous_tokens_ ABSL_GUARDED_BY(mu_);
+  std::vector<WordTiming> words_ ABSL_GUARDED_BY(mu_);
+
+  // Per-frame audio RMS from rms_first_frame_ on, for silence detection.
+  std::deque<float> rms_ ABSL_GUARDED_BY(mu_);
+  int64_t rms_first_frame_ ABSL_GUARDED_BY(mu_) = 0;
+  // Arrival time of each received chunk, by its last 16 kHz sample, for lag.
+  std::deque<std::pair<int64_t, absl::Time>> arrivals_ ABSL_GUARDED_BY(mu_);
+  absl::Time first_audio_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  absl::Time end_of_audio_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  int64_t frames_emitted_ ABSL_GUARDED_BY(mu_) = 0;
+  double compute_seconds_ ABSL_GUARDED_BY(mu_) = 0;
+  double first_frame_latency_ ABSL_GUARDED_BY(mu_) = 0;
+
+  std::deque<Outgoing> outbox_ ABSL_GUARDED_BY(mu_);
+  bool delivering_ ABSL_GUARDED_BY(mu_) = false;
+};
+
+}  // namespace persona::engine
+
+#endif  // PERSONA_CORE_ENGINE_SESSION_H_

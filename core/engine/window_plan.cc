@@ -1,0 +1,66 @@
+#include "core/engine/window_plan.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace persona::engine {
+
+absl::Status WindowPlan::Validate() const {
+  auto fail = [](absl::string_view what) {
+    return absl::InvalidArgumentError(absl::StrCat("window plan: ", what));
+  };
+  if (window_frames <= 0 || hop_frames <= 0 || hop_frames > window_frames) {
+    return fail("need 0 < hop_frames <= window_frames");
+  }
+  if (window_frames % downsample != 0 || hop_frames % downsample != 0) {
+    return fail("window and hop must be whole tokens");
+  }
+  if (crossfade_frames < 0 || crossfade_frames > window_frames - hop_frames) {
+    return fail("crossfade_frames must be in [0, window_frames - hop_frames]");
+  }
+  if (preroll_frames < 0 || preroll_frames > window_frames - hop_frames) {
+    return fail("preroll_frames must be in [0, window_frames - hop_frames]");
+  }
+  return absl::OkStatus();
+}
+
+int64_t WindowPlan::ContributionBegin(int64_t k) const {
+  if (k == 0) return std::max<int64_t>(0, WindowStart(0));
+  return WindowStart(k) + window_frames - hop_frames - crossfade_frames;
+}
+
+int64_t WindowPlan::WindowCount(int64_t total_frames) const {
+  // Smallest K >= 1 with WindowEnd(K - 1) >= total_frames.
+  const int64_t needed = total_frames - window_frames + preroll_frames;
+  if (needed <= 0) return 1;
+  return (needed + hop_frames - 1) / hop_frames + 1;
+}
+
+double WindowPlan::Envelope(int64_t k, int64_t t) const {
+  const int64_t begin = ContributionBegin(k);
+  return ShiftedHann(t - begin, WindowEnd(k) - begin);
+}
+
+double WindowPlan::AlgorithmicLatencySeconds() const {
+  // The oldest frame of a burst waits for the window that makes it final:
+  // final after window k are frames < FinalAfterWindow(k), and window k
+  // needs audio up to WindowEnd(k). Worst case over a period.
+  int64_t worst = 0;
+  for (int64_t k = 1; k < 4; ++k) {
+    const int64_t oldest = FinalAfterWindow(k - 1);  // First frame not final before window k.
+    worst = std::max(worst, WindowEnd(k) - oldest);
+  }
+  return static_cast<double>(worst) / 30.0;
+}
+
+WindowPlan QualityPlan() { return WindowPlan{128, 96, 32, 0, 4}; }
+
+WindowPlan LowLatencyPlan() { return WindowPlan{128, 16, 4, 112, 4}; }
+
+double ShiftedHann(int64_t n, int64_t length) {
+  return 0.5 * (1.0 - std::cos(2.0 * M_PI * static_cast<double>(n + 1) / static_cast<double>(length + 1)));
+}
+
+}  // namespace persona::engine

@@ -1,0 +1,68 @@
+// WindowPlan: the sliding-window arithmetic of a streaming profile (paper
+// Appendix B.3), with no state, threads or model.
+//
+// Window k spans frames [start(k), start(k) + W) with start(k) = k S - P.
+// It contributes to the output over [contribution_begin(k), start(k) + W):
+// the whole window for k = 0, else the last S + X frames, where X is the
+// crossfade with the previous window. Contributions are blended with a
+// shifted Hann envelope over the contribution span, normalised by the sum of
+// envelopes. A frame is final once the next window's contribution begins
+// after it.
+//
+// The quality profile is exactly the paper: W = 128, S = 96, X = W - S = 32,
+// P = 0 (so every window contributes fully, K = ceil((T - W) / S) + 1).
+// The low-latency profile puts the new frames at the end of the window: a
+// pre-roll P = W - S of silence before the audio, a long locked prefix of
+// (W - S) / 4 tokens, a short hop and crossfade.
+//
+// Value type; thread-safe.
+#ifndef PERSONA_CORE_ENGINE_WINDOW_PLAN_H_
+#define PERSONA_CORE_ENGINE_WINDOW_PLAN_H_
+
+#include <cstdint>
+#include <string>
+
+#include "absl/status/status.h"
+
+namespace persona::engine {
+
+struct WindowPlan {
+  int window_frames = 128;     // W
+  int hop_frames = 96;         // S
+  int crossfade_frames = 32;   // X, at most W - S
+  int preroll_frames = 0;      // P: silence frames before the audio
+  int downsample = 4;          // Motion frames per content token
+
+  absl::Status Validate() const;
+
+  int64_t WindowStart(int64_t k) const { return k * hop_frames - preroll_frames; }
+  int64_t WindowEnd(int64_t k) const { return WindowStart(k) + window_frames; }
+  int64_t ContributionBegin(int64_t k) const;
+  // Frames below this are final once window k has been blended in.
+  int64_t FinalAfterWindow(int64_t k) const { return ContributionBegin(k + 1); }
+  // Number of windows needed for `total_frames` frames: windows until one
+  // reaches the end (at least one).
+  int64_t WindowCount(int64_t total_frames) const;
+  // Content tokens window k > 0 takes, locked, from window k - 1.
+  int locked_prefix_tokens() const { return (window_frames - hop_frames) / downsample; }
+  // Token offset of window k's first token inside window k - 1.
+  int hop_tokens() const { return hop_frames / downsample; }
+  // Blend weight of window k at frame t (t inside its contribution span).
+  double Envelope(int64_t k, int64_t t) const;
+  // The longest a frame waits for audio before it is final: from the frame's
+  // own time to the end of the window that finalises it, in seconds at
+  // 30 fps (quality 4.27 s, low-latency 0.67 s), before compute time.
+  double AlgorithmicLatencySeconds() const;
+};
+
+// The two built-in plans.
+WindowPlan QualityPlan();
+WindowPlan LowLatencyPlan();
+
+// Shifted Hann h(n) = 0.5 (1 - cos(2 pi (n + 1) / (L + 1))), n in [0, L):
+// strictly positive, so the normalised blend never divides by zero.
+double ShiftedHann(int64_t n, int64_t length);
+
+}  // namespace persona::engine
+
+#endif  // PERSONA_CORE_ENGINE_WINDOW_PLAN_H_

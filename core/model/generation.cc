@@ -1,0 +1,231 @@
+#include "core/model/generation.h"
+
+#include <chrono>
+#include <cmath>
+
+namespace persona::model {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// Per-sample uniform noise (B, shape...) from each sample's own generator,
+// so a sample's random stream does not depend on its batch neighbours.
+torch::Tensor PerSampleUniform(const std::vector<at::Generator>& generators,
+                               at::IntArrayRef shape, const torch::Device& device) {
+  std::vector<torch::Tensor> rows;
+  rows.reserve(generators.size());
+  for (const at::Generator& generator : generators) {
+    rows.push_back(at::rand(shape, generator, torch::kFloat32));
+  }
+  return torch::stack(rows).to(device);
+}
+
+torch::Tensor GumbelFromUniform(const torch::Tensor& uniform) {
+  return -torch::log(-torch::log(uniform.clamp(1e-20, 1.0 - 1e-7)));
+}
+
+// Masks `counts[b]` tokens per row among the candidates (finite score):
+// a share `random_share` chosen uniformly at random, the rest those with
+// the lowest score.
+torch::Tensor ChooseMask(const torch::Tensor& scores, const torch::Tensor& counts,
+                         double random_share, const torch::Tensor& uniform) {
+  const auto candidates = torch::isfinite(scores);
+  auto priority = scores.clone();
+  if (random_share > 0) {
+    auto random_counts = torch::round(counts.to(torch::kFloat32) * random_share).to(torch::kLong);
+    // The random picks: candidates with the smallest uniform draws.
+    auto draw = uniform.masked_fill(candidates.logical_not(), 2.0);
+    auto draw_rank = draw.argsort(int64_t{1}).argsort(int64_t{1});
+    auto forced = draw_rank.lt(random_counts.unsqueeze(1)).logical_and(candidates);
+    priority = priority.masked_fill(forced, -INFINITY);
+  }
+  auto rank = priority.argsort(int64_t{1}).argsort(int64_t{1});
+  return rank.lt(counts.unsqueeze(1)).logical_and(candidates);
+}
+
+}  // namespace
+
+DecodingParams DecodingParams::FromConfig(const GenerationConfig& config) {
+  DecodingParams params;
+  params.steps = config.steps;
+  params.cmt_cfg_scale = config.cmt_cfg_scale;
+  params.srt_cfg_scale = config.srt_cfg_scale;
+  params.topk_filter = config.topk_filter;
+  params.temperature = config.temperature;
+  params.remask_alpha = config.remask_alpha;
+  params.remask_beta = config.remask_beta;
+  params.remask_random = config.remask_random;
+  return params;
+}
+
+torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
+                          double scale) {
+  return unconditional + scale * (conditional - unconditional);
+}
+
+torch::Tensor GuidedContentLogits(nn::ContentMaskedTransformer& cmt, const torch::Tensor& ids,
+                                  const torch::Tensor& speech, const torch::Tensor& speaker,
+                                  double scale) {
+  const int64_t batch = ids.size(0);
+  if (scale == 1.0) {
+    return cmt(ids, speech, speaker, torch::ones({batch}, ids.options().dtype(torch::kBool))).to(torch::kFloat32);
+  }
+  auto use_condition = torch::cat({torch::ones({batch}, ids.options().dtype(torch::kBool)),
+                                   torch::zeros({batch}, ids.options().dtype(torch::kBool))});
+  auto logits = cmt(torch::cat({ids, ids}), torch::cat({speech, speech}), torch::cat({speaker, speaker}),
+                    use_condition)
+                    .to(torch::kFloat32);
+  return GuidanceMix(logits.narrow(0, 0, batch), logits.narrow(0, batch, batch), scale);
+}
+
+int64_t MaskedCount(int step, int steps, int64_t free_tokens) {
+  if (free_tokens <= 0) return 0;
+  const double t = steps <= 1 ? 1.0 : static_cast<double>(step) / (steps - 1);
+  const int64_t count = std::llround(std::cos(M_PI / 2 * t) * static_cast<double>(free_tokens));
+  return std::max<int64_t>(1, std::min(count, free_tokens));
+}
+
+torch::Tensor TopKFilter(const torch::Tensor& logits, double filter) {
+  const int64_t vocabulary = logits.size(-1);
+  const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
+  auto kth = std::get<0>(logits.topk(k, -1)).narrow(-1, k - 1, 1);
+  return logits.masked_fill(logits.lt(kth), -INFINITY);
+}
+
+torch::Tensor SemanticScore(const torch::Tensor& semantic_logits) {
+  const double classes = static_cast<double>(semantic_logits.size(-1));
+  auto top = std::get<0>(torch::softmax(semantic_logits.to(torch::kFloat32), -1).max(-1));
+  return ((top - 1.0 / classes) / (1.0 - 1.0 / classes)).clamp(0.0, 1.0);
+}
+
+namespace {
+
+// Iterative masked decoding of one part's content tokens (section 3.2.1,
+// MoMask's generate() with locked tokens as in its edit()).
+torch::Tensor DecodeContent(nn::ContentMaskedTransformer& cmt, int part, const GenerationBatch& batch,
+                            const torch::Tensor& speech, const torch::Tensor& semantic,
+                            const DecodeObserver& observer) {
+  const DecodingParams& params = batch.params;
+  const torch::Tensor& locked_ids = batch.locked_tokens[part];
+  const int64_t samples = locked_ids.size(0), tokens = locked_ids.size(1);
+  const torch::Device device = locked_ids.device();
+  auto locked = locked_ids.ge(0);
+  auto ids = torch::where(locked, locked_ids, torch::full_like(locked_ids, cmt->mask_id()));
+  // Scores: +inf never re-masks (locked, or fixed at an earlier step).
+  auto scores = torch::zeros({samples, tokens}, torch::TensorOptions().device(device))
+                    .masked_fill(locked, INFINITY);
+  auto free_counts = locked.logical_not().sum(1).cpu();
+
+  for (int step = 0; step < params.steps; ++step) {
+    const double t = params.steps <= 1 ? 1.0 : static_cast<double>(step) / (params.steps - 1);
+    auto counts = torch::empty({samples}, torch::kLong);
+    for (int64_t b = 0; b < samples; ++b) {
+      counts[b] = MaskedCount(step, params.steps, free_counts[b].item<int64_t>());
+    }
+    auto is_mask = ChooseMask(scores, counts.to(device), params.remask_random,
+                              PerSampleUniform(batch.generators, {tokens}, device));
+    ids = ids.masked_fill(is_mask, cmt->mask_id());
+    if (observer) observer(part, step, ids, is_mask);
+
+    auto logits = GuidedContentLogits(cmt, ids, speech, batch.speaker, params.cmt_cfg_scale);
+    auto filtered = TopKFilter(logits, params.topk_filter);
+    auto gumbel = GumbelFromUniform(PerSampleUniform(batch.generators, {tokens, logits.size(-1)}, device));
+    auto predicted = (filtered / std::max(params.temperature, 1e-10f) + gumbel).argmax(-1);
+    ids = torch::where(is_mask, predicted, ids);
+    // Confidence from the unfiltered guided distribution (as MoMask).
+    auto confidence = torch::softmax(logits, -1).gather(-1, predicted.unsqueeze(-1)).squeeze(-1);
+    auto remask_score = params.remask_alpha * semantic * (1.0 - t) + params.remask_beta * confidence;
+    scores = torch::where(is_mask, remask_score, torch::full_like(scores, INFINITY));
+  }
+  return ids;
+}
+
+// One body part's style layers, one Style Residual Transformer step each.
+torch::Tensor DecodeStyle(nn::StyleResidualTransformer& srt, int part, const GenerationBatch& batch,
+                          const torch::Tensor& content) {
+  const DecodingParams& params = batch.params;
+  const int64_t samples = content.size(0), tokens = content.size(1);
+  const torch::Device device = content.device();
+  auto global = batch.global_style.select(1, part);
+  auto history = srt->InputEmbedding(content, {}, 0);
+  auto both = torch::cat({batch.has_style, torch::zeros_like(batch.has_style)});
+  std::vector<torch::Tensor> layers;
+  for (int64_t layer = 0; layer < srt->num_style_layers(); ++layer) {
+    auto layer_ids = torch::full({2 * samples}, layer, torch::TensorOptions().dtype(torch::kLong).device(device));
+    auto logits = srt(torch::cat({history, history}), layer_ids, torch::cat({global, global}), both)
+                      .to(torch::kFloat32);
+    logits = GuidanceMix(logits.narrow(0, 0, samples), logits.narrow(0, samples, samples),
+                         params.srt_cfg_scale);
+    auto filtered = TopKFilter(logits, params.topk_filter);
+    auto gumbel = GumbelFromUniform(PerSampleUniform(batch.generators, {tokens, logits.size(-1)}, device));
+    auto predicted = (filtered / std::max(params.temperature, 1e-10f) + gumbel).argmax(-1);
+    layers.push_back(predicted);
+    history = srt->AddLayer(history, predicted, layer);
+  }
+  return torch::stack(layers, 2);
+}
+
+}  // namespace
+
+torch::Tensor DecodeTokens(nn::PersonaNet& net, const std::vector<torch::Tensor>& content_tokens,
+                           const std::vector<torch::Tensor>& style_tokens, const torch::Tensor& speech) {
+  auto& rvq = net->rvq();
+  std::vector<torch::Tensor> content, style;
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    content.push_back(rvq->ContentLatent(part, content_tokens[part]).to(speech.dtype()));
+    if (part < nn::kNumStyledParts) {
+      style.push_back(rvq->StyleLatent(part, style_tokens[part]).to(speech.dtype()));
+    } else {
+      style.push_back(torch::zeros_like(content.back()));
+    }
+  }
+  return net->Denormalize(net->JoinParts(rvq->Decode(content, style, speech)));
+}
+
+torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features) {
+  auto indices = net->rvq()->Tokenize(net->SplitParts(normalized_features));
+  std::vector<torch::Tensor> global;
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    auto style = indices[part].narrow(2, 1, indices[part].size(2) - 1);
+    global.push_back(net->srt(part)->GlobalStyle(style));
+  }
+  return torch::stack(global, 1);  // (1, 3, d)
+}
+
+GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch,
+                          const DecodeObserver& observer) {
+  GenerationResult result;
+  auto& rvq = net->rvq();
+  const int64_t samples = batch.frame_features.size(0);
+  const int64_t tokens = batch.frame_features.size(1) / net->config().downsample_factor();
+
+  auto start = Clock::now();
+  auto speech = rvq->EncodeSpeech(batch.frame_features, batch.mel);
+  auto semantic_logits = rvq->SemanticLogits(speech, rvq->EncodeText(batch.word_ids, samples, tokens));
+  result.semantic_scores = SemanticScore(semantic_logits);
+  result.timings.speech_seconds = SecondsSince(start);
+
+  start = Clock::now();
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    result.content_tokens.push_back(
+        DecodeContent(net->cmt(part), part, batch, speech, result.semantic_scores, observer));
+  }
+  result.timings.cmt_seconds = SecondsSince(start);
+
+  start = Clock::now();
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    result.style_tokens.push_back(DecodeStyle(net->srt(part), part, batch, result.content_tokens[part]));
+  }
+  result.timings.srt_seconds = SecondsSince(start);
+
+  start = Clock::now();
+  result.features = DecodeTokens(net, result.content_tokens, result.style_tokens, speech);
+  result.timings.decode_seconds = SecondsSince(start);
+  return result;
+}
+
+}  // namespace persona::model

@@ -1,0 +1,108 @@
+// Inference algorithms of PersonaGest over a PersonaNet (libtorch):
+// iterative masked decoding of content tokens with semantic-aware remasking
+// and classifier-free guidance, the Style Residual Transformer cascade, and
+// decoding tokens back to motion features. Every sample of a batch carries
+// its own random generator, so a batched call equals per-sample calls.
+//
+// Include only from core/model and core/train sources. Not thread-safe: the
+// caller owns the PersonaNet and runs under torch::InferenceMode.
+#ifndef PERSONA_CORE_MODEL_GENERATION_H_
+#define PERSONA_CORE_MODEL_GENERATION_H_
+
+#include <torch/torch.h>
+
+#include <functional>
+#include <vector>
+
+#include "core/model/model_config.h"
+#include "core/model/nn/persona_net.h"
+
+namespace persona::model {
+
+// Per-call decoding settings (a profile's choice of the config defaults).
+struct DecodingParams {
+  int steps = 18;
+  float cmt_cfg_scale = 4.0f;
+  float srt_cfg_scale = 3.0f;
+  float topk_filter = 0.9f;
+  float temperature = 1.0f;
+  float remask_alpha = 0.6f;
+  float remask_beta = 0.4f;
+  float remask_random = 0.2f;
+
+  static DecodingParams FromConfig(const GenerationConfig& config);
+};
+
+// One batch of windows, all tensors on the model's device.
+struct GenerationBatch {
+  torch::Tensor frame_features;  // (B, W, audio feature dims)
+  torch::Tensor mel;             // (B, M, 80) for the Whisper encoder, else undefined
+  torch::Tensor word_ids;        // (B, W) hashed word ids, or undefined (no text)
+  torch::Tensor speaker;         // (B) long
+  torch::Tensor global_style;    // (B, 3, srt latent)
+  torch::Tensor has_style;       // (B) bool; false = unconditional style
+  std::vector<torch::Tensor> locked_tokens;  // per part (B, T') long, -1 = free
+  std::vector<at::Generator> generators;     // per sample, CPU
+  DecodingParams params;
+};
+
+struct GenerationTimings {
+  double speech_seconds = 0;
+  double cmt_seconds = 0;
+  double srt_seconds = 0;
+  double decode_seconds = 0;
+};
+
+struct GenerationResult {
+  std::vector<torch::Tensor> content_tokens;  // per part (B, T') long
+  std::vector<torch::Tensor> style_tokens;    // per styled part (B, T', style layers)
+  torch::Tensor features;                     // (B, W, 421), denormalised
+  torch::Tensor semantic_scores;              // (B, T') in [0, 1]
+  GenerationTimings timings;
+};
+
+// Called before each CMT forward: part, step, the ids fed in (masked
+// positions hold the mask id) and the mask chosen for this step (B, T').
+// For tests and diagnostics.
+using DecodeObserver =
+    std::function<void(int part, int step, const torch::Tensor& ids, const torch::Tensor& is_mask)>;
+
+GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch,
+                          const DecodeObserver& observer = nullptr);
+
+// ---- Pieces, exposed for tests and training diagnostics.
+
+// uncond + scale * (cond - uncond).
+torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
+                          double scale);
+
+// CMT logits with classifier-free guidance: conditional and unconditional
+// rows in one batched forward.
+torch::Tensor GuidedContentLogits(nn::ContentMaskedTransformer& cmt, const torch::Tensor& ids,
+                                  const torch::Tensor& speech, const torch::Tensor& speaker,
+                                  double scale);
+
+// Number of tokens re-masked at `step` of `steps` for `free_tokens`
+// unlocked tokens: round(cos(pi/2 * t) * free), at least 1, t = step/(steps-1).
+int64_t MaskedCount(int step, int steps, int64_t free_tokens);
+
+// Keeps the top ceil((1 - filter) * V) logits of the last dimension, the
+// rest become -inf.
+torch::Tensor TopKFilter(const torch::Tensor& logits, double filter);
+
+// Normalised semantic score in [0, 1] from psi's logits (B, T', K):
+// (max softmax - 1/K) / (1 - 1/K). Low = semantically ambiguous.
+torch::Tensor SemanticScore(const torch::Tensor& semantic_logits);
+
+// Style tokens and the global style token of a reference clip given as
+// normalised features (1, T, 421), T a multiple of 4: per styled part
+// (1, srt latent).
+torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features);
+
+// Motion features (B, W, 421), denormalised, from tokens.
+torch::Tensor DecodeTokens(nn::PersonaNet& net, const std::vector<torch::Tensor>& content_tokens,
+                           const std::vector<torch::Tensor>& style_tokens, const torch::Tensor& speech);
+
+}  // namespace persona::model
+
+#endif  // PERSONA_CORE_MODEL_GENERATION_H_

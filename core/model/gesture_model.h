@@ -1,0 +1,106 @@
+// GestureModel: the engine's view of a PersonaGest model. Torch-free, so the
+// engine, server and their tests (which use a fake) never include libtorch.
+//
+// Thread-safety: none. Exactly one inference worker per device owns a
+// GestureModel and makes every call on it (paper-size models are too big to
+// duplicate per thread, and libtorch already parallelises each call).
+#ifndef PERSONA_CORE_MODEL_GESTURE_MODEL_H_
+#define PERSONA_CORE_MODEL_GESTURE_MODEL_H_
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "core/model/model_config.h"
+#include "core/motion/motion_clip.h"
+#include "core/motion/smplx_layout.h"
+
+namespace persona::model {
+
+// A session's encoded style reference (e.g. the global style tokens of a
+// reference clip). Opaque to the engine; immutable and shareable.
+class StyleCondition {
+ public:
+  virtual ~StyleCondition() = default;
+};
+
+// How to decode one window; profiles fill this from the model's defaults.
+struct DecodingOptions {
+  int steps = 18;
+  float cmt_cfg_scale = 4.0f;
+  float srt_cfg_scale = 3.0f;
+  float topk_filter = 0.9f;
+  float temperature = 1.0f;
+  float remask_alpha = 0.6f;
+  float remask_beta = 0.4f;
+  float remask_random = 0.2f;
+};
+
+// One window of one session.
+struct WindowRequest {
+  int speaker_index = 0;
+  // Null selects the speaker's default style, or none if it has none.
+  std::shared_ptr<const StyleCondition> style;
+  // window_frames x audio::kFrameFeatureDims features of the window's audio.
+  std::vector<float> audio_features;
+  // 100 Hz log-mel rows (x 80) spanning the window; needed only by the
+  // Whisper speech encoder (GestureModel::needs_mel()).
+  std::vector<float> mel_frames;
+  // window_frames hashed word ids (0 = no word); empty = no transcript.
+  std::vector<int32_t> word_ids;
+  // Content tokens locked at the start of the window, per body part (the
+  // sliding-window prefix). All parts lock the same number of tokens.
+  std::array<std::vector<int32_t>, motion::kNumBodyParts> locked_tokens;
+  DecodingOptions decoding;
+  uint64_t seed = 0;
+};
+
+struct WindowResult {
+  // window_frames x motion::kFrameFeatureDims, denormalised (data layout).
+  std::vector<float> motion_features;
+  // The window's content tokens per body part (tokens_per_window each).
+  std::array<std::vector<int32_t>, motion::kNumBodyParts> content_tokens;
+};
+
+// Where a batch's time went, for metrics and persona-bench.
+struct BatchTimings {
+  double total_seconds = 0;
+  double speech_seconds = 0;
+  double cmt_seconds = 0;
+  double srt_seconds = 0;
+  double decode_seconds = 0;
+};
+
+class GestureModel {
+ public:
+  virtual ~GestureModel() = default;
+
+  virtual const ModelConfig& config() const = 0;
+  virtual std::string device() const = 0;     // e.g. "cpu", "cuda:0"
+  virtual std::string precision() const = 0;  // "fp32", "bf16"
+  virtual bool needs_mel() const = 0;
+
+  // Encodes a reference clip's style once per session. INVALID_ARGUMENT for
+  // a clip too short (< 4 frames) or too long for the model.
+  virtual absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(
+      const motion::MotionClip& clip) = 0;
+
+  // Generates a batch of windows in one pass through each network. Results
+  // are in request order; a batched call equals per-request calls with the
+  // same seeds. INVALID_ARGUMENT names the request and field at fault.
+  virtual absl::StatusOr<std::vector<WindowResult>> GenerateWindows(
+      absl::Span<const WindowRequest> requests, BatchTimings* timings) = 0;
+};
+
+// Hashes a word to the model's text vocabulary: 1 + FNV-1a(lowercase word)
+// mod buckets, so ids are 1..buckets and 0 means "no word". Hashing instead
+// of a vocabulary file means any word a client sends has an id.
+int32_t HashWord(const std::string& word, int buckets);
+
+}  // namespace persona::model
+
+#endif  // PERSONA_CORE_MODEL_GESTURE_MODEL_H_

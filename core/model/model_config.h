@@ -1,0 +1,124 @@
+// ModelConfig: every size and constant of the PersonaGest networks, and the
+// generation defaults. Two presets: "paper" (the sizes of the paper's
+// Appendix B) and "small" (the shipped default, a <= 16 MB checkpoint that
+// runs a window well faster than real time on one CPU core).
+//
+// Plain value types, serialised to the config.json beside every checkpoint.
+// Torch-free, so the engine and server can read a model's shape.
+#ifndef PERSONA_CORE_MODEL_MODEL_CONFIG_H_
+#define PERSONA_CORE_MODEL_MODEL_CONFIG_H_
+
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+
+namespace persona::model {
+
+// Stage 1: semantic-guided RVQ-VAE, one per body part.
+struct RvqConfig {
+  int width = 512;            // Channels of the 1D conv encoder/decoder.
+  int depth = 3;              // Residual blocks per resolution.
+  int dilation_growth = 3;    // Dilations 9, 3, 1 (MoMask's reversed order).
+  int down_t = 2;             // Two stride-2 stages: T' = T / 4.
+  int code_dim = 128;         // Latent and codebook vector size (D).
+  int num_codes = 512;        // Entries per codebook.
+  int num_quantizers = 8;     // 1 content + 7 style layers (face: 1).
+  int num_semantic_regions = 5;  // SMoC regions K.
+  int active_regions = 2;     // Top-k regions searched per token.
+  float ema_decay = 0.99f;
+  float quantize_dropout_prob = 0.2f;
+  float gumbel_tau0 = 0.5f;   // Training temperature before intensity scaling.
+  float kappa = 1.0f;         // tau = tau0 * exp(-kappa * intensity).
+  int msaf_heads = 4;
+  int cpa_layers = 1;
+  int cpa_heads = 4;
+  int phoneme_hidden = 128;
+  int num_phonemes = 71;
+  int num_semantic_classes = 5;
+  float dropout = 0.2f;       // In the residual conv blocks.
+
+  // Entries per SMoC region: floor(num_codes / num_semantic_regions); the
+  // remaining num_codes - K * region_size entries are never used for content.
+  int region_size() const { return num_codes / num_semantic_regions; }
+  int num_style_layers() const { return num_quantizers - 1; }
+};
+
+// Content Masked Transformer and Style Residual Transformer sizes.
+struct TransformerConfig {
+  int latent_dim = 384;
+  int num_layers = 8;
+  int num_heads = 6;
+  int ff_dim = 1024;
+  float dropout = 0.2f;
+};
+
+// Speech encoder behind the CMT condition and the stage-1 audio features.
+struct SpeechEncoderConfig {
+  // "default": trainable conv encoder over the data layer's 30 fps log-mel +
+  // onset + RMS features. "whisper_base": OpenAI Whisper-base encoder over the
+  // 100 Hz log-mel; weights converted by the operator (docs/checkpoint.md).
+  std::string kind = "default";
+  int hidden = 256;           // Default encoder channels.
+  // Whisper-base encoder sizes (fixed by the pretrained weights).
+  int whisper_state = 512;
+  int whisper_heads = 8;
+  int whisper_layers = 6;
+  int whisper_max_positions = 1500;
+};
+
+// Iterative decoding defaults (Appendix B); profiles may override steps.
+struct GenerationConfig {
+  int steps = 18;
+  float cmt_cfg_scale = 4.0f;
+  float srt_cfg_scale = 3.0f;
+  float topk_filter = 0.9f;   // Keep the top ceil((1 - f) * num_codes) logits.
+  float temperature = 1.0f;
+  float remask_alpha = 0.6f;  // Weight of the semantic score.
+  float remask_beta = 0.4f;   // Weight of the prediction confidence.
+  float remask_random = 0.2f; // r: share of re-masked tokens chosen at random.
+};
+
+struct SpeakerEntry {
+  std::string id;    // BEAT2 speaker number as text, e.g. "2".
+  std::string name;  // e.g. "scott".
+  bool has_default_style = false;
+};
+
+struct ModelConfig {
+  std::string name = "persona-small";
+  std::string preset = "small";  // "small" or "paper".
+  RvqConfig rvq;
+  TransformerConfig cmt;
+  TransformerConfig srt;
+  SpeechEncoderConfig speech;
+  GenerationConfig generation;
+  int window_frames = 128;       // W: motion frames per window.
+  int text_buckets = 4096;       // Hashed word vocabulary (0 = no word).
+  std::vector<SpeakerEntry> speakers;
+  std::string default_speaker_id;
+  float cmt_cond_drop_prob = 0.2f;   // CFG dropout in training.
+  float srt_cond_drop_prob = 0.1f;
+
+  int tokens_per_window() const { return window_frames >> rvq.down_t; }
+  int downsample_factor() const { return 1 << rvq.down_t; }
+  int num_speakers() const { return static_cast<int>(speakers.size()); }
+  // Index of `speaker_id` in `speakers`, or -1.
+  int SpeakerIndex(const std::string& speaker_id) const;
+};
+
+// Presets. Both carry one placeholder speaker until training sets the list.
+ModelConfig PaperConfig();
+ModelConfig SmallConfig();
+absl::StatusOr<ModelConfig> PresetConfig(const std::string& preset);
+
+// Rejects inconsistent sizes (e.g. heads not dividing widths) with a message
+// naming the field.
+absl::Status ValidateConfig(const ModelConfig& config);
+
+std::string ConfigToJson(const ModelConfig& config);
+absl::StatusOr<ModelConfig> ConfigFromJson(const std::string& json_text);
+
+}  // namespace persona::model
+
+#endif  // PERSONA_CORE_MODEL_MODEL_CONFIG_H_

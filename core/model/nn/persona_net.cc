@@ -1,0 +1,63 @@
+#include "core/model/nn/persona_net.h"
+
+#include "absl/strings/match.h"
+#include "core/audio/features.h"
+#include "core/motion/smplx_layout.h"
+
+namespace persona::model::nn {
+
+PersonaNetImpl::PersonaNetImpl(const ModelConfig& config) : config_(config) {
+  for (int part = 0; part < kNumParts; ++part) {
+    part_dims_.push_back(motion::PartDims(static_cast<motion::BodyPart>(part)));
+  }
+  rvq_ = register_module("rvq", RvqVae(config, part_dims_, audio::kFrameFeatureDims));
+  const int64_t tokens = config.tokens_per_window();
+  // Plain container modules, so parameter names read "cmt.hands.<...>".
+  auto cmt_modules = register_module("cmt", std::make_shared<torch::nn::Module>());
+  auto srt_modules = register_module("srt", std::make_shared<torch::nn::Module>());
+  for (int part = 0; part < kNumParts; ++part) {
+    auto cmt = ContentMaskedTransformer(config.cmt, config.rvq.num_codes, config.rvq.code_dim,
+                                        config.num_speakers(), tokens);
+    cmt_modules->register_module(PartKey(part), cmt);
+    cmt_.push_back(cmt);
+  }
+  for (int part = 0; part < kNumStyledParts; ++part) {
+    auto srt = StyleResidualTransformer(config.srt, config.rvq.num_codes,
+                                        config.rvq.num_style_layers(), tokens);
+    srt_modules->register_module(PartKey(part), srt);
+    srt_.push_back(srt);
+  }
+  normalizer_mean = register_buffer("normalizer_mean", torch::zeros({motion::kFrameFeatureDims}));
+  normalizer_std = register_buffer("normalizer_std", torch::ones({motion::kFrameFeatureDims}));
+  default_style = register_buffer(
+      "default_style", torch::zeros({config.num_speakers(), kNumStyledParts, config.srt.latent_dim}));
+}
+
+std::vector<torch::Tensor> PersonaNetImpl::SplitParts(const torch::Tensor& features) const {
+  std::vector<torch::Tensor> parts;
+  int64_t offset = 0;
+  for (int64_t dims : part_dims_) {
+    parts.push_back(features.narrow(-1, offset, dims));
+    offset += dims;
+  }
+  return parts;
+}
+
+torch::Tensor PersonaNetImpl::JoinParts(const std::vector<torch::Tensor>& parts) const {
+  return torch::cat(parts, -1);
+}
+
+torch::Tensor PersonaNetImpl::Normalize(const torch::Tensor& features) const {
+  return (features - normalizer_mean) / normalizer_std;
+}
+
+torch::Tensor PersonaNetImpl::Denormalize(const torch::Tensor& features) const {
+  return features * normalizer_std + normalizer_mean;
+}
+
+bool IsTrainingOnlyTensor(const std::string& name) {
+  return absl::EndsWith(name, ".code_sum") || absl::EndsWith(name, ".code_count") ||
+         absl::EndsWith(name, ".initialized");
+}
+
+}  // namespace persona::model::nn

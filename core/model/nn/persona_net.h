@@ -1,0 +1,60 @@
+// PersonaNet: the whole PersonaGest model as one libtorch module tree, so
+// that one state dict (and one safetensors checkpoint) holds it:
+//   rvq.*      stage 1 (RvqVae: encoders, decoders, codebooks, MSAF, CPA,
+//              speech encoder, text embedding, psi, phoneme predictor)
+//   cmt.<part> Content Masked Transformer per body part (face included)
+//   srt.<part> Style Residual Transformer per body part (not face)
+//   normalizer.mean / normalizer.std   motion feature statistics (421)
+//   default_style                      (speakers, 3, srt latent) global
+//                                      style tokens of each speaker's data
+// Not thread-safe.
+#ifndef PERSONA_CORE_MODEL_NN_PERSONA_NET_H_
+#define PERSONA_CORE_MODEL_NN_PERSONA_NET_H_
+
+#include <torch/torch.h>
+
+#include <vector>
+
+#include "core/model/model_config.h"
+#include "core/model/nn/generators.h"
+#include "core/model/nn/rvq_vae.h"
+
+namespace persona::model::nn {
+
+constexpr int kNumStyledParts = 3;  // upper, hands, lower
+
+class PersonaNetImpl : public torch::nn::Module {
+ public:
+  explicit PersonaNetImpl(const ModelConfig& config);
+
+  const ModelConfig& config() const { return config_; }
+  RvqVae& rvq() { return rvq_; }
+  ContentMaskedTransformer& cmt(int part) { return cmt_[part]; }
+  StyleResidualTransformer& srt(int part) { return srt_[part]; }
+
+  // Splits normalised frame features (B, T, 421) into the four parts.
+  std::vector<torch::Tensor> SplitParts(const torch::Tensor& features) const;
+  torch::Tensor JoinParts(const std::vector<torch::Tensor>& parts) const;
+  torch::Tensor Normalize(const torch::Tensor& features) const;
+  torch::Tensor Denormalize(const torch::Tensor& features) const;
+
+  torch::Tensor normalizer_mean;  // (421)
+  torch::Tensor normalizer_std;   // (421)
+  torch::Tensor default_style;    // (num_speakers, 3, srt latent)
+
+ private:
+  ModelConfig config_;
+  std::vector<int64_t> part_dims_;
+  RvqVae rvq_{nullptr};
+  std::vector<ContentMaskedTransformer> cmt_;
+  std::vector<StyleResidualTransformer> srt_;
+};
+TORCH_MODULE(PersonaNet);
+
+// True for tensors that only training needs (EMA statistics); they are left
+// out of exported models and never required when loading one.
+bool IsTrainingOnlyTensor(const std::string& name);
+
+}  // namespace persona::model::nn
+
+#endif  // PERSONA_CORE_MODEL_NN_PERSONA_NET_H_

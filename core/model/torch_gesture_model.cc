@@ -1,0 +1,329 @@
+// The libtorch GestureModel. This file is the model boundary: libtorch
+// exceptions are caught here and nowhere else, and become absl::Status.
+#include "core/model/torch_gesture_model.h"
+
+#include <torch/cuda.h>
+#include <torch/torch.h>
+
+#include <chrono>
+#include <map>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "core/audio/features.h"
+#include "core/model/checkpoint.h"
+#include "core/model/generation.h"
+#include "core/motion/body_parts.h"
+#include "core/util/status_macros.h"
+
+namespace persona::model {
+namespace {
+
+constexpr int kMelBins = 80;
+constexpr int kMaxStyleFrames = 30 * 120;  // Two minutes of reference motion.
+
+class TorchStyleCondition : public StyleCondition {
+ public:
+  explicit TorchStyleCondition(torch::Tensor global_style) : global_style_(std::move(global_style)) {}
+  const torch::Tensor& global_style() const { return global_style_; }  // (3, d), CPU float
+
+ private:
+  torch::Tensor global_style_;
+};
+
+absl::StatusOr<torch::Device> ParseDevice(const std::string& text) {
+  const std::string device = absl::AsciiStrToLower(text);
+  if (device == "cpu") return torch::Device(torch::kCPU);
+  if (device.rfind("cuda", 0) == 0) {
+    int index = 0;
+    if (device.size() > 4 && (device[4] != ':' || !absl::SimpleAtoi(device.substr(5), &index))) {
+      return absl::InvalidArgumentError(absl::StrCat("bad device '", text, "' (cpu or cuda:N)"));
+    }
+    if (!torch::cuda::is_available()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "device ", text, " requested but this libtorch build has no CUDA (Debian's libtorch is "
+          "CPU-only; use the CUDA image, see docs/operations.md)"));
+    }
+    if (index >= static_cast<int>(torch::cuda::device_count())) {
+      return absl::InvalidArgumentError(absl::StrCat("device ", text, ": only ",
+                                                     torch::cuda::device_count(), " CUDA devices"));
+    }
+    return torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(index));
+  }
+  return absl::InvalidArgumentError(absl::StrCat("bad device '", text, "' (cpu or cuda:N)"));
+}
+
+bool SameDecoding(const DecodingOptions& a, const DecodingOptions& b) {
+  return a.steps == b.steps && a.cmt_cfg_scale == b.cmt_cfg_scale && a.srt_cfg_scale == b.srt_cfg_scale &&
+         a.topk_filter == b.topk_filter && a.temperature == b.temperature &&
+         a.remask_alpha == b.remask_alpha && a.remask_beta == b.remask_beta &&
+         a.remask_random == b.remask_random;
+}
+
+class TorchGestureModel : public GestureModel {
+ public:
+  TorchGestureModel(nn::PersonaNet net, torch::Device device, std::string device_name,
+                    std::string precision)
+      : net_(std::move(net)), device_(device), device_name_(std::move(device_name)),
+        precision_(std::move(precision)) {}
+
+  absl::Status Prepare() {
+    try {
+      net_->eval();
+      net_->to(device_);
+      if (precision_ == "bf16") {
+        // The transformers hold nearly all the compute; the conv RVQ stays in
+        // fp32 (cheap, and closest to the reference output).
+        for (int part = 0; part < nn::kNumParts; ++part) net_->cmt(part)->to(torch::kBFloat16);
+        for (int part = 0; part < nn::kNumStyledParts; ++part) net_->srt(part)->to(torch::kBFloat16);
+      }
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("cannot place the model on ", device_name_, ": ", e.what()));
+    }
+    return absl::OkStatus();
+  }
+
+  const ModelConfig& config() const override { return net_->config(); }
+  std::string device() const override { return device_name_; }
+  std::string precision() const override { return precision_; }
+  bool needs_mel() const override { return config().speech.kind == "whisper_base"; }
+
+  absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(
+      const motion::MotionClip& clip) override {
+    PERSONA_RETURN_IF_ERROR(clip.Validate("style reference"));
+    const int usable = std::min(clip.num_frames, kMaxStyleFrames) / 4 * 4;
+    if (usable < 4) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("style reference has ", clip.num_frames, " frames; at least 4 are needed"));
+    }
+    motion::FeatureSequence features = motion::ClipToFeatures(clip);
+    try {
+      torch::InferenceMode guard;
+      auto tensor = torch::from_blob(features.values.data(), {1, usable, motion::kFrameFeatureDims},
+                                     torch::kFloat32)
+                        .to(device_);
+      auto global = EncodeGlobalStyle(net_, net_->Normalize(tensor));
+      return std::make_shared<TorchStyleCondition>(global.squeeze(0).to(torch::kCPU, torch::kFloat32).clone());
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("style encoding failed: ", e.what()));
+    }
+  }
+
+  absl::StatusOr<std::vector<WindowResult>> GenerateWindows(absl::Span<const WindowRequest> requests,
+                                                            BatchTimings* timings) override {
+    const auto start = std::chrono::steady_clock::now();
+    for (size_t i = 0; i < requests.size(); ++i) {
+      PERSONA_RETURN_IF_ERROR(Annotate(ValidateRequest(requests[i]), absl::StrCat("window request ", i)));
+    }
+    std::vector<WindowResult> results(requests.size());
+    // Requests with different decoding settings cannot share a pass.
+    std::vector<bool> done(requests.size(), false);
+    BatchTimings total;
+    for (size_t first = 0; first < requests.size(); ++first) {
+      if (done[first]) continue;
+      std::vector<size_t> group;
+      for (size_t i = first; i < requests.size(); ++i) {
+        if (!done[i] && SameDecoding(requests[i].decoding, requests[first].decoding)) {
+          group.push_back(i);
+          done[i] = true;
+        }
+      }
+      PERSONA_RETURN_IF_ERROR(RunGroup(requests, group, &results, &total));
+    }
+    total.total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (timings != nullptr) *timings = total;
+    return results;
+  }
+
+ private:
+  absl::Status ValidateRequest(const WindowRequest& request) const {
+    const ModelConfig& c = config();
+    const size_t frames = static_cast<size_t>(c.window_frames);
+    if (request.speaker_index < 0 || request.speaker_index >= c.num_speakers()) {
+      return absl::InvalidArgumentError(absl::StrCat("speaker index ", request.speaker_index,
+                                                     " out of range [0, ", c.num_speakers(), ")"));
+    }
+    if (request.audio_features.size() != frames * audio::kFrameFeatureDims) {
+      return absl::InvalidArgumentError(absl::StrCat("audio_features has ", request.audio_features.size(),
+                                                     " values, expected ", frames, " x ",
+                                                     audio::kFrameFeatureDims));
+    }
+    if (!request.word_ids.empty() && request.word_ids.size() != frames) {
+      return absl::InvalidArgumentError(absl::StrCat("word_ids has ", request.word_ids.size(),
+                                                     " entries, expected 0 or ", frames));
+    }
+    for (int32_t id : request.word_ids) {
+      if (id < 0 || id > c.text_buckets) return absl::InvalidArgumentError("word id out of range");
+    }
+    if (needs_mel() && (request.mel_frames.empty() || request.mel_frames.size() % kMelBins != 0)) {
+      return absl::InvalidArgumentError("the Whisper speech encoder needs mel_frames (x 80)");
+    }
+    const size_t locked = request.locked_tokens[0].size();
+    for (int part = 0; part < motion::kNumBodyParts; ++part) {
+      const auto& tokens = request.locked_tokens[part];
+      if (tokens.size() != locked || tokens.size() > static_cast<size_t>(c.tokens_per_window())) {
+        return absl::InvalidArgumentError(absl::StrCat("locked_tokens[", part, "] has ", tokens.size(),
+                                                       " tokens; every part must lock the same number, at most ",
+                                                       c.tokens_per_window()));
+      }
+      for (int32_t token : tokens) {
+        if (token < 0 || token >= c.rvq.num_codes) {
+          return absl::InvalidArgumentError(absl::StrCat("locked token ", token, " out of range [0, ",
+                                                         c.rvq.num_codes, ")"));
+        }
+      }
+    }
+    if (request.style != nullptr && dynamic_cast<const TorchStyleCondition*>(request.style.get()) == nullptr) {
+      return absl::InvalidArgumentError("style condition was not made by this model");
+    }
+    if (request.decoding.steps < 1) return absl::InvalidArgumentError("decoding steps must be >= 1");
+    return absl::OkStatus();
+  }
+
+  absl::Status RunGroup(absl::Span<const WindowRequest> requests, const std::vector<size_t>& group,
+                        std::vector<WindowResult>* results, BatchTimings* timings) {
+    const ModelConfig& c = config();
+    const int64_t batch = static_cast<int64_t>(group.size());
+    const int64_t frames = c.window_frames, tokens = c.tokens_per_window();
+    try {
+      torch::InferenceMode guard;
+      GenerationBatch input;
+      std::vector<torch::Tensor> features, words, styles;
+      std::vector<int64_t> speakers;
+      std::vector<bool> has_style;
+      bool any_words = false;
+      int64_t mel_rows = 0;
+      for (size_t index : group) {
+        any_words = any_words || !requests[index].word_ids.empty();
+        mel_rows = std::max<int64_t>(mel_rows, requests[index].mel_frames.size() / kMelBins);
+      }
+      std::vector<torch::Tensor> mels;
+      std::vector<torch::Tensor> locked(motion::kNumBodyParts);
+      std::vector<std::vector<torch::Tensor>> locked_rows(motion::kNumBodyParts);
+      for (size_t index : group) {
+        const WindowRequest& r = requests[index];
+        features.push_back(torch::from_blob(const_cast<float*>(r.audio_features.data()),
+                                            {frames, audio::kFrameFeatureDims}, torch::kFloat32));
+        if (any_words) {
+          words.push_back(r.word_ids.empty()
+                              ? torch::zeros({frames}, torch::kLong)
+                              : torch::from_blob(const_cast<int32_t*>(r.word_ids.data()), {frames}, torch::kInt32)
+                                    .to(torch::kLong));
+        }
+        if (needs_mel()) {
+          auto mel = torch::zeros({mel_rows, kMelBins});
+          const int64_t rows = static_cast<int64_t>(r.mel_frames.size() / kMelBins);
+          mel.narrow(0, 0, rows).copy_(torch::from_blob(const_cast<float*>(r.mel_frames.data()),
+                                                         {rows, kMelBins}, torch::kFloat32));
+          mels.push_back(mel);
+        }
+        speakers.push_back(r.speaker_index);
+        if (r.style != nullptr) {
+          styles.push_back(static_cast<const TorchStyleCondition*>(r.style.get())->global_style());
+          has_style.push_back(true);
+        } else {
+          const bool speaker_style = c.speakers[r.speaker_index].has_default_style;
+          styles.push_back(net_->default_style[r.speaker_index].to(torch::kCPU, torch::kFloat32));
+          has_style.push_back(speaker_style);
+        }
+        for (int part = 0; part < motion::kNumBodyParts; ++part) {
+          auto row = torch::full({tokens}, -1, torch::kLong);
+          const auto& given = r.locked_tokens[part];
+          for (size_t t = 0; t < given.size(); ++t) row[static_cast<int64_t>(t)] = given[t];
+          locked_rows[part].push_back(row);
+        }
+        input.generators.push_back(at::make_generator<at::CPUGeneratorImpl>(r.seed));
+      }
+      input.frame_features = torch::stack(features).to(device_);
+      if (any_words) input.word_ids = torch::stack(words).to(device_);
+      if (needs_mel()) input.mel = torch::stack(mels).to(device_);
+      input.speaker = torch::tensor(speakers, torch::kLong).to(device_);
+      input.global_style = torch::stack(styles).to(device_);
+      auto style_flags = torch::zeros({batch}, torch::kBool);
+      for (int64_t b = 0; b < batch; ++b) style_flags[b] = static_cast<bool>(has_style[b]);
+      input.has_style = style_flags.to(device_);
+      for (int part = 0; part < motion::kNumBodyParts; ++part) {
+        input.locked_tokens.push_back(torch::stack(locked_rows[part]).to(device_));
+      }
+      const DecodingOptions& d = requests[group[0]].decoding;
+      input.params.steps = d.steps;
+      input.params.cmt_cfg_scale = d.cmt_cfg_scale;
+      input.params.srt_cfg_scale = d.srt_cfg_scale;
+      input.params.topk_filter = d.topk_filter;
+      input.params.temperature = d.temperature;
+      input.params.remask_alpha = d.remask_alpha;
+      input.params.remask_beta = d.remask_beta;
+      input.params.remask_random = d.remask_random;
+
+      GenerationResult output = Generate(net_, input);
+      auto motion = output.features.to(torch::kCPU, torch::kFloat32).contiguous();
+      std::vector<torch::Tensor> content;
+      for (const auto& part_tokens : output.content_tokens) {
+        content.push_back(part_tokens.to(torch::kCPU, torch::kInt32).contiguous());
+      }
+      for (int64_t b = 0; b < batch; ++b) {
+        WindowResult& result = (*results)[group[b]];
+        const float* rows = motion[b].data_ptr<float>();
+        result.motion_features.assign(rows, rows + frames * motion::kFrameFeatureDims);
+        for (int part = 0; part < motion::kNumBodyParts; ++part) {
+          const int32_t* ids = content[part][b].data_ptr<int32_t>();
+          result.content_tokens[part].assign(ids, ids + tokens);
+        }
+      }
+      timings->speech_seconds += output.timings.speech_seconds;
+      timings->cmt_seconds += output.timings.cmt_seconds;
+      timings->srt_seconds += output.timings.srt_seconds;
+      timings->decode_seconds += output.timings.decode_seconds;
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("generation failed: ", e.what()));
+    }
+    return absl::OkStatus();
+  }
+
+  nn::PersonaNet net_;
+  torch::Device device_;
+  std::string device_name_;
+  std::string precision_;
+};
+
+absl::StatusOr<std::unique_ptr<GestureModel>> Wrap(nn::PersonaNet net, const ModelLoadOptions& options) {
+  PERSONA_ASSIGN_OR_RETURN(torch::Device device, ParseDevice(options.device));
+  if (options.precision != "fp32" && options.precision != "bf16") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("precision '", options.precision, "' is not supported (fp32 or bf16)"));
+  }
+  auto model = std::make_unique<TorchGestureModel>(std::move(net), device, options.device, options.precision);
+  PERSONA_RETURN_IF_ERROR(model->Prepare());
+  return std::unique_ptr<GestureModel>(std::move(model));
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<GestureModel>> LoadGestureModel(const std::string& model_dir,
+                                                                const ModelLoadOptions& options) {
+  PERSONA_ASSIGN_OR_RETURN(nn::PersonaNet net, LoadPersonaNetDirectory(model_dir));
+  return Wrap(std::move(net), options);
+}
+
+absl::StatusOr<std::unique_ptr<GestureModel>> LoadGestureModelFromMemory(
+    const std::string& config_json, const std::string& safetensors_bytes, const std::string& source,
+    const ModelLoadOptions& options) {
+  PERSONA_ASSIGN_OR_RETURN(nn::PersonaNet net, LoadPersonaNet(config_json, safetensors_bytes, source));
+  return Wrap(std::move(net), options);
+}
+
+absl::StatusOr<std::unique_ptr<GestureModel>> CreateRandomGestureModel(const ModelConfig& config,
+                                                                       uint64_t seed,
+                                                                       const ModelLoadOptions& options) {
+  PERSONA_RETURN_IF_ERROR(ValidateConfig(config));
+  try {
+    torch::manual_seed(seed);
+    nn::PersonaNet net(config);
+    return Wrap(std::move(net), options);
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("cannot build the model: ", e.what()));
+  }
+}
+
+}  // namespace persona::model

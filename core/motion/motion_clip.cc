@@ -1,0 +1,207 @@
+#include "core/motion/motion_clip.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "core/motion/smplx_layout.h"
+#include "core/util/file_io.h"
+#include "core/util/log.h"
+#include "core/util/npy.h"
+#include "core/util/status_macros.h"
+
+namespace persona::motion {
+namespace {
+
+template <typename T>
+absl::Status CheckArray(absl::string_view name, absl::string_view key, const std::vector<T>& values,
+                        size_t expected_size, int row_size) {
+  if (values.size() != expected_size) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(name, ": '", key, "' has ", values.size(), " values, expected ", expected_size));
+  }
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (!std::isfinite(values[i])) {
+      return absl::InvalidArgumentError(absl::StrCat(name, ": '", key, "' holds ", values[i], " at frame ",
+                                                     i / row_size, ", dim ", i % row_size));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Checks that `array` is numeric with shape (num_frames, dims) (or (dims,)
+// when num_frames < 0) and returns its values.
+template <typename T>
+absl::StatusOr<std::vector<T>> NumericArray(absl::string_view name, absl::string_view key,
+                                            const NpyArray& array, int64_t num_frames, int64_t dims) {
+  const std::vector<int64_t> expected =
+      num_frames < 0 ? std::vector<int64_t>{dims} : std::vector<int64_t>{num_frames, dims};
+  if (array.shape != expected) {
+    const std::string wanted = num_frames < 0 ? absl::StrCat("(", dims, ",)") : absl::StrCat("(T,", dims, ")");
+    return absl::InvalidArgumentError(absl::StrCat(name, ": '", key, "' has shape ", array.ShapeString(),
+                                                   ", expected ", wanted,
+                                                   num_frames >= 0 ? absl::StrCat(" with T=", num_frames) : ""));
+  }
+  // Float arrays only: an integer 'poses' is a different file, not a clip.
+  if (array.dtype != NpyDtype::kFloat32 && array.dtype != NpyDtype::kFloat64) {
+    return absl::InvalidArgumentError(absl::StrCat(name, ": '", key, "' has dtype ", array.DtypeString(),
+                                                   ", expected a float array (<f4 or <f8)"));
+  }
+  if constexpr (std::is_same_v<T, float>) {
+    return array.ToFloats();
+  } else {
+    return array.ToDoubles();
+  }
+}
+
+absl::StatusOr<std::string> StringScalar(absl::string_view name, absl::string_view key, const NpyArray& array) {
+  absl::StatusOr<std::string> text = array.ToString();
+  if (!text.ok()) return Annotate(text.status(), absl::StrCat(name, ": '", key, "'"));
+  return text;
+}
+
+}  // namespace
+
+absl::Status MotionClip::Validate(absl::string_view name) const {
+  if (num_frames < 0) return absl::InvalidArgumentError(absl::StrCat(name, ": negative frame count"));
+  const size_t frames = static_cast<size_t>(num_frames);
+  PERSONA_RETURN_IF_ERROR(CheckArray(name, "poses", poses, frames * kPoseDims, kPoseDims));
+  PERSONA_RETURN_IF_ERROR(
+      CheckArray(name, "expressions", expressions, frames * kNumExpressions, kNumExpressions));
+  PERSONA_RETURN_IF_ERROR(CheckArray(name, "trans", trans, frames * 3, 3));
+  if (betas.size() > static_cast<size_t>(kNumBetas)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(name, ": 'betas' has ", betas.size(), " values, at most ", kNumBetas, " allowed"));
+  }
+  PERSONA_RETURN_IF_ERROR(CheckArray(name, "betas", betas, betas.size(), std::max<int>(1, betas.size())));
+  if (frame_rate_hz <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat(name, ": frame rate ", frame_rate_hz, " is not positive"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<MotionClip> ReadBeat2NpzBytes(absl::string_view bytes, absl::string_view name) {
+  PERSONA_ASSIGN_OR_RETURN(NpzContents npz, ReadNpzBytes(bytes, name));
+  MotionClip clip;
+  auto poses = npz.find("poses");
+  if (poses == npz.end()) return absl::InvalidArgumentError(absl::StrCat(name, ": no 'poses' array"));
+  if (poses->second.shape.size() != 2 || poses->second.shape[1] != kPoseDims ||
+      poses->second.shape[0] > (int64_t{1} << 30)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(name, ": 'poses' has shape ", poses->second.ShapeString(), ", expected (T,", kPoseDims, ")"));
+  }
+  clip.num_frames = static_cast<int>(poses->second.shape[0]);
+  PERSONA_ASSIGN_OR_RETURN(clip.poses,
+                           NumericArray<float>(name, "poses", poses->second, clip.num_frames, kPoseDims));
+
+  if (auto it = npz.find("expressions"); it != npz.end()) {
+    PERSONA_ASSIGN_OR_RETURN(clip.expressions, NumericArray<float>(name, "expressions", it->second,
+                                                                   clip.num_frames, kNumExpressions));
+  } else {
+    PERSONA_LOG(Warning) << "motion file has no 'expressions'; using zeros" << LogField("file", name);
+    clip.expressions.assign(static_cast<size_t>(clip.num_frames) * kNumExpressions, 0.0f);
+  }
+  if (auto it = npz.find("trans"); it != npz.end()) {
+    PERSONA_ASSIGN_OR_RETURN(clip.trans, NumericArray<double>(name, "trans", it->second, clip.num_frames, 3));
+  } else {
+    PERSONA_LOG(Warning) << "motion file has no 'trans'; using zeros" << LogField("file", name);
+    clip.trans.assign(static_cast<size_t>(clip.num_frames) * 3, 0.0);
+  }
+  if (auto it = npz.find("betas"); it != npz.end()) {
+    const NpyArray& betas = it->second;
+    // Some exporters keep betas as (1, B).
+    const bool row = betas.shape.size() == 2 && betas.shape[0] == 1;
+    if (!(betas.shape.size() == 1 || row) || betas.shape.back() > kNumBetas) {
+      return absl::InvalidArgumentError(absl::StrCat(name, ": 'betas' has shape ", betas.ShapeString(),
+                                                     ", expected (B,) with B <= ", kNumBetas));
+    }
+    PERSONA_ASSIGN_OR_RETURN(clip.betas,
+                             NumericArray<float>(name, "betas", betas, row ? 1 : -1, betas.shape.back()));
+  } else {
+    PERSONA_LOG(Warning) << "motion file has no 'betas'; using zeros" << LogField("file", name);
+    clip.betas.assign(kNumBetas, 0.0f);
+  }
+  if (auto it = npz.find("model"); it != npz.end()) {
+    PERSONA_ASSIGN_OR_RETURN(clip.model, StringScalar(name, "model", it->second));
+  }
+  if (auto it = npz.find("gender"); it != npz.end()) {
+    PERSONA_ASSIGN_OR_RETURN(clip.gender, StringScalar(name, "gender", it->second));
+  }
+  // BEAT2 says mocap_frame_rate; AMASS says mocap_framerate (and float).
+  for (const char* key : {"mocap_frame_rate", "mocap_framerate"}) {
+    auto it = npz.find(key);
+    if (it == npz.end()) continue;
+    absl::StatusOr<std::vector<double>> rate = it->second.ToDoubles();
+    if (!rate.ok() || rate->size() != 1 || !(rate->front() >= 1 && rate->front() <= 100000) ||
+        rate->front() != std::round(rate->front())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, ": '", key, "' is not a positive integer scalar (dtype ", it->second.DtypeString(),
+                       ", shape ", it->second.ShapeString(), ")"));
+    }
+    clip.frame_rate_hz = static_cast<int>(rate->front());
+    break;
+  }
+  PERSONA_RETURN_IF_ERROR(clip.Validate(name));
+  return clip;
+}
+
+absl::StatusOr<MotionClip> ReadBeat2Npz(const std::string& path) {
+  PERSONA_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
+  return ReadBeat2NpzBytes(bytes, path);
+}
+
+absl::StatusOr<std::string> WriteBeat2NpzBytes(const MotionClip& clip) {
+  PERSONA_RETURN_IF_ERROR(clip.Validate("motion clip"));
+  const int64_t frames = clip.num_frames;
+  std::vector<double> expressions(clip.expressions.begin(), clip.expressions.end());
+  const int32_t frame_rate = clip.frame_rate_hz;
+  NpzContents npz;
+  npz["betas"] = NpyArray::FromFloats({static_cast<int64_t>(clip.betas.size())}, clip.betas);
+  npz["poses"] = NpyArray::FromFloats({frames, kPoseDims}, clip.poses);
+  npz["expressions"] = NpyArray::FromDoubles({frames, kNumExpressions}, expressions);
+  npz["trans"] = NpyArray::FromDoubles({frames, 3}, clip.trans);
+  npz["model"] = NpyArray::FromString(clip.model);
+  npz["gender"] = NpyArray::FromString(clip.gender);
+  npz["mocap_frame_rate"] = NpyArray::FromInt32({}, absl::MakeConstSpan(&frame_rate, 1));
+  return WriteNpzBytes(npz);
+}
+
+absl::Status WriteBeat2Npz(const std::string& path, const MotionClip& clip) {
+  absl::StatusOr<std::string> bytes = WriteBeat2NpzBytes(clip);
+  if (!bytes.ok()) return Annotate(bytes.status(), path);
+  return WriteStringToFile(path, *bytes);
+}
+
+MotionClip ZeroMotionClip(int num_frames) {
+  MotionClip clip;
+  clip.num_frames = std::max(0, num_frames);
+  clip.poses.assign(static_cast<size_t>(clip.num_frames) * kPoseDims, 0.0f);
+  clip.expressions.assign(static_cast<size_t>(clip.num_frames) * kNumExpressions, 0.0f);
+  clip.trans.assign(static_cast<size_t>(clip.num_frames) * 3, 0.0);
+  clip.betas.assign(kNumBetas, 0.0f);
+  return clip;
+}
+
+MotionClip SliceMotionClip(const MotionClip& clip, int begin, int end) {
+  begin = std::clamp(begin, 0, clip.num_frames);
+  end = std::clamp(end, begin, clip.num_frames);
+  MotionClip out;
+  out.num_frames = end - begin;
+  out.betas = clip.betas;
+  out.model = clip.model;
+  out.gender = clip.gender;
+  out.frame_rate_hz = clip.frame_rate_hz;
+  auto slice = [&](const auto& values, int dims) {
+    using Vector = std::decay_t<decltype(values)>;
+    return Vector(values.begin() + static_cast<ptrdiff_t>(begin) * dims,
+                  values.begin() + static_cast<ptrdiff_t>(end) * dims);
+  };
+  out.poses = slice(clip.poses, kPoseDims);
+  out.expressions = slice(clip.expressions, kNumExpressions);
+  out.trans = slice(clip.trans, 3);
+  return out;
+}
+
+}  // namespace persona::motion

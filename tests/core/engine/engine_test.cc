@@ -1,0 +1,512 @@
+// The streaming engine against the deterministic fake model: frame
+// accounting, alignment, locked prefixes, batching, bounded memory,
+// cancellation, backpressure, fairness, silence and bad input.
+#include "core/engine/engine.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <thread>
+
+#include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
+#include "core/audio/features.h"
+#include "tests/testing/fake_gesture_model.h"
+#include "tests/testing/status_matchers.h"
+
+namespace persona::engine {
+namespace {
+
+using ::persona::testing::FakeGestureModel;
+using ::persona::testing::StatusIs;
+using ::testing::HasSubstr;
+
+// Collects everything a session delivers.
+class RecordingSink : public FrameSink {
+ public:
+  void OnFrames(std::vector<OutputFrame> frames) override {
+    absl::MutexLock lock(&mu_);
+    EXPECT_FALSE(done_.HasBeenNotified()) << "frames after the end";
+    for (auto& frame : frames) frames_.push_back(frame);
+  }
+  void OnFinished(const SessionSummary& summary) override {
+    absl::MutexLock lock(&mu_);
+    summary_ = summary;
+    finished_ = true;
+    done_.Notify();
+  }
+  void OnError(const absl::Status& status) override {
+    absl::MutexLock lock(&mu_);
+    error_ = status;
+    done_.Notify();
+  }
+  void OnAudioCapacity() override {
+    absl::MutexLock lock(&mu_);
+    ++capacity_calls_;
+  }
+
+  bool WaitDone(absl::Duration timeout = absl::Seconds(60)) { return done_.WaitForNotificationWithTimeout(timeout); }
+  std::vector<OutputFrame> frames() const {
+    absl::MutexLock lock(&mu_);
+    return frames_;
+  }
+  size_t frame_count() const {
+    absl::MutexLock lock(&mu_);
+    return frames_.size();
+  }
+  bool finished() const {
+    absl::MutexLock lock(&mu_);
+    return finished_;
+  }
+  absl::Status error() const {
+    absl::MutexLock lock(&mu_);
+    return error_;
+  }
+  SessionSummary summary() const {
+    absl::MutexLock lock(&mu_);
+    return summary_;
+  }
+
+ private:
+  mutable absl::Mutex mu_;
+  std::vector<OutputFrame> frames_;
+  SessionSummary summary_;
+  bool finished_ = false;
+  absl::Status error_;
+  int capacity_calls_ = 0;
+  absl::Notification done_;
+};
+
+// Speech-like test audio: a tone whose loudness changes every frame-ish.
+std::vector<float> TestAudio(double seconds, int sample_rate_hz = 16000, float min_amplitude = 0.05f) {
+  const int64_t n = std::llround(seconds * sample_rate_hz);
+  std::vector<float> samples(n);
+  for (int64_t i = 0; i < n; ++i) {
+    const double t = static_cast<double>(i) / sample_rate_hz;
+    const float envelope = min_amplitude + 0.25f * static_cast<float>(0.5 + 0.5 * std::sin(2 * M_PI * 1.3 * t));
+    samples[i] = envelope * static_cast<float>(std::sin(2 * M_PI * 220 * t));
+  }
+  return samples;
+}
+
+std::string AsF32Bytes(const std::vector<float>& samples) {
+  return std::string(reinterpret_cast<const char*>(samples.data()), samples.size() * sizeof(float));
+}
+
+FakeGestureModel::Options Slow(absl::Duration latency) {
+  FakeGestureModel::Options options;
+  options.latency_per_call = latency;
+  return options;
+}
+
+struct EngineHarness {
+  explicit EngineHarness(FakeGestureModel::Options fake = {}, EngineOptions options = {}) {
+    auto model = std::make_unique<FakeGestureModel>(fake);
+    log = model->log();
+    auto created = Engine::Create(std::move(model), options, nullptr);
+    EXPECT_TRUE(created.ok()) << created.status();
+    engine = std::move(*created);
+  }
+  SessionOptions Options(const std::string& profile = "quality") {
+    SessionOptions options;
+    options.audio.sample_rate_hz = 16000;
+    options.audio.encoding = audio::PcmEncoding::kF32le;
+    options.profile = *engine->Profile(profile);
+    options.seed = 42;
+    return options;
+  }
+  std::shared_ptr<FakeGestureModel::Log> log;
+  std::unique_ptr<Engine> engine;
+};
+
+// Streams `bytes` in random chunk sizes (odd splits included) and ends.
+void StreamInChunks(Session& session, const std::string& bytes, std::mt19937& rng, size_t max_chunk = 9000) {
+  std::uniform_int_distribution<size_t> size(1, max_chunk);
+  for (size_t offset = 0; offset < bytes.size();) {
+    const size_t n = std::min(size(rng), bytes.size() - offset);
+    bool pause = false;
+    ASSERT_THAT(session.PushAudio(absl::string_view(bytes).substr(offset, n), &pause), persona::testing::IsOk());
+    offset += n;
+  }
+  ASSERT_THAT(session.EndOfAudio(), persona::testing::IsOk());
+}
+
+TEST(EngineTest, EveryThirtiethOfASecondYieldsExactlyOneFrame) {
+  EngineOptions options;
+  options.session.max_buffered_audio_seconds = 1e9;
+  EngineHarness harness({}, options);
+  std::mt19937 rng(3);
+  for (const std::string profile : {"quality", "low_latency"}) {
+    for (double seconds : {0.02, 0.1, 1.0, 4.2, 128 / 30.0, 4.3, 7.5, 10.0, 13.37}) {
+      auto sink = std::make_shared<RecordingSink>();
+      auto session = harness.engine->OpenSession(harness.Options(profile), sink);
+      ASSERT_TRUE(session.ok()) << session.status();
+      StreamInChunks(**session, AsF32Bytes(TestAudio(seconds)), rng);
+      ASSERT_TRUE(sink->WaitDone()) << profile << " " << seconds;
+      ASSERT_TRUE(sink->finished()) << sink->error();
+      const auto frames = sink->frames();
+      const int64_t expected = std::llround(30 * seconds);
+      ASSERT_EQ(static_cast<int64_t>(frames.size()), expected) << profile << " " << seconds << " s";
+      for (int64_t i = 0; i < expected; ++i) {
+        ASSERT_EQ(frames[i].index, i) << "gap or repeat";
+        EXPECT_NEAR(frames[i].time_code_seconds, std::ceil(1600.0 * i / 3) / 16000, 1e-12);
+      }
+      EXPECT_EQ(sink->summary().frames, expected);
+      EXPECT_NEAR(sink->summary().audio_seconds, seconds, 1e-4);
+    }
+  }
+  EXPECT_EQ(harness.engine->active_sessions(), 0);
+}
+
+TEST(EngineTest, EachFrameComesFromItsOwnAudio) {
+  EngineHarness harness;
+  const std::vector<float> audio = TestAudio(12.3);
+  auto offline = audio::ComputeFeatures(audio);
+  ASSERT_TRUE(offline.ok());
+  for (const std::string profile : {"quality", "low_latency"}) {
+    auto sink = std::make_shared<RecordingSink>();
+    auto session = harness.engine->OpenSession(harness.Options(profile), sink);
+    ASSERT_TRUE(session.ok());
+    std::mt19937 rng(11);
+    StreamInChunks(**session, AsF32Bytes(audio), rng);
+    ASSERT_TRUE(sink->WaitDone());
+    const auto frames = sink->frames();
+    ASSERT_EQ(static_cast<int64_t>(frames.size()), offline->num_frames);
+    for (int64_t t = 0; t < offline->num_frames; ++t) {
+      ASSERT_NEAR(frames[t].expressions[0], FakeGestureModel::kRmsGain * offline->Frame(t)[audio::kRmsFeature], 2e-5)
+          << profile << " frame " << t;
+    }
+  }
+}
+
+TEST(EngineTest, WindowsLockThePreviousWindowsLastTokens) {
+  EngineHarness harness;
+  for (const std::string profile : {"quality", "low_latency"}) {
+    {
+      absl::MutexLock lock(&harness.log->mu);
+      harness.log->calls.clear();
+    }
+    auto sink = std::make_shared<RecordingSink>();
+    auto options = harness.Options(profile);
+    const WindowPlan plan = options.profile.plan;
+    auto session = harness.engine->OpenSession(options, sink);
+    ASSERT_TRUE(session.ok());
+    std::mt19937 rng(5);
+    StreamInChunks(**session, AsF32Bytes(TestAudio(9.0)), rng);
+    ASSERT_TRUE(sink->WaitDone());
+    absl::MutexLock lock(&harness.log->mu);
+    std::vector<model::WindowRequest> windows;
+    for (const auto& call : harness.log->calls) {
+      for (const auto& request : call.requests) windows.push_back(request);
+    }
+    ASSERT_EQ(static_cast<int64_t>(windows.size()), plan.WindowCount(270)) << profile;
+    EXPECT_TRUE(windows[0].locked_tokens[0].empty()) << "window 0 decodes every token";
+    // Recompute what the fake returned for window k - 1 and check window k
+    // locked exactly its tokens [hop_tokens, hop_tokens + locked).
+    FakeGestureModel reference;
+    for (size_t k = 1; k < windows.size(); ++k) {
+      auto previous = reference.GenerateWindows({windows[k - 1]}, nullptr);
+      ASSERT_TRUE(previous.ok());
+      for (int part = 0; part < motion::kNumBodyParts; ++part) {
+        const auto& tokens = (*previous)[0].content_tokens[part];
+        std::vector<int32_t> expected(tokens.begin() + plan.hop_tokens(),
+                                      tokens.begin() + plan.hop_tokens() + plan.locked_prefix_tokens());
+        ASSERT_EQ(windows[k].locked_tokens[part], expected) << profile << " window " << k << " part " << part;
+      }
+      EXPECT_NE(windows[k].seed, windows[k - 1].seed);
+    }
+  }
+}
+
+// Runs `sessions` streams concurrently and returns each one's frames.
+std::vector<std::vector<OutputFrame>> RunConcurrent(int sessions, int max_batch) {
+  EngineOptions options;
+  options.worker.max_batch_size = max_batch;
+  options.worker.max_queue_delay = absl::Milliseconds(20);
+  EngineHarness harness(Slow(absl::Milliseconds(2)), options);
+  std::vector<std::shared_ptr<RecordingSink>> sinks;
+  std::vector<std::shared_ptr<Session>> open;  // The RPC layer holds its sessions.
+  std::vector<std::thread> threads;
+  for (int s = 0; s < sessions; ++s) {
+    auto sink = std::make_shared<RecordingSink>();
+    sinks.push_back(sink);
+    auto session_options = harness.Options(s % 2 == 0 ? "quality" : "low_latency");
+    session_options.seed = 100 + s;
+    auto session = harness.engine->OpenSession(session_options, sink);
+    EXPECT_TRUE(session.ok());
+    open.push_back(*session);
+    threads.emplace_back([session = *session, s] {
+      std::mt19937 rng(s);
+      StreamInChunks(*session, AsF32Bytes(TestAudio(6.0 + s * 0.37)), rng, 3000);
+    });
+  }
+  for (auto& thread : threads) thread.join();
+  std::vector<std::vector<OutputFrame>> frames;
+  for (auto& sink : sinks) {
+    EXPECT_TRUE(sink->WaitDone());
+    frames.push_back(sink->frames());
+  }
+  return frames;
+}
+
+TEST(EngineTest, BatchedSessionsGetTheSameFramesAsUnbatched) {
+  const auto batched = RunConcurrent(8, 8);
+  const auto unbatched = RunConcurrent(8, 1);
+  ASSERT_EQ(batched.size(), unbatched.size());
+  for (size_t s = 0; s < batched.size(); ++s) {
+    ASSERT_EQ(batched[s].size(), unbatched[s].size()) << "session " << s;
+    for (size_t t = 0; t < batched[s].size(); ++t) {
+      ASSERT_EQ(batched[s][t].poses, unbatched[s][t].poses) << "session " << s << " frame " << t;
+      ASSERT_EQ(batched[s][t].expressions, unbatched[s][t].expressions);
+    }
+  }
+}
+
+TEST(EngineTest, ConcurrentWindowsAreBatchedTogether) {
+  EngineOptions options;
+  options.worker.max_batch_size = 8;
+  options.worker.max_queue_delay = absl::Milliseconds(50);
+  EngineHarness harness(Slow(absl::Milliseconds(20)), options);
+  std::vector<std::shared_ptr<RecordingSink>> sinks;
+  std::vector<std::shared_ptr<Session>> sessions;
+  for (int s = 0; s < 6; ++s) {
+    sinks.push_back(std::make_shared<RecordingSink>());
+    sessions.push_back(*harness.engine->OpenSession(harness.Options(), sinks.back()));
+  }
+  const std::string audio = AsF32Bytes(TestAudio(4.3));
+  for (auto& session : sessions) {
+    bool pause = false;
+    ASSERT_TRUE(session->PushAudio(audio, &pause).ok());
+  }
+  for (auto& session : sessions) ASSERT_TRUE(session->EndOfAudio().ok());
+  for (auto& sink : sinks) ASSERT_TRUE(sink->WaitDone());
+  absl::MutexLock lock(&harness.log->mu);
+  size_t largest = 0;
+  for (const auto& call : harness.log->calls) largest = std::max(largest, call.requests.size());
+  EXPECT_GE(largest, 4u) << "windows ready together should share a model call";
+}
+
+TEST(EngineTest, MemoryIsBoundedWhateverTheStreamLength) {
+  FakeGestureModel::Options fake;
+  fake.record_calls = false;
+  EngineHarness harness(fake);
+  auto sink = std::make_shared<RecordingSink>();
+  auto session = *harness.engine->OpenSession(harness.Options(), sink);
+  const std::string minute = AsF32Bytes(TestAudio(60.0));
+  size_t after_one_minute = 0, largest_later = 0;
+  for (int m = 0; m < 10; ++m) {
+    for (size_t offset = 0; offset < minute.size(); offset += 32000) {
+      bool pause = false;
+      ASSERT_TRUE(session->PushAudio(absl::string_view(minute).substr(offset, 32000), &pause).ok());
+    }
+    while (session->received_audio_seconds() - sink->frame_count() / 30.0 > 8) absl::SleepFor(absl::Milliseconds(1));
+    if (m == 0) after_one_minute = session->RetainedBytes();
+    if (m > 0) largest_later = std::max(largest_later, session->RetainedBytes());
+  }
+  ASSERT_TRUE(session->EndOfAudio().ok());
+  ASSERT_TRUE(sink->WaitDone());
+  EXPECT_EQ(sink->frame_count(), 10u * 60 * 30);
+  EXPECT_GT(after_one_minute, 0u);
+  EXPECT_LE(largest_later, after_one_minute * 5 / 4) << "memory grew with the stream";
+}
+
+TEST(EngineTest, CancellingMidWindowFreesTheSessionAndSparesOthers) {
+  EngineHarness harness(Slow(absl::Milliseconds(100)));
+  auto victim_sink = std::make_shared<RecordingSink>();
+  auto other_sink = std::make_shared<RecordingSink>();
+  auto victim = *harness.engine->OpenSession(harness.Options(), victim_sink);
+  auto other = *harness.engine->OpenSession(harness.Options(), other_sink);
+  EXPECT_EQ(harness.engine->active_sessions(), 2);
+  bool pause = false;
+  ASSERT_TRUE(victim->PushAudio(AsF32Bytes(TestAudio(20.0)), &pause).ok());
+  ASSERT_TRUE(other->PushAudio(AsF32Bytes(TestAudio(5.0)), &pause).ok());
+  absl::SleepFor(absl::Milliseconds(30));  // A window of each is in the model.
+  victim->Cancel();
+  EXPECT_EQ(harness.engine->active_sessions(), 1) << "the slot is free at once";
+  EXPECT_THAT(victim->PushAudio("abcd", &pause), StatusIs(absl::StatusCode::kFailedPrecondition));
+  ASSERT_TRUE(other->EndOfAudio().ok());
+  ASSERT_TRUE(other_sink->WaitDone());
+  EXPECT_TRUE(other_sink->finished());
+  EXPECT_EQ(other_sink->frame_count(), 150u);
+  absl::SleepFor(absl::Milliseconds(250));
+  EXPECT_FALSE(victim_sink->WaitDone(absl::ZeroDuration())) << "no call after cancel";
+  EXPECT_EQ(harness.engine->queue_depth(), 0);
+}
+
+TEST(EngineTest, DroppingTheLastReferenceFreesTheSlot) {
+  EngineHarness harness;
+  {
+    auto session = *harness.engine->OpenSession(harness.Options(), std::make_shared<RecordingSink>());
+    bool pause = false;
+    ASSERT_TRUE(session->PushAudio(AsF32Bytes(TestAudio(1.0)), &pause).ok());
+    EXPECT_EQ(harness.engine->active_sessions(), 1);
+  }
+  EXPECT_EQ(harness.engine->active_sessions(), 0);
+}
+
+TEST(EngineTest, FullQueueRefusesWorkWithResourceExhausted) {
+  EngineOptions options;
+  options.worker.max_queued_jobs = 1;
+  options.worker.max_batch_size = 1;
+  EngineHarness harness(Slow(absl::Milliseconds(200)), options);
+  std::vector<std::shared_ptr<RecordingSink>> sinks;
+  std::vector<std::shared_ptr<Session>> sessions;
+  int refused = 0;
+  for (int s = 0; s < 4; ++s) {
+    sinks.push_back(std::make_shared<RecordingSink>());
+    sessions.push_back(*harness.engine->OpenSession(harness.Options(), sinks.back()));
+    bool pause = false;
+    const absl::Status status = sessions.back()->PushAudio(AsF32Bytes(TestAudio(4.5)), &pause);
+    if (!status.ok()) {
+      EXPECT_THAT(status, StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue full")));
+      ++refused;
+    }
+  }
+  EXPECT_GE(refused, 1);
+  EXPECT_LE(harness.engine->queue_depth(), 1) << "the queue never grows past its bound";
+}
+
+TEST(EngineTest, SessionLimitAndDrainingRefuseNewSessions) {
+  EngineOptions options;
+  options.max_sessions = 2;
+  EngineHarness harness({}, options);
+  auto a = harness.engine->OpenSession(harness.Options(), std::make_shared<RecordingSink>());
+  auto b = harness.engine->OpenSession(harness.Options(), std::make_shared<RecordingSink>());
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_THAT(harness.engine->OpenSession(harness.Options(), std::make_shared<RecordingSink>()),
+              StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("session limit")));
+  (*a)->Cancel();
+  EXPECT_TRUE(harness.engine->OpenSession(harness.Options(), std::make_shared<RecordingSink>()).ok());
+  harness.engine->StopAcceptingSessions();
+  (*b)->Cancel();
+  EXPECT_THAT(harness.engine->OpenSession(harness.Options(), std::make_shared<RecordingSink>()),
+              StatusIs(absl::StatusCode::kUnavailable));
+}
+
+TEST(EngineTest, NoSessionStarvesUnderLoad) {
+  EngineOptions options;
+  options.worker.max_batch_size = 2;
+  options.worker.max_queue_delay = absl::ZeroDuration();
+  EngineHarness harness(Slow(absl::Milliseconds(5)), options);
+  std::vector<std::shared_ptr<RecordingSink>> sinks;
+  std::vector<std::shared_ptr<Session>> sessions;
+  const std::string audio = AsF32Bytes(TestAudio(20.0));
+  for (int s = 0; s < 8; ++s) {
+    sinks.push_back(std::make_shared<RecordingSink>());
+    sessions.push_back(*harness.engine->OpenSession(harness.Options("low_latency"), sinks.back()));
+    bool pause = false;
+    ASSERT_TRUE(sessions.back()->PushAudio(audio, &pause).ok());
+  }
+  // 8 sessions x 38 windows through batches of 2: after a while every session
+  // must have made progress, not only the first ones.
+  absl::SleepFor(absl::Milliseconds(400));
+  for (int s = 0; s < 8; ++s) EXPECT_GT(sinks[s]->frame_count(), 0u) << "session " << s << " starved";
+  for (auto& session : sessions) ASSERT_TRUE(session->EndOfAudio().ok());
+  for (auto& sink : sinks) ASSERT_TRUE(sink->WaitDone());
+}
+
+TEST(EngineTest, StyleReferenceIsEncodedOncePerSession) {
+  EngineHarness harness;
+  auto options = harness.Options();
+  motion::MotionClip clip;
+  clip.num_frames = 60;
+  clip.poses.assign(60 * motion::kPoseDims, 0.0f);
+  clip.expressions.assign(60 * motion::kNumExpressions, 0.0f);
+  clip.trans.assign(60 * 3, 0.0);
+  clip.betas.assign(motion::kNumBetas, 0.0f);
+  options.style_clip = clip;
+  auto sink = std::make_shared<RecordingSink>();
+  auto session = *harness.engine->OpenSession(options, sink);
+  std::mt19937 rng(1);
+  StreamInChunks(*session, AsF32Bytes(TestAudio(15.0)), rng);
+  ASSERT_TRUE(sink->WaitDone());
+  absl::MutexLock lock(&harness.log->mu);
+  EXPECT_EQ(harness.log->style_encodings, 1);
+  size_t windows = 0;
+  for (const auto& call : harness.log->calls) {
+    for (const auto& request : call.requests) {
+      EXPECT_NE(request.style, nullptr);
+      ++windows;
+    }
+  }
+  EXPECT_GE(windows, 4u);
+}
+
+TEST(EngineTest, SilenceSettlesJitterWithoutFreezing) {
+  FakeGestureModel::Options fake;
+  fake.jitter = 0.05f;
+  EngineHarness harness(fake);
+  std::vector<float> audio = TestAudio(6.0);
+  audio.resize(audio.size() + 16000 * 6, 0.0f);  // Then six seconds of silence.
+  auto sink = std::make_shared<RecordingSink>();
+  auto session = *harness.engine->OpenSession(harness.Options(), sink);
+  std::mt19937 rng(2);
+  StreamInChunks(*session, AsF32Bytes(audio), rng);
+  ASSERT_TRUE(sink->WaitDone());
+  const auto frames = sink->frames();
+  ASSERT_EQ(frames.size(), 360u);
+  // Mean absolute frame-to-frame change of the upper body, speech vs silence.
+  auto jitter = [&](int from, int to) {
+    double total = 0;
+    for (int t = from + 1; t < to; ++t) {
+      for (int d = 9; d < 66; ++d) total += std::abs(frames[t].poses[d] - frames[t - 1].poses[d]);
+    }
+    return total / (to - from - 1);
+  };
+  const double speaking = jitter(30, 170), silent = jitter(240, 360);
+  EXPECT_LT(silent, speaking * 0.5) << "the avatar keeps jittering in silence";
+  EXPECT_GT(silent, 0.0) << "the avatar froze";
+}
+
+TEST(EngineTest, BadAudioGetsPreciseErrors) {
+  EngineHarness harness;
+  {
+    auto session = *harness.engine->OpenSession(harness.Options(), std::make_shared<RecordingSink>());
+    const float nan = std::nanf("");
+    bool pause = false;
+    EXPECT_THAT(session->PushAudio(std::string(reinterpret_cast<const char*>(&nan), 4), &pause),
+                StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("nan")));
+  }
+  {
+    auto options = harness.Options();
+    options.audio.encoding = audio::PcmEncoding::kS16le;
+    auto session = *harness.engine->OpenSession(options, std::make_shared<RecordingSink>());
+    bool pause = false;
+    ASSERT_TRUE(session->PushAudio("abc", &pause).ok()) << "odd splits are fine mid-stream";
+    EXPECT_THAT(session->EndOfAudio(), StatusIs(absl::StatusCode::kInvalidArgument));
+  }
+  {
+    auto sink = std::make_shared<RecordingSink>();
+    auto session = *harness.engine->OpenSession(harness.Options(), sink);
+    ASSERT_TRUE(session->EndOfAudio().ok());
+    bool pause = false;
+    EXPECT_THAT(session->PushAudio("abcd", &pause), StatusIs(absl::StatusCode::kFailedPrecondition));
+    ASSERT_TRUE(sink->WaitDone());
+    EXPECT_EQ(sink->frame_count(), 0u);
+  }
+  auto options = harness.Options();
+  options.audio.sample_rate_hz = 96000;
+  EXPECT_THAT(harness.engine->OpenSession(options, std::make_shared<RecordingSink>()),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("sample rate")));
+  EXPECT_EQ(harness.engine->active_sessions(), 0);
+}
+
+TEST(EngineTest, ResamplesOtherRatesToTheSameFrameCount) {
+  EngineHarness harness;
+  for (int rate : {8000, 22050, 44100, 48000}) {
+    auto options = harness.Options();
+    options.audio.sample_rate_hz = rate;
+    auto sink = std::make_shared<RecordingSink>();
+    auto session = *harness.engine->OpenSession(options, sink);
+    std::mt19937 rng(rate);
+    StreamInChunks(*session, AsF32Bytes(TestAudio(5.5, rate)), rng);
+    ASSERT_TRUE(sink->WaitDone());
+    EXPECT_EQ(sink->frame_count(), 165u) << rate;
+  }
+}
+
+}  // namespace
+}  // namespace persona::engine

@@ -1,0 +1,422 @@
+// Behaviour of the PersonaGest networks and decoding algorithms that a user
+// of the service would notice: routing, locked prefixes, guidance, the
+// masking schedule, batching, checkpoints and the Whisper encoder.
+#include "core/model/generation.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "core/audio/features.h"
+#include "core/model/checkpoint.h"
+#include "core/model/torch_gesture_model.h"
+#include "core/motion/body_parts.h"
+#include "tests/core/model/test_configs.h"
+#include "tests/testing/fixtures.h"
+#include "tests/testing/status_matchers.h"
+
+namespace persona::model {
+namespace {
+
+using ::persona::testing::StatusIs;
+using ::testing::HasSubstr;
+
+// A batch of `samples` random windows for `net` with a locked prefix of
+// `locked` tokens per part.
+GenerationBatch RandomBatch(nn::PersonaNet& net, int samples, int locked, uint64_t seed) {
+  const ModelConfig& c = net->config();
+  const int64_t frames = c.window_frames, tokens = c.tokens_per_window();
+  torch::manual_seed(seed);
+  GenerationBatch batch;
+  batch.frame_features = torch::randn({samples, frames, audio::kFrameFeatureDims});
+  batch.speaker = torch::randint(0, c.num_speakers(), {samples}, torch::kLong);
+  batch.global_style = torch::randn({samples, nn::kNumStyledParts, c.srt.latent_dim});
+  batch.has_style = torch::ones({samples}, torch::kBool);
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    auto ids = torch::full({samples, tokens}, -1, torch::kLong);
+    ids.narrow(1, 0, locked).copy_(torch::randint(0, c.rvq.num_codes, {samples, locked}, torch::kLong));
+    batch.locked_tokens.push_back(ids);
+  }
+  for (int s = 0; s < samples; ++s) {
+    batch.generators.push_back(at::make_generator<at::CPUGeneratorImpl>(seed * 100 + s));
+  }
+  batch.params = DecodingParams::FromConfig(c.generation);
+  return batch;
+}
+
+motion::MotionClip SyntheticClip(int frames, float amplitude, float frequency) {
+  motion::MotionClip clip;
+  clip.num_frames = frames;
+  clip.poses.assign(static_cast<size_t>(frames) * motion::kPoseDims, 0.0f);
+  clip.expressions.assign(static_cast<size_t>(frames) * motion::kNumExpressions, 0.0f);
+  clip.trans.assign(static_cast<size_t>(frames) * 3, 0.0);
+  clip.betas.assign(motion::kNumBetas, 0.0f);
+  for (int t = 0; t < frames; ++t) {
+    for (int d = 3; d < motion::kPoseDims; ++d) {
+      clip.poses[t * motion::kPoseDims + d] = amplitude * std::sin(frequency * t + 0.3f * d);
+    }
+    clip.trans[t * 3 + 1] = 1.3;
+  }
+  return clip;
+}
+
+
+class GenerationTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    torch::manual_seed(7);
+    net_ = nn::PersonaNet(testing::TinyConfig());
+    net_->eval();
+  }
+  nn::PersonaNet net_{nullptr};
+};
+
+TEST_F(GenerationTest, SmocNeverPicksAContentCodeOutsideTheTwoActiveRegions) {
+  torch::InferenceMode guard;
+  auto& rvq = net_->rvq();
+  const RvqConfig& c = net_->config().rvq;
+  const int64_t rows = 500;
+  auto logits = torch::randn({rows, c.num_semantic_classes});
+  auto allowed = rvq->RegionMask(logits);
+  auto top2 = std::get<1>(logits.topk(2, -1));
+  auto x = torch::randn({rows, c.code_dim}) * 0.05;
+  // Deterministic search and training-time Gumbel sampling alike.
+  for (bool gumbel : {false, true}) {
+    auto indices = rvq->quantizer(0, 0)->SelectCodes(
+        x, allowed, gumbel ? torch::full({rows}, 0.5) : torch::Tensor());
+    for (int64_t r = 0; r < rows; ++r) {
+      const int64_t region = indices[r].item<int64_t>() / c.region_size();
+      EXPECT_TRUE(region == top2[r][0].item<int64_t>() || region == top2[r][1].item<int64_t>())
+          << "row " << r << " picked code " << indices[r].item<int64_t>() << (gumbel ? " (gumbel)" : "");
+    }
+  }
+  // The last num_codes - K * region_size codes belong to no region.
+  EXPECT_FALSE(allowed.narrow(1, c.region_size() * c.num_semantic_regions,
+                              c.num_codes - c.region_size() * c.num_semantic_regions)
+                   .any()
+                   .item<bool>());
+}
+
+TEST_F(GenerationTest, TrainingForwardRoutesContentTokensThroughPsi) {
+  net_->train();
+  const ModelConfig& c = net_->config();
+  const int64_t frames = c.window_frames;
+  std::vector<torch::Tensor> parts;
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    parts.push_back(torch::randn({3, frames, motion::PartDims(static_cast<motion::BodyPart>(part))}));
+  }
+  auto out = net_->rvq()->forward(parts, torch::randn({3, frames, audio::kFrameFeatureDims}), {}, {}, {});
+  auto top2 = std::get<1>(out.semantic_logits.topk(2, -1));  // (3, T', 2)
+  for (int part = 0; part < 3; ++part) {  // Body parts only; face is a plain VQ.
+    auto regions = torch::div(out.indices[part].select(2, 0), c.rvq.region_size(), "floor");
+    auto ok = regions.eq(top2.select(2, 0)).logical_or(regions.eq(top2.select(2, 1)));
+    EXPECT_TRUE(ok.all().item<bool>()) << nn::PartKey(part);
+  }
+  EXPECT_EQ(out.reconstruction[1].sizes(), parts[1].sizes());
+  EXPECT_TRUE(torch::isfinite(out.commit_loss).item<bool>());
+}
+
+TEST_F(GenerationTest, LockedTokensNeverChangeAcrossDecodingSteps) {
+  torch::InferenceMode guard;
+  const int locked = 8;
+  GenerationBatch batch = RandomBatch(net_, 2, locked, 11);
+  int observed = 0;
+  auto observer = [&](int part, int step, const torch::Tensor& ids, const torch::Tensor& is_mask) {
+    ++observed;
+    EXPECT_FALSE(is_mask.narrow(1, 0, locked).any().item<bool>()) << "part " << part << " step " << step;
+    EXPECT_TRUE(ids.narrow(1, 0, locked).equal(batch.locked_tokens[part].narrow(1, 0, locked)))
+        << "part " << part << " step " << step;
+  };
+  GenerationResult result = Generate(net_, batch, observer);
+  EXPECT_EQ(observed, nn::kNumParts * batch.params.steps);
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    EXPECT_TRUE(result.content_tokens[part].narrow(1, 0, locked).equal(
+        batch.locked_tokens[part].narrow(1, 0, locked)));
+    EXPECT_TRUE(result.content_tokens[part].ge(0).all().item<bool>());
+    EXPECT_TRUE(result.content_tokens[part].lt(net_->config().rvq.num_codes).all().item<bool>());
+  }
+}
+
+TEST_F(GenerationTest, RemaskedTokenCountFollowsTheCosineSchedule) {
+  torch::InferenceMode guard;
+  const int locked = 5;
+  GenerationBatch batch = RandomBatch(net_, 2, locked, 3);
+  batch.params.steps = 10;
+  const int64_t free = net_->config().tokens_per_window() - locked;
+  std::vector<int64_t> counts;
+  Generate(net_, batch, [&](int part, int step, const torch::Tensor&, const torch::Tensor& is_mask) {
+    if (part != 0) return;
+    for (int64_t b = 0; b < is_mask.size(0); ++b) {
+      EXPECT_EQ(is_mask[b].sum().item<int64_t>(), MaskedCount(step, batch.params.steps, free))
+          << "step " << step;
+    }
+    counts.push_back(is_mask[0].sum().item<int64_t>());
+  });
+  ASSERT_EQ(counts.size(), 10u);
+  EXPECT_EQ(counts.front(), free) << "the first step masks every free token";
+  EXPECT_EQ(counts.back(), 1) << "the last step re-masks exactly one token";
+  for (size_t i = 1; i < counts.size(); ++i) EXPECT_LE(counts[i], counts[i - 1]);
+  // round(cos(pi t / 2) * N) for the paper's 18 steps and 32 free tokens.
+  EXPECT_EQ(MaskedCount(0, 18, 32), 32);
+  EXPECT_EQ(MaskedCount(9, 18, 32), std::llround(std::cos(M_PI / 2 * 9.0 / 17) * 32));
+  EXPECT_EQ(MaskedCount(17, 18, 32), 1);
+}
+
+TEST_F(GenerationTest, GuidanceEqualsUncondPlusScaleTimesDifference) {
+  torch::InferenceMode guard;
+  auto& cmt = net_->cmt(0);
+  const ModelConfig& c = net_->config();
+  const int64_t tokens = c.tokens_per_window();
+  auto ids = torch::randint(0, c.rvq.num_codes + 1, {3, tokens}, torch::kLong);
+  auto speech = torch::randn({3, tokens, c.rvq.code_dim});
+  auto speaker = torch::tensor({0, 1, 0}, torch::kLong);
+  auto guided = GuidedContentLogits(cmt, ids, speech, speaker, 4.0);
+  auto conditional = cmt(ids, speech, speaker, torch::ones({3}, torch::kBool));
+  auto unconditional = cmt(ids, speech, speaker, torch::zeros({3}, torch::kBool));
+  EXPECT_TRUE(torch::allclose(guided, unconditional + 4.0 * (conditional - unconditional), 1e-4, 1e-5));
+  EXPECT_FALSE(torch::allclose(conditional, unconditional)) << "the condition must matter";
+  EXPECT_TRUE(GuidanceMix(torch::full({2}, 3.0), torch::full({2}, 1.0), 4.0).equal(torch::full({2}, 9.0)));
+}
+
+TEST(TopKFilterTest, KeepsTheTopTenthOfTheVocabulary) {
+  auto logits = torch::arange(40, torch::kFloat32).view({1, 40});
+  auto filtered = TopKFilter(logits, 0.9);
+  EXPECT_EQ(torch::isfinite(filtered).sum().item<int64_t>(), 4);  // ceil(0.1 * 40)
+  EXPECT_TRUE(torch::isfinite(filtered.narrow(1, 36, 4)).all().item<bool>());
+}
+
+TEST(SemanticScoreTest, IsZeroForUniformAndOneForCertain) {
+  auto scores = SemanticScore(torch::tensor({{0.f, 0.f, 0.f, 0.f, 0.f}, {100.f, 0.f, 0.f, 0.f, 0.f}}));
+  EXPECT_NEAR(scores[0].item<float>(), 0.0, 1e-6);
+  EXPECT_NEAR(scores[1].item<float>(), 1.0, 1e-6);
+}
+
+// Requests for the GestureModel interface.
+std::vector<WindowRequest> Requests(const ModelConfig& c, int count) {
+  std::vector<WindowRequest> requests(count);
+  for (int i = 0; i < count; ++i) {
+    WindowRequest& r = requests[i];
+    r.speaker_index = i % c.num_speakers();
+    r.audio_features.resize(static_cast<size_t>(c.window_frames) * audio::kFrameFeatureDims);
+    for (size_t k = 0; k < r.audio_features.size(); ++k) {
+      r.audio_features[k] = std::sin(0.01f * k * (i + 1));
+    }
+    for (auto& tokens : r.locked_tokens) {
+      for (int t = 0; t < (i == 0 ? 0 : 4 + i); ++t) tokens.push_back((t * 7 + i) % c.rvq.num_codes);
+    }
+    r.decoding.steps = c.generation.steps;
+    r.seed = 1000 + i;
+  }
+  // Same locked count per request is not required across requests.
+  return requests;
+}
+
+TEST(GestureModelTest, BatchedGenerationEqualsPerSampleGeneration) {
+  const ModelConfig config = testing::TinyConfig();
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 5, {}));
+  std::vector<WindowRequest> requests = Requests(config, 3);
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto batched, model->GenerateWindows(requests, nullptr));
+  ASSERT_EQ(batched.size(), 3u);
+  for (size_t i = 0; i < requests.size(); ++i) {
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto single, model->GenerateWindows({requests[i]}, nullptr));
+    for (int part = 0; part < motion::kNumBodyParts; ++part) {
+      EXPECT_EQ(single[0].content_tokens[part], batched[i].content_tokens[part]) << "request " << i;
+    }
+    ASSERT_EQ(single[0].motion_features.size(), batched[i].motion_features.size());
+    for (size_t k = 0; k < single[0].motion_features.size(); ++k) {
+      ASSERT_NEAR(single[0].motion_features[k], batched[i].motion_features[k], 1e-4) << "request " << i;
+    }
+  }
+  // Same seed, same input, same device: same output.
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto again, model->GenerateWindows(requests, nullptr));
+  EXPECT_EQ(again[1].content_tokens[2], batched[1].content_tokens[2]);
+  EXPECT_EQ(again[2].motion_features, batched[2].motion_features);
+}
+
+TEST(GestureModelTest, RejectsMalformedRequestsNamingTheField) {
+  const ModelConfig config = testing::TinyConfig();
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 5, {}));
+  std::vector<WindowRequest> requests = Requests(config, 2);
+  requests[1].audio_features.pop_back();
+  EXPECT_THAT(model->GenerateWindows(requests, nullptr),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("window request 1: audio_features")));
+  requests = Requests(config, 1);
+  requests[0].speaker_index = 9;
+  EXPECT_THAT(model->GenerateWindows(requests, nullptr),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("speaker index")));
+  requests = Requests(config, 2);
+  requests[1].locked_tokens[2].push_back(1);
+  EXPECT_THAT(model->GenerateWindows(requests, nullptr),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("locked_tokens[2]")));
+}
+
+TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
+  const ModelConfig config = testing::TinyConfig();
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, {}));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto calm, model->EncodeStyle(SyntheticClip(90, 0.05f, 0.1f)));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto calm_again, model->EncodeStyle(SyntheticClip(90, 0.05f, 0.1f)));
+  std::vector<WindowRequest> requests = Requests(config, 1);
+  requests[0].style = calm;
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto a, model->GenerateWindows(requests, nullptr));
+  requests[0].style = calm_again;
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto b, model->GenerateWindows(requests, nullptr));
+  EXPECT_EQ(a[0].motion_features, b[0].motion_features);
+  EXPECT_THAT(model->EncodeStyle(SyntheticClip(3, 0.1f, 0.1f)),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("at least 4")));
+}
+
+// The reference clip reaches the Style Residual Transformer: different
+// clips give different global style tokens and different style logits.
+TEST_F(GenerationTest, ReferenceStyleConditionsTheStyleTransformer) {
+  torch::InferenceMode guard;
+  auto features = [&](float amplitude, float frequency) {
+    motion::MotionClip clip = SyntheticClip(96, amplitude, frequency);
+    motion::FeatureSequence f = motion::ClipToFeatures(clip);
+    return net_->Normalize(torch::from_blob(f.values.data(), {1, 96, motion::kFrameFeatureDims}).clone());
+  };
+  auto calm = EncodeGlobalStyle(net_, features(0.05f, 0.1f));
+  auto lively = EncodeGlobalStyle(net_, features(0.8f, 0.9f));
+  ASSERT_EQ(calm.sizes(), (std::vector<int64_t>{1, nn::kNumStyledParts, net_->config().srt.latent_dim}));
+  EXPECT_FALSE(torch::allclose(calm, lively));
+  auto& srt = net_->srt(0);
+  const int64_t tokens = net_->config().tokens_per_window();
+  auto content = torch::randint(0, net_->config().rvq.num_codes, {1, tokens}, torch::kLong);
+  auto input = srt->InputEmbedding(content, {}, 0);
+  auto layer = torch::zeros({1}, torch::kLong);
+  auto yes = torch::ones({1}, torch::kBool);
+  auto with_calm = srt(input, layer, calm.select(1, 0), yes);
+  auto with_lively = srt(input, layer, lively.select(1, 0), yes);
+  EXPECT_FALSE(torch::allclose(with_calm, with_lively)) << "style must change the logits";
+}
+
+class CheckpointTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    torch::manual_seed(21);
+    net_ = nn::PersonaNet(testing::TinyConfig());
+    dir_ = persona::testing::MakeTempDir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+  }
+  nn::PersonaNet net_{nullptr};
+  std::string dir_;
+};
+
+TEST_F(CheckpointTest, SaveLoadGenerateIsIdentical) {
+  PERSONA_ASSERT_OK(SaveModelDirectory(net_, dir_, "# card\n"));
+  PERSONA_ASSERT_OK_AND_ASSIGN(nn::PersonaNet loaded, LoadPersonaNetDirectory(dir_));
+  EXPECT_EQ(SerializeSafetensors(ExportState(loaded, false)), SerializeSafetensors(ExportState(net_, false)));
+  net_->eval();
+  torch::InferenceMode guard;
+  GenerationResult a = Generate(net_, RandomBatch(net_, 2, 3, 5));
+  GenerationResult b = Generate(loaded, RandomBatch(loaded, 2, 3, 5));
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    EXPECT_TRUE(a.content_tokens[part].equal(b.content_tokens[part]));
+  }
+  EXPECT_TRUE(a.features.equal(b.features));
+  EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(dir_) / kModelCardFileName));
+}
+
+TEST_F(CheckpointTest, RejectsBadCheckpointsNamingTheTensor) {
+  SafetensorsFile file = ExportState(net_, false);
+  const std::string name = "cmt.hands.head.out.weight";
+  ASSERT_TRUE(file.tensors.count(name)) << "tensor naming changed";
+
+  SafetensorsFile wrong_shape = file;
+  wrong_shape.tensors[name].shape = {1, wrong_shape.tensors[name].NumElements()};
+  EXPECT_THAT(ImportState(net_, wrong_shape, false, "m"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("'" + name + "' has shape")));
+
+  SafetensorsFile missing = file;
+  missing.tensors.erase(name);
+  EXPECT_THAT(ImportState(net_, missing, false, "m"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("missing tensor '" + name)));
+
+  SafetensorsFile extra = file;
+  extra.tensors["rogue.weight"] = file.tensors[name];
+  EXPECT_THAT(ImportState(net_, extra, false, "m"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("unexpected tensor 'rogue.weight'")));
+
+  SafetensorsFile not_finite = file;
+  const float nan = std::nanf("");
+  std::memcpy(not_finite.tensors[name].data.data(), &nan, sizeof(nan));
+  EXPECT_THAT(ImportState(net_, not_finite, false, "m"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("NaN")));
+
+  const std::string bytes = SerializeSafetensors(file);
+  EXPECT_THAT(LoadPersonaNet(ConfigToJson(net_->config()), bytes.substr(0, bytes.size() / 2), "half.safetensors"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("half.safetensors: tensor '")));
+}
+
+TEST(CheckpointSizeTest, SmallConfigCheckpointIsAtMost16MB) {
+  torch::manual_seed(1);
+  nn::PersonaNet net(SmallConfig());
+  const size_t bytes = SerializeSafetensors(ExportState(net, false)).size();
+  EXPECT_LE(bytes, 16u << 20) << bytes << " bytes";
+  int64_t parameters = 0;
+  for (const auto& p : net->parameters()) parameters += p.numel();
+  RecordProperty("small_checkpoint_bytes", std::to_string(bytes));
+  RecordProperty("small_parameters", std::to_string(parameters));
+}
+
+ModelConfig TinyWhisperConfig() {
+  ModelConfig config = testing::TinyConfig();
+  config.speech.kind = "whisper_base";
+  config.speech.whisper_state = 32;
+  config.speech.whisper_heads = 2;
+  config.speech.whisper_layers = 1;
+  return config;
+}
+
+TEST(WhisperEncoderTest, ProducesTokenRateFeaturesDeterministically) {
+  torch::manual_seed(3);
+  nn::PersonaNet net(TinyWhisperConfig());
+  net->eval();
+  torch::InferenceMode guard;
+  // A 128-frame window spans 4.27 s = 427 mel frames at 100 Hz.
+  auto mel = torch::randn({2, 427, 80});
+  auto features = torch::zeros({2, 128, audio::kFrameFeatureDims});
+  auto a = net->rvq()->EncodeSpeech(features, mel);
+  auto b = net->rvq()->EncodeSpeech(features, mel);
+  EXPECT_EQ(a.sizes(), (std::vector<int64_t>{2, 32, net->config().rvq.code_dim}));
+  EXPECT_TRUE(a.equal(b));
+  EXPECT_FALSE(a[0].equal(a[1]));
+}
+
+TEST(WhisperEncoderTest, ImportsOpenAiNamedWeightsAndRejectsStrangers) {
+  torch::manual_seed(3);
+  nn::PersonaNet net(TinyWhisperConfig());
+  // An "OpenAI" file: the encoder tensors under their original names.
+  SafetensorsFile whisper;
+  for (const auto& item : net->named_parameters()) {
+    const std::string& name = item.key();
+    const std::string prefix = "rvq.speech_whisper.encoder.";
+    if (name.rfind(prefix, 0) != 0) continue;
+    std::string openai = "encoder." + name.substr(prefix.size());
+    for (auto [from, to] : {std::pair{".attn_", ".attn."}, std::pair{".mlp_", ".mlp."}}) {
+      if (auto at = openai.find(from); at != std::string::npos) openai.replace(at, std::strlen(from), to);
+    }
+    auto values = torch::full_like(item.value(), 0.25).contiguous();
+    TensorRecord record;
+    record.shape = values.sizes().vec();
+    record.data.assign(static_cast<const char*>(values.data_ptr()), values.numel() * sizeof(float));
+    whisper.tensors[openai] = record;
+  }
+  auto buffer = net->named_buffers()["rvq.speech_whisper.encoder.positional_embedding"];
+  TensorRecord positions;
+  positions.shape = buffer.sizes().vec();
+  auto host = buffer.contiguous();
+  positions.data.assign(static_cast<const char*>(host.data_ptr()), host.numel() * sizeof(float));
+  whisper.tensors["encoder.positional_embedding"] = positions;
+  whisper.tensors["decoder.token_embedding.weight"] = positions;  // Ignored: decoder.
+  PERSONA_ASSERT_OK(ImportWhisperWeights(net, whisper, "base.safetensors"));
+  EXPECT_FLOAT_EQ(net->named_parameters()["rvq.speech_whisper.encoder.blocks.0.attn_query.weight"][0][0].item<float>(),
+                  0.25f);
+  whisper.tensors["encoder.blocks.7.attn.query.weight"] = positions;
+  EXPECT_THAT(ImportWhisperWeights(net, whisper, "base.safetensors"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("unexpected Whisper tensor")));
+}
+
+}  // namespace
+}  // namespace persona::model

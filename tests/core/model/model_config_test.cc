@@ -1,0 +1,66 @@
+#include "core/model/model_config.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "tests/testing/status_matchers.h"
+
+namespace persona::model {
+namespace {
+
+using ::persona::testing::StatusIs;
+using ::testing::HasSubstr;
+
+TEST(ModelConfigTest, PaperPresetHasTheAppendixSizes) {
+  const ModelConfig c = PaperConfig();
+  EXPECT_EQ(c.rvq.width, 512);
+  EXPECT_EQ(c.rvq.depth, 3);
+  EXPECT_EQ(c.rvq.dilation_growth, 3);
+  EXPECT_EQ(c.rvq.code_dim, 128);
+  EXPECT_EQ(c.rvq.num_codes, 512);
+  EXPECT_EQ(c.rvq.num_quantizers, 8);
+  EXPECT_EQ(c.rvq.num_semantic_regions, 5);
+  EXPECT_EQ(c.rvq.region_size(), 102);
+  EXPECT_EQ(c.cmt.num_layers, 8);
+  EXPECT_EQ(c.cmt.num_heads, 6);
+  EXPECT_EQ(c.cmt.latent_dim, 384);
+  EXPECT_EQ(c.cmt.ff_dim, 1024);
+  EXPECT_FLOAT_EQ(c.cmt.dropout, 0.2f);
+  EXPECT_EQ(c.generation.steps, 18);
+  EXPECT_FLOAT_EQ(c.generation.cmt_cfg_scale, 4.0f);
+  EXPECT_FLOAT_EQ(c.generation.srt_cfg_scale, 3.0f);
+  EXPECT_EQ(c.tokens_per_window(), 32);
+  PERSONA_EXPECT_OK(ValidateConfig(c));
+  PERSONA_EXPECT_OK(ValidateConfig(SmallConfig()));
+}
+
+TEST(ModelConfigTest, JsonRoundTripKeepsEveryField) {
+  ModelConfig c = SmallConfig();
+  c.speakers = {{"2", "scott", true}, {"4", "lawrence", false}};
+  c.default_speaker_id = "4";
+  c.generation.remask_alpha = 0.55f;
+  c.rvq.kappa = 0.7f;
+  PERSONA_ASSERT_OK_AND_ASSIGN(ModelConfig back, ConfigFromJson(ConfigToJson(c)));
+  EXPECT_EQ(ConfigToJson(back), ConfigToJson(c));
+  EXPECT_EQ(back.SpeakerIndex("4"), 1);
+  EXPECT_TRUE(back.speakers[0].has_default_style);
+}
+
+TEST(ModelConfigTest, RejectsBadJsonWithFieldName) {
+  EXPECT_THAT(ConfigFromJson("{"), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("not JSON")));
+  EXPECT_THAT(ConfigFromJson(R"({"cmt": {"num_heads": "six"}})"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("cmt.num_heads")));
+  EXPECT_THAT(ConfigFromJson(R"({"preset": "huge"})"), StatusIs(absl::StatusCode::kInvalidArgument));
+}
+
+TEST(ModelConfigTest, ValidationNamesTheInconsistentField) {
+  ModelConfig c = SmallConfig();
+  c.cmt.num_heads = 5;  // 96 % 5 != 0
+  EXPECT_THAT(ValidateConfig(c), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("num_heads")));
+  c = SmallConfig();
+  c.default_speaker_id = "99";
+  EXPECT_THAT(ValidateConfig(c), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("default_speaker_id")));
+}
+
+}  // namespace
+}  // namespace persona::model

@@ -1,0 +1,73 @@
+// Writes a seed corpus for each fuzz target: small valid inputs of every
+// format, so the fuzzers start from deep inside the parsers.
+//   persona_fuzz_seeds <dir>   ->   <dir>/<fuzzer>/seed_<n>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "core/data/textgrid.h"
+#include "core/motion/motion_clip.h"
+#include "core/util/file_io.h"
+#include "core/util/npy.h"
+
+namespace {
+
+bool WriteSeeds(const std::string& dir, const std::string& fuzzer, const std::vector<std::string>& seeds) {
+  const std::string target = dir + "/" + fuzzer;
+  std::filesystem::create_directories(target);
+  for (size_t i = 0; i < seeds.size(); ++i) {
+    if (!persona::WriteStringToFile(absl::StrCat(target, "/seed_", i), seeds[i]).ok()) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::fprintf(stderr, "usage: %s <seed dir>\n", argv[0]);
+    return 2;
+  }
+  const std::string dir = argv[1];
+  using persona::NpyArray;
+
+  persona::motion::MotionClip clip = persona::motion::ZeroMotionClip(3);
+  for (size_t i = 0; i < clip.poses.size(); ++i) clip.poses[i] = 0.01f * static_cast<float>(i % 50);
+  for (size_t i = 0; i < clip.trans.size(); ++i) clip.trans[i] = 0.1 * static_cast<double>(i);
+  clip.betas.resize(10);
+  const std::string beat2 = *persona::motion::WriteBeat2NpzBytes(clip);
+  persona::NpzContents small;
+  small["a"] = NpyArray::FromFloats({2, 2}, std::vector<float>{1, 2, 3, 4});
+  small["s"] = NpyArray::FromString("neutral");
+  const std::string npy = persona::SerializeNpy(NpyArray::FromDoubles({3}, std::vector<double>{1, 2, 3}));
+  bool ok = WriteSeeds(dir, "npz_fuzzer", {*persona::WriteNpzBytes(small), npy, *persona::WriteNpzBytes({})});
+  ok = ok && WriteSeeds(dir, "beat2_npz_fuzzer", {beat2});
+
+  persona::data::TextGrid grid;
+  grid.xmax = 1.5;
+  grid.tiers.push_back({"words", true, 0, 1.5, {{0, 0.5, ""}, {0.5, 1.5, "hello \"you\""}}});
+  grid.tiers.push_back({"beats", false, 0, 1.5, {{0.7, 0.7, "b"}}});
+  const std::string short_format =
+      "File type = \"ooTextFile\"\nObject class = \"TextGrid\"\n\n0\n1\n<exists>\n1\n\"IntervalTier\"\n"
+      "\"phones\"\n0\n1\n2\n0\n0.4\n\"sil\"\n0.4\n1\n\"AH0\"\n";
+  ok = ok && WriteSeeds(dir, "textgrid_fuzzer", {persona::data::SerializeTextGrid(grid), short_format});
+  ok = ok && WriteSeeds(dir, "sem_file_fuzzer",
+                        {"01_beat_align\t0\t68.0\t68.0\t0.1\n",
+                         "02_deictic_l\t0.5\t1.0\t0.5\t0.3\tthere\r\n03_iconic_m\t1\t2\t1\t0.6\tbig\n"});
+  std::string s16("\x00\x02", 2);  // s16le mono, chunks of 3 bytes.
+  std::string f32("\x03\x07", 2);  // f32le stereo, chunks of 8 bytes.
+  for (int i = 0; i < 2000; ++i) {
+    const int16_t v = static_cast<int16_t>((i * 37) % 20000 - 10000);
+    s16.append(reinterpret_cast<const char*>(&v), 2);
+    const float f = static_cast<float>(v) / 32768.0f;
+    f32.append(reinterpret_cast<const char*>(&f), 4);
+  }
+  ok = ok && WriteSeeds(dir, "pcm_decoder_fuzzer", {s16, f32, std::string("\x01\x00\x00\x00\xc0\x7f", 6)});
+  if (!ok) {
+    std::fprintf(stderr, "persona_fuzz_seeds: cannot write seeds under %s\n", dir.c_str());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,72 @@
+// FakeGestureModel: a deterministic, instant (or deliberately slow)
+// GestureModel for engine and server tests, so they run without libtorch
+// and can assert exact frame values.
+//
+// Each output frame depends only on that frame's own audio features:
+// identity rotations, expressions[0] = kRmsGain * RMS, expressions[1] =
+// log-mel mean, height 1 m, no translation. Overlapping windows therefore
+// agree and overlap-add is invisible, which lets tests check alignment.
+// Content tokens echo the locked prefix, then (hash of the token's audio)
+// mod codes. With jitter, motion gets per-frame pseudo-random noise.
+//
+// Thread-safe (the engine calls from its worker; tests read the log).
+#ifndef PERSONA_TESTS_TESTING_FAKE_GESTURE_MODEL_H_
+#define PERSONA_TESTS_TESTING_FAKE_GESTURE_MODEL_H_
+
+#include <memory>
+#include <vector>
+
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "core/model/gesture_model.h"
+
+namespace persona::testing {
+
+class FakeGestureModel : public model::GestureModel {
+ public:
+  static constexpr float kRmsGain = 10.0f;
+
+  struct Options {
+    absl::Duration latency_per_call = absl::ZeroDuration();  // Sleep per GenerateWindows.
+    float jitter = 0.0f;  // Amplitude of per-frame noise on the body rotations.
+    int num_speakers = 2;
+    bool record_calls = true;  // Keep every request in log() (off for long streams).
+  };
+
+  // What one call saw, for assertions.
+  struct Call {
+    std::vector<model::WindowRequest> requests;
+  };
+
+  FakeGestureModel();
+  explicit FakeGestureModel(const Options& options);
+
+  const model::ModelConfig& config() const override { return config_; }
+  std::string device() const override { return "fake"; }
+  std::string precision() const override { return "fp32"; }
+  bool needs_mel() const override { return false; }
+  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyle(
+      const motion::MotionClip& clip) override;
+  absl::StatusOr<std::vector<model::WindowResult>> GenerateWindows(
+      absl::Span<const model::WindowRequest> requests, model::BatchTimings* timings) override;
+
+  // Shared view of the calls made so far (the engine owns the model).
+  struct Log {
+    absl::Mutex mu;
+    std::vector<Call> calls ABSL_GUARDED_BY(mu);
+    int style_encodings ABSL_GUARDED_BY(mu) = 0;
+  };
+  std::shared_ptr<Log> log() const { return log_; }
+
+  // The deterministic frame the fake outputs for one frame of audio features.
+  static void FrameFor(const float* audio_features, float jitter, std::vector<float>* out);
+
+ private:
+  Options options_;
+  model::ModelConfig config_;
+  std::shared_ptr<Log> log_;
+};
+
+}  // namespace persona::testing
+
+#endif  // PERSONA_TESTS_TESTING_FAKE_GESTURE_MODEL_H_
