@@ -7,13 +7,6 @@
 
 namespace persona::engine {
 
-bool SameDecodingOptions(const model::DecodingOptions& a, const model::DecodingOptions& b) {
-  return a.steps == b.steps && a.cmt_cfg_scale == b.cmt_cfg_scale && a.srt_cfg_scale == b.srt_cfg_scale &&
-         a.topk_filter == b.topk_filter && a.temperature == b.temperature &&
-         a.remask_alpha == b.remask_alpha && a.remask_beta == b.remask_beta &&
-         a.remask_random == b.remask_random;
-}
-
 InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, const WorkerOptions& options,
                                  EngineObserver* observer)
     : model_(std::move(model)),
@@ -101,7 +94,7 @@ int InferenceWorker::queue_depth() const {
 int InferenceWorker::CountBatchableLocked() const {
   int count = 0;
   for (const Job& job : queue_) {
-    if (!job.is_style && SameDecodingOptions(job.request.decoding, queue_.front().request.decoding)) ++count;
+    if (!job.is_style && job.request.decoding == queue_.front().request.decoding) ++count;
   }
   return count;
 }
@@ -135,7 +128,7 @@ void InferenceWorker::Run() {
         if (queue_.empty() || queue_.front().is_style) continue;
         const model::DecodingOptions key = queue_.front().request.decoding;
         for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < options_.max_batch_size;) {
-          if (!it->is_style && SameDecodingOptions(it->request.decoding, key)) {
+          if (!it->is_style && it->request.decoding == key) {
             batch.push_back(std::move(*it));
             it = queue_.erase(it);
           } else {

@@ -101,9 +101,6 @@ class InferenceWorker {
   std::thread thread_;
 };
 
-// True when two windows can share one model call.
-bool SameDecodingOptions(const model::DecodingOptions& a, const model::DecodingOptions& b);
-
 }  // namespace persona::engine
 
 #endif  // PERSONA_CORE_ENGINE_INFERENCE_WORKER_H_

@@ -5,20 +5,6 @@
 namespace persona::engine {
 namespace {
 
-model::DecodingOptions DefaultDecoding(const model::ModelConfig& config) {
-  const model::GenerationConfig& g = config.generation;
-  model::DecodingOptions d;
-  d.steps = g.steps;
-  d.cmt_cfg_scale = g.cmt_cfg_scale;
-  d.srt_cfg_scale = g.srt_cfg_scale;
-  d.topk_filter = g.topk_filter;
-  d.temperature = g.temperature;
-  d.remask_alpha = g.remask_alpha;
-  d.remask_beta = g.remask_beta;
-  d.remask_random = g.remask_random;
-  return d;
-}
-
 WindowPlan Sized(WindowPlan plan, const model::ModelConfig& config) {
   plan.window_frames = config.window_frames;
   plan.downsample = config.downsample_factor();
@@ -28,11 +14,11 @@ WindowPlan Sized(WindowPlan plan, const model::ModelConfig& config) {
 }  // namespace
 
 StreamProfile QualityProfile(const model::ModelConfig& config) {
-  return StreamProfile{"quality", Sized(QualityPlan(), config), DefaultDecoding(config)};
+  return StreamProfile{"quality", Sized(QualityPlan(), config), config.generation};
 }
 
 StreamProfile LowLatencyProfile(const model::ModelConfig& config) {
-  StreamProfile profile{"low_latency", Sized(LowLatencyPlan(), config), DefaultDecoding(config)};
+  StreamProfile profile{"low_latency", Sized(LowLatencyPlan(), config), config.generation};
   // Only hop / downsample = 4 tokens are new per window: 4 steps follow the
   // cosine schedule 4, 3, 2, 1 exactly.
   profile.decoding.steps = profile.plan.hop_frames / profile.plan.downsample;

@@ -49,19 +49,6 @@ torch::Tensor ChooseMask(const torch::Tensor& scores, const torch::Tensor& count
 
 }  // namespace
 
-DecodingParams DecodingParams::FromConfig(const GenerationConfig& config) {
-  DecodingParams params;
-  params.steps = config.steps;
-  params.cmt_cfg_scale = config.cmt_cfg_scale;
-  params.srt_cfg_scale = config.srt_cfg_scale;
-  params.topk_filter = config.topk_filter;
-  params.temperature = config.temperature;
-  params.remask_alpha = config.remask_alpha;
-  params.remask_beta = config.remask_beta;
-  params.remask_random = config.remask_random;
-  return params;
-}
-
 torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
                           double scale) {
   return unconditional + scale * (conditional - unconditional);
@@ -109,7 +96,7 @@ namespace {
 torch::Tensor DecodeContent(nn::ContentMaskedTransformer& cmt, int part, const GenerationBatch& batch,
                             const torch::Tensor& speech, const torch::Tensor& semantic,
                             const DecodeObserver& observer) {
-  const DecodingParams& params = batch.params;
+  const DecodingOptions& params = batch.params;
   const torch::Tensor& locked_ids = batch.locked_tokens[part];
   const int64_t samples = locked_ids.size(0), tokens = locked_ids.size(1);
   const torch::Device device = locked_ids.device();
@@ -147,7 +134,7 @@ torch::Tensor DecodeContent(nn::ContentMaskedTransformer& cmt, int part, const G
 // One body part's style layers, one Style Residual Transformer step each.
 torch::Tensor DecodeStyle(nn::StyleResidualTransformer& srt, int part, const GenerationBatch& batch,
                           const torch::Tensor& content) {
-  const DecodingParams& params = batch.params;
+  const DecodingOptions& params = batch.params;
   const int64_t samples = content.size(0), tokens = content.size(1);
   const torch::Device device = content.device();
   auto global = batch.global_style.select(1, part);

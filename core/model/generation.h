@@ -19,20 +19,6 @@
 
 namespace persona::model {
 
-// Per-call decoding settings (a profile's choice of the config defaults).
-struct DecodingParams {
-  int steps = 18;
-  float cmt_cfg_scale = 4.0f;
-  float srt_cfg_scale = 3.0f;
-  float topk_filter = 0.9f;
-  float temperature = 1.0f;
-  float remask_alpha = 0.6f;
-  float remask_beta = 0.4f;
-  float remask_random = 0.2f;
-
-  static DecodingParams FromConfig(const GenerationConfig& config);
-};
-
 // One batch of windows, all tensors on the model's device.
 struct GenerationBatch {
   torch::Tensor frame_features;  // (B, W, audio feature dims)
@@ -43,7 +29,7 @@ struct GenerationBatch {
   torch::Tensor has_style;       // (B) bool; false = unconditional style
   std::vector<torch::Tensor> locked_tokens;  // per part (B, T') long, -1 = free
   std::vector<at::Generator> generators;     // per sample, CPU
-  DecodingParams params;
+  DecodingOptions params;
 };
 
 struct GenerationTimings {

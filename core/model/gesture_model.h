@@ -28,18 +28,6 @@ class StyleCondition {
   virtual ~StyleCondition() = default;
 };
 
-// How to decode one window; profiles fill this from the model's defaults.
-struct DecodingOptions {
-  int steps = 18;
-  float cmt_cfg_scale = 4.0f;
-  float srt_cfg_scale = 3.0f;
-  float topk_filter = 0.9f;
-  float temperature = 1.0f;
-  float remask_alpha = 0.6f;
-  float remask_beta = 0.4f;
-  float remask_random = 0.2f;
-};
-
 // One window of one session.
 struct WindowRequest {
   int speaker_index = 0;

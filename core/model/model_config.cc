@@ -104,6 +104,12 @@ struct Reader {
 
 }  // namespace
 
+bool DecodingOptions::operator==(const DecodingOptions& o) const {
+  return steps == o.steps && cmt_cfg_scale == o.cmt_cfg_scale && srt_cfg_scale == o.srt_cfg_scale &&
+         topk_filter == o.topk_filter && temperature == o.temperature && remask_alpha == o.remask_alpha &&
+         remask_beta == o.remask_beta && remask_random == o.remask_random;
+}
+
 int ModelConfig::SpeakerIndex(const std::string& speaker_id) const {
   for (size_t i = 0; i < speakers.size(); ++i) {
     if (speakers[i].id == speaker_id) return static_cast<int>(i);
@@ -134,7 +140,9 @@ ModelConfig SmallConfig() {
   config.rvq.phoneme_hidden = 48;
   config.cmt = TransformerConfig{96, 2, 4, 192, 0.1f};
   config.srt = TransformerConfig{96, 2, 4, 192, 0.1f};
-  config.speech.hidden = 96;
+  config.speech.hidden = 64;
+  // A smaller hashed vocabulary keeps the checkpoint under 16 MB.
+  config.text_buckets = 1024;
   config.speakers = {{"1", "speaker1", false}};
   config.default_speaker_id = "1";
   return config;

@@ -67,8 +67,9 @@ struct SpeechEncoderConfig {
   int whisper_max_positions = 1500;
 };
 
-// Iterative decoding defaults (Appendix B); profiles may override steps.
-struct GenerationConfig {
+// How windows are decoded (Appendix B defaults). The config holds the
+// model's defaults; streaming profiles copy and adjust them per window.
+struct DecodingOptions {
   int steps = 18;
   float cmt_cfg_scale = 4.0f;
   float srt_cfg_scale = 3.0f;
@@ -77,6 +78,10 @@ struct GenerationConfig {
   float remask_alpha = 0.6f;  // Weight of the semantic score.
   float remask_beta = 0.4f;   // Weight of the prediction confidence.
   float remask_random = 0.2f; // r: share of re-masked tokens chosen at random.
+
+  // Windows with equal options can share one model call.
+  bool operator==(const DecodingOptions& other) const;
+  bool operator!=(const DecodingOptions& other) const { return !(*this == other); }
 };
 
 struct SpeakerEntry {
@@ -92,7 +97,7 @@ struct ModelConfig {
   TransformerConfig cmt;
   TransformerConfig srt;
   SpeechEncoderConfig speech;
-  GenerationConfig generation;
+  DecodingOptions generation;
   int window_frames = 128;       // W: motion frames per window.
   int text_buckets = 4096;       // Hashed word vocabulary (0 = no word).
   std::vector<SpeakerEntry> speakers;

@@ -54,13 +54,6 @@ absl::StatusOr<torch::Device> ParseDevice(const std::string& text) {
   return absl::InvalidArgumentError(absl::StrCat("bad device '", text, "' (cpu or cuda:N)"));
 }
 
-bool SameDecoding(const DecodingOptions& a, const DecodingOptions& b) {
-  return a.steps == b.steps && a.cmt_cfg_scale == b.cmt_cfg_scale && a.srt_cfg_scale == b.srt_cfg_scale &&
-         a.topk_filter == b.topk_filter && a.temperature == b.temperature &&
-         a.remask_alpha == b.remask_alpha && a.remask_beta == b.remask_beta &&
-         a.remask_random == b.remask_random;
-}
-
 class TorchGestureModel : public GestureModel {
  public:
   TorchGestureModel(nn::PersonaNet net, torch::Device device, std::string device_name,
@@ -124,7 +117,7 @@ class TorchGestureModel : public GestureModel {
       if (done[first]) continue;
       std::vector<size_t> group;
       for (size_t i = first; i < requests.size(); ++i) {
-        if (!done[i] && SameDecoding(requests[i].decoding, requests[first].decoding)) {
+        if (!done[i] && requests[i].decoding == requests[first].decoding) {
           group.push_back(i);
           done[i] = true;
         }
@@ -246,15 +239,7 @@ class TorchGestureModel : public GestureModel {
       for (int part = 0; part < motion::kNumBodyParts; ++part) {
         input.locked_tokens.push_back(torch::stack(locked_rows[part]).to(device_));
       }
-      const DecodingOptions& d = requests[group[0]].decoding;
-      input.params.steps = d.steps;
-      input.params.cmt_cfg_scale = d.cmt_cfg_scale;
-      input.params.srt_cfg_scale = d.srt_cfg_scale;
-      input.params.topk_filter = d.topk_filter;
-      input.params.temperature = d.temperature;
-      input.params.remask_alpha = d.remask_alpha;
-      input.params.remask_beta = d.remask_beta;
-      input.params.remask_random = d.remask_random;
+      input.params = requests[group[0]].decoding;
 
       GenerationResult output = Generate(net_, input);
       auto motion = output.features.to(torch::kCPU, torch::kFloat32).contiguous();

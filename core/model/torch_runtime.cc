@@ -1,5 +1,7 @@
 #include "core/model/torch_runtime.h"
 
+#include <malloc.h>
+
 #include <thread>
 
 #include <ATen/Parallel.h>
@@ -8,19 +10,28 @@
 #include <torch/cuda.h>
 
 #include "absl/strings/str_cat.h"
+#include "core/util/blas_info.h"
 
 namespace persona::model {
 
-absl::Status ConfigureTorchRuntime(int intra_op_threads) {
+absl::Status ConfigureTorchRuntime(int intra_op_threads, int blas_threads) {
   if (intra_op_threads < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("threads must be >= 0, got ", intra_op_threads));
   }
-  const int threads = intra_op_threads == 0
-                          ? static_cast<int>(std::thread::hardware_concurrency())
-                          : intra_op_threads;
+  const int cores = static_cast<int>(std::thread::hardware_concurrency());
+  const int threads = intra_op_threads == 0 ? cores : intra_op_threads;
+  const int blas = blas_threads < 0 ? threads : (blas_threads == 0 ? cores : blas_threads);
+  // Inference allocates and frees the same multi-megabyte tensors every
+  // decoding step. Above glibc's default 128 KiB mmap threshold each one is a
+  // fresh mmap whose pages fault in zeroed; keeping them in the heap instead
+  // removes that churn (measured in docs/performance.md).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   try {
     at::set_num_threads(threads > 0 ? threads : 1);
+    // libtorch hands matrix products to the BLAS, whose own pool must match.
+    SetBlasThreads(blas > 0 ? blas : 1);
   } catch (const std::exception& e) {
     return absl::InternalError(absl::StrCat("cannot set torch threads: ", e.what()));
   }

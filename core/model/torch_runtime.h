@@ -20,8 +20,9 @@ struct TorchRuntimeInfo {
   int cuda_device_count = 0;
 };
 
-// Sets libtorch's intra-op thread count (0 = one per hardware thread).
-absl::Status ConfigureTorchRuntime(int intra_op_threads);
+// Sets libtorch's intra-op thread count and the BLAS pool's (0 = one per
+// hardware thread; blas_threads < 0 = the same as intra_op_threads).
+absl::Status ConfigureTorchRuntime(int intra_op_threads, int blas_threads = -1);
 
 TorchRuntimeInfo GetTorchRuntimeInfo();
 

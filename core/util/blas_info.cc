@@ -61,4 +61,13 @@ BlasInfo DetectBlas() {
   return info;
 }
 
+bool SetBlasThreads(int threads) {
+  using SetThreadsFn = void (*)(int);
+  if (auto set = reinterpret_cast<SetThreadsFn>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) {
+    set(threads);
+    return true;
+  }
+  return false;
+}
+
 }  // namespace persona

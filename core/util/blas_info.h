@@ -21,6 +21,12 @@ struct BlasInfo {
 // Inspects the running process (its loaded libraries and exported symbols).
 BlasInfo DetectBlas();
 
+// Sets the BLAS library's own worker-thread count, where it exposes one
+// (OpenBLAS keeps a pthread pool apart from libtorch's OpenMP threads; left
+// larger than libtorch's count, its idle workers spin in sched_yield and
+// steal the cores). Returns false when the BLAS has no such control.
+bool SetBlasThreads(int threads);
+
 }  // namespace persona
 
 #endif  // PERSONA_CORE_UTIL_BLAS_INFO_H_

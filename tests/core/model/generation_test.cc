@@ -43,7 +43,7 @@ GenerationBatch RandomBatch(nn::PersonaNet& net, int samples, int locked, uint64
   for (int s = 0; s < samples; ++s) {
     batch.generators.push_back(at::make_generator<at::CPUGeneratorImpl>(seed * 100 + s));
   }
-  batch.params = DecodingParams::FromConfig(c.generation);
+  batch.params = c.generation;
   return batch;
 }
 
@@ -353,7 +353,7 @@ TEST(CheckpointSizeTest, SmallConfigCheckpointIsAtMost16MB) {
   torch::manual_seed(1);
   nn::PersonaNet net(SmallConfig());
   const size_t bytes = SerializeSafetensors(ExportState(net, false)).size();
-  EXPECT_LE(bytes, 16u << 20) << bytes << " bytes";
+  EXPECT_LE(bytes, 16'000'000u) << bytes << " bytes";
   int64_t parameters = 0;
   for (const auto& p : net->parameters()) parameters += p.numel();
   RecordProperty("small_checkpoint_bytes", std::to_string(bytes));
