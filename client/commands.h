@@ -1,5 +1,6 @@
 // The persona-client subcommands. Each reads its flags, talks to the server
-// and returns a process exit code. Not thread-safe (one command per process).
+// and returns a process exit code (0 success, 1 failure, 2 usage). One
+// command per process.
 #ifndef PERSONA_CLIENT_COMMANDS_H_
 #define PERSONA_CLIENT_COMMANDS_H_
 
@@ -7,8 +8,13 @@
 
 namespace persona::client {
 
-// Runs `command` ("stream", "generate", "info" or "health").
+// Runs `command`: "stream", "generate", "info" or "health".
 int RunCommand(const std::string& command);
+
+int RunStream();
+int RunGenerate();
+int RunInfo();
+int RunHealth();
 
 }  // namespace persona::client
 

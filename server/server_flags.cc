@@ -14,8 +14,20 @@ ABSL_FLAG(std::string, tls_client_ca, "",
           "PEM CA bundle; when set, clients must present a certificate it signed");
 ABSL_FLAG(std::string, model, "", "Model directory; empty = the default model embedded in the binary");
 ABSL_FLAG(std::string, device, "cpu", "Inference device: cpu or cuda:N");
-ABSL_FLAG(std::string, precision, "fp32", "Model precision: fp32, bf16 or int8");
+ABSL_FLAG(std::string, precision, "fp32", "Model precision: fp32 or bf16");
 ABSL_FLAG(int, threads, 0, "libtorch intra-op threads; 0 = one per hardware thread");
+ABSL_FLAG(int, blas_threads, 1, "OpenBLAS threads (0 = one per hardware thread)");
+ABSL_FLAG(int, max_sessions, 64, "Concurrent sessions (streams and batch jobs); more get RESOURCE_EXHAUSTED");
+ABSL_FLAG(int, max_batch_size, 16, "Windows per model call");
+ABSL_FLAG(double, max_queue_delay_ms, 5, "How long a ready window may wait for a fuller batch");
+ABSL_FLAG(int, max_queued_windows, 256, "Inference queue bound; beyond it sessions get RESOURCE_EXHAUSTED");
+ABSL_FLAG(double, max_buffered_audio_seconds, 30, "Audio a session buffers before reads pause");
+ABSL_FLAG(int64_t, max_chunk_bytes, 1 << 20, "Largest audio or file chunk per message");
+ABSL_FLAG(double, idle_timeout_seconds, 30, "A stream with no message for this long (before end of audio) "
+                                            "ends with DEADLINE_EXCEEDED");
+ABSL_FLAG(double, max_stream_audio_seconds, 4 * 3600.0, "Most audio per stream; more is OUT_OF_RANGE");
+ABSL_FLAG(int64_t, max_upload_bytes, int64_t{256} << 20, "Largest audio file a Generate call may upload");
+ABSL_FLAG(int, max_style_frames, 30 * 120, "Longest style reference clip in frames");
 ABSL_FLAG(double, drain_deadline_seconds, 30.0,
           "On SIGTERM, how long in-flight streams may take to finish");
 
@@ -33,24 +45,45 @@ absl::StatusOr<ServerOptions> ServerOptionsFromFlags() {
   options.device = absl::GetFlag(FLAGS_device);
   options.precision = absl::GetFlag(FLAGS_precision);
   options.torch_threads = absl::GetFlag(FLAGS_threads);
+  options.blas_threads = absl::GetFlag(FLAGS_blas_threads);
+  options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
+  options.max_batch_size = absl::GetFlag(FLAGS_max_batch_size);
+  options.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
+  options.max_queued_windows = absl::GetFlag(FLAGS_max_queued_windows);
+  options.max_buffered_audio_seconds = absl::GetFlag(FLAGS_max_buffered_audio_seconds);
+  options.max_chunk_bytes = absl::GetFlag(FLAGS_max_chunk_bytes);
+  options.idle_timeout_seconds = absl::GetFlag(FLAGS_idle_timeout_seconds);
+  options.max_stream_audio_seconds = absl::GetFlag(FLAGS_max_stream_audio_seconds);
+  options.max_upload_bytes = absl::GetFlag(FLAGS_max_upload_bytes);
+  options.max_style_frames = absl::GetFlag(FLAGS_max_style_frames);
   options.drain_deadline_seconds = absl::GetFlag(FLAGS_drain_deadline_seconds);
+  return ValidateServerOptions(options);
+}
 
-  if (options.port < 0 || options.port > 65535) {
-    return absl::InvalidArgumentError(absl::StrCat("--port out of range: ", options.port));
-  }
-  if (options.metrics_port < -1 || options.metrics_port > 65535) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--metrics_port out of range: ", options.metrics_port));
-  }
+absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options) {
+  auto fail = [](absl::string_view flag, absl::string_view why) {
+    return absl::InvalidArgumentError(absl::StrCat("--", flag, " ", why));
+  };
+  if (options.port < 0 || options.port > 65535) return fail("port", "out of range");
+  if (options.metrics_port < -1 || options.metrics_port > 65535) return fail("metrics_port", "out of range");
   if (options.tls_cert_path.empty() != options.tls_key_path.empty()) {
-    return absl::InvalidArgumentError("--tls_cert and --tls_key must be given together");
+    return fail("tls_cert", "and --tls_key must be given together");
   }
   if (!options.tls_client_ca_path.empty() && options.tls_cert_path.empty()) {
-    return absl::InvalidArgumentError("--tls_client_ca needs --tls_cert and --tls_key");
+    return fail("tls_client_ca", "needs --tls_cert and --tls_key");
   }
-  if (options.drain_deadline_seconds < 0) {
-    return absl::InvalidArgumentError("--drain_deadline_seconds must be >= 0");
-  }
+  if (options.max_sessions < 1) return fail("max_sessions", "must be >= 1");
+  if (options.max_batch_size < 1) return fail("max_batch_size", "must be >= 1");
+  if (options.max_queue_delay_ms < 0) return fail("max_queue_delay_ms", "must be >= 0");
+  if (options.max_queued_windows < 1) return fail("max_queued_windows", "must be >= 1");
+  if (options.max_buffered_audio_seconds < 5) return fail("max_buffered_audio_seconds", "must be >= 5");
+  if (options.max_chunk_bytes < 1024) return fail("max_chunk_bytes", "must be >= 1024");
+  if (options.idle_timeout_seconds <= 0) return fail("idle_timeout_seconds", "must be > 0");
+  if (options.max_stream_audio_seconds <= 0) return fail("max_stream_audio_seconds", "must be > 0");
+  if (options.max_upload_bytes < 1024) return fail("max_upload_bytes", "must be >= 1024");
+  if (options.max_style_frames < 4) return fail("max_style_frames", "must be >= 4");
+  if (options.drain_deadline_seconds < 0) return fail("drain_deadline_seconds", "must be >= 0");
+  if (options.torch_threads < 0 || options.blas_threads < 0) return fail("threads", "must be >= 0");
   return options;
 }
 

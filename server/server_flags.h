@@ -11,6 +11,9 @@ namespace persona::server {
 // with a message naming the flag.
 absl::StatusOr<ServerOptions> ServerOptionsFromFlags();
 
+// The same checks for options built in code (tests).
+absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options);
+
 }  // namespace persona::server
 
 #endif  // PERSONA_SERVER_SERVER_FLAGS_H_

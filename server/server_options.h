@@ -1,8 +1,10 @@
 // Everything persona-server can be configured with. main() fills it from
-// flags (server_flags.h); tests fill it directly. Plain value type.
+// flags (server_flags.cc, documented in docs/operations.md); tests fill it
+// directly. Plain value type.
 #ifndef PERSONA_SERVER_SERVER_OPTIONS_H_
 #define PERSONA_SERVER_SERVER_OPTIONS_H_
 
+#include <cstdint>
 #include <string>
 
 namespace persona::server {
@@ -13,7 +15,7 @@ struct ServerOptions {
   int port = 50051;
   int metrics_port = 9464;  // -1 disables the /metrics endpoint.
 
-  // TLS: both set enables TLS; client_ca_path additionally requires and
+  // TLS: cert and key enable TLS; client_ca additionally requires and
   // verifies client certificates (mutual TLS).
   std::string tls_cert_path;
   std::string tls_key_path;
@@ -22,8 +24,24 @@ struct ServerOptions {
   // Model. Empty model_dir loads the default model embedded in the binary.
   std::string model_dir;
   std::string device = "cpu";      // "cpu" or "cuda:N".
-  std::string precision = "fp32";  // "fp32", "bf16" or "int8".
+  std::string precision = "fp32";  // "fp32" or "bf16".
   int torch_threads = 0;           // 0 = one per hardware thread.
+  int blas_threads = 1;            // OpenBLAS pool; see docs/performance.md.
+
+  // Engine.
+  int max_sessions = 64;
+  int max_batch_size = 16;
+  double max_queue_delay_ms = 5;
+  int max_queued_windows = 256;
+  double max_buffered_audio_seconds = 30;
+
+  // Per-stream limits.
+  int64_t max_chunk_bytes = 1 << 20;        // One AudioChunk / file chunk.
+  double idle_timeout_seconds = 30;         // No message before end of audio.
+  double max_stream_audio_seconds = 4 * 3600.0;
+  int64_t max_upload_bytes = 256 << 20;     // One Generate file.
+  int max_style_frames = 30 * 120;          // Reference clip length.
+  int max_pending_responses = 64;           // Unsent messages before reads pause.
 
   // Drain on SIGTERM: in-flight streams get this long to finish.
   double drain_deadline_seconds = 30.0;

@@ -43,6 +43,14 @@ persona_add_tests(npy_tests
   SOURCES core/util/npy_test.cc
   LIBS persona::npy)
 
+# Random-weight model directories for tests that need the real model.
+add_library(persona_random_model STATIC testing/random_model.cc)
+persona_target_defaults(persona_random_model)
+target_link_libraries(persona_random_model PUBLIC persona::model)
+add_executable(persona_make_random_model testing/make_random_model.cc)
+persona_target_defaults(persona_make_random_model)
+target_link_libraries(persona_make_random_model PRIVATE persona_random_model)
+
 # A deterministic GestureModel for engine and server tests (torch-free).
 add_library(persona_fake_model STATIC testing/fake_gesture_model.cc)
 persona_target_defaults(persona_fake_model)

@@ -53,6 +53,7 @@ class Engine {
   const model::ModelConfig& model_config() const { return worker_->model_config(); }
   std::string device() const { return worker_->device(); }
   std::string precision() const { return worker_->precision(); }
+  const std::vector<float>& speaker_betas(int index) const { return worker_->speaker_betas(index); }
   const std::vector<StreamProfile>& profiles() const { return profiles_; }
   absl::StatusOr<StreamProfile> Profile(const std::string& name) const;
   const EngineOptions& options() const { return options_; }

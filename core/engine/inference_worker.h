@@ -69,6 +69,7 @@ class InferenceWorker {
   std::string device() const { return device_; }
   std::string precision() const { return precision_; }
   bool needs_mel() const { return needs_mel_; }
+  const std::vector<float>& speaker_betas(int index) const { return speaker_betas_.at(index); }
 
  private:
   struct Job {
@@ -94,6 +95,7 @@ class InferenceWorker {
   const std::string device_;
   const std::string precision_;
   const bool needs_mel_;
+  std::vector<std::vector<float>> speaker_betas_;
 
   mutable absl::Mutex mu_;
   std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);

@@ -71,6 +71,8 @@ class GestureModel {
   virtual std::string device() const = 0;     // e.g. "cpu", "cuda:0"
   virtual std::string precision() const = 0;  // "fp32", "bf16"
   virtual bool needs_mel() const = 0;
+  // SMPL-X shape (300 betas) of speaker `index`; zeros when unknown.
+  virtual std::vector<float> SpeakerBetas(int index) const = 0;
 
   // Encodes a reference clip's style once per session. INVALID_ARGUMENT for
   // a clip too short (< 4 frames) or too long for the model.

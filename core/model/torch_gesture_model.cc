@@ -14,6 +14,7 @@
 #include "core/audio/features.h"
 #include "core/model/checkpoint.h"
 #include "core/model/generation.h"
+#include "core/model/torch_device.h"
 #include "core/motion/body_parts.h"
 #include "core/util/status_macros.h"
 
@@ -32,28 +33,6 @@ class TorchStyleCondition : public StyleCondition {
   torch::Tensor global_style_;
 };
 
-absl::StatusOr<torch::Device> ParseDevice(const std::string& text) {
-  const std::string device = absl::AsciiStrToLower(text);
-  if (device == "cpu") return torch::Device(torch::kCPU);
-  if (device.rfind("cuda", 0) == 0) {
-    int index = 0;
-    if (device.size() > 4 && (device[4] != ':' || !absl::SimpleAtoi(device.substr(5), &index))) {
-      return absl::InvalidArgumentError(absl::StrCat("bad device '", text, "' (cpu or cuda:N)"));
-    }
-    if (!torch::cuda::is_available()) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "device ", text, " requested but this libtorch build has no CUDA (Debian's libtorch is "
-          "CPU-only; use the CUDA image, see docs/operations.md)"));
-    }
-    if (index >= static_cast<int>(torch::cuda::device_count())) {
-      return absl::InvalidArgumentError(absl::StrCat("device ", text, ": only ",
-                                                     torch::cuda::device_count(), " CUDA devices"));
-    }
-    return torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(index));
-  }
-  return absl::InvalidArgumentError(absl::StrCat("bad device '", text, "' (cpu or cuda:N)"));
-}
-
 class TorchGestureModel : public GestureModel {
  public:
   TorchGestureModel(nn::PersonaNet net, torch::Device device, std::string device_name,
@@ -63,6 +42,10 @@ class TorchGestureModel : public GestureModel {
 
   absl::Status Prepare() {
     try {
+      auto betas = net_->speaker_betas.to(torch::kCPU, torch::kFloat32).contiguous();
+      for (int64_t s = 0; s < betas.size(0); ++s) {
+        betas_.emplace_back(betas[s].data_ptr<float>(), betas[s].data_ptr<float>() + betas.size(1));
+      }
       net_->eval();
       net_->to(device_);
       if (precision_ == "bf16") {
@@ -81,6 +64,7 @@ class TorchGestureModel : public GestureModel {
   std::string device() const override { return device_name_; }
   std::string precision() const override { return precision_; }
   bool needs_mel() const override { return config().speech.kind == "whisper_base"; }
+  std::vector<float> SpeakerBetas(int index) const override { return betas_.at(index); }
 
   absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(
       const motion::MotionClip& clip) override {
@@ -267,13 +251,14 @@ class TorchGestureModel : public GestureModel {
   }
 
   nn::PersonaNet net_;
+  std::vector<std::vector<float>> betas_;  // Per speaker, read once (CPU).
   torch::Device device_;
   std::string device_name_;
   std::string precision_;
 };
 
 absl::StatusOr<std::unique_ptr<GestureModel>> Wrap(nn::PersonaNet net, const ModelLoadOptions& options) {
-  PERSONA_ASSIGN_OR_RETURN(torch::Device device, ParseDevice(options.device));
+  PERSONA_ASSIGN_OR_RETURN(torch::Device device, ParseTorchDevice(options.device));
   if (options.precision != "fp32" && options.precision != "bf16") {
     return absl::InvalidArgumentError(
         absl::StrCat("precision '", options.precision, "' is not supported (fp32 or bf16)"));
@@ -284,6 +269,28 @@ absl::StatusOr<std::unique_ptr<GestureModel>> Wrap(nn::PersonaNet net, const Mod
 }
 
 }  // namespace
+
+absl::StatusOr<c10::Device> ParseTorchDevice(const std::string& text) {
+  const std::string device = absl::AsciiStrToLower(text);
+  if (device == "cpu") return torch::Device(torch::kCPU);
+  if (device.rfind("cuda", 0) == 0) {
+    int index = 0;
+    if (device.size() > 4 && (device[4] != ':' || !absl::SimpleAtoi(device.substr(5), &index))) {
+      return absl::InvalidArgumentError(absl::StrCat("bad device '", text, "' (cpu or cuda:N)"));
+    }
+    if (!torch::cuda::is_available()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "device ", text, " requested but this libtorch build has no CUDA (Debian's libtorch is "
+          "CPU-only; use the CUDA image, see docs/operations.md)"));
+    }
+    if (index >= static_cast<int>(torch::cuda::device_count())) {
+      return absl::InvalidArgumentError(absl::StrCat("device ", text, ": only ",
+                                                     torch::cuda::device_count(), " CUDA devices"));
+    }
+    return torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(index));
+  }
+  return absl::InvalidArgumentError(absl::StrCat("bad device '", text, "' (cpu or cuda:N)"));
+}
 
 absl::StatusOr<std::unique_ptr<GestureModel>> LoadGestureModel(const std::string& model_dir,
                                                                 const ModelLoadOptions& options) {

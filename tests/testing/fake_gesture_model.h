@@ -19,6 +19,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "core/model/gesture_model.h"
+#include "core/motion/smplx_layout.h"
 
 namespace persona::testing {
 
@@ -45,6 +46,9 @@ class FakeGestureModel : public model::GestureModel {
   std::string device() const override { return "fake"; }
   std::string precision() const override { return "fp32"; }
   bool needs_mel() const override { return false; }
+  std::vector<float> SpeakerBetas(int index) const override {
+    return std::vector<float>(motion::kNumBetas, 0.01f * static_cast<float>(index + 1));
+  }
   absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyle(
       const motion::MotionClip& clip) override;
   absl::StatusOr<std::vector<model::WindowResult>> GenerateWindows(

@@ -29,6 +29,7 @@ PersonaNetImpl::PersonaNetImpl(const ModelConfig& config) : config_(config) {
   }
   normalizer_mean = register_buffer("normalizer_mean", torch::zeros({motion::kFrameFeatureDims}));
   normalizer_std = register_buffer("normalizer_std", torch::ones({motion::kFrameFeatureDims}));
+  speaker_betas = register_buffer("speaker_betas", torch::zeros({config.num_speakers(), motion::kNumBetas}));
   default_style = register_buffer(
       "default_style", torch::zeros({config.num_speakers(), kNumStyledParts, config.srt.latent_dim}));
 }

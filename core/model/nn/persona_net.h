@@ -7,6 +7,8 @@
 //   normalizer.mean / normalizer.std   motion feature statistics (421)
 //   default_style                      (speakers, 3, srt latent) global
 //                                      style tokens of each speaker's data
+//   speaker_betas                      (speakers, 300) SMPL-X shape of each
+//                                      speaker (from the training clips)
 // Not thread-safe.
 #ifndef PERSONA_CORE_MODEL_NN_PERSONA_NET_H_
 #define PERSONA_CORE_MODEL_NN_PERSONA_NET_H_
@@ -41,6 +43,7 @@ class PersonaNetImpl : public torch::nn::Module {
   torch::Tensor normalizer_mean;  // (421)
   torch::Tensor normalizer_std;   // (421)
   torch::Tensor default_style;    // (num_speakers, 3, srt latent)
+  torch::Tensor speaker_betas;    // (num_speakers, 300)
 
  private:
   ModelConfig config_;

@@ -1,0 +1,84 @@
+#include "client/client_common.h"
+
+#include <algorithm>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "core/util/file_io.h"
+#include "core/util/status_macros.h"
+
+ABSL_FLAG(std::string, server, "localhost:50051", "persona-server address HOST:PORT");
+ABSL_FLAG(double, timeout_seconds, 10.0, "Deadline of unary calls (info, health)");
+ABSL_FLAG(std::string, tls_ca, "", "PEM root certificates: connect with TLS and verify the server");
+ABSL_FLAG(std::string, tls_cert, "", "PEM client certificate chain (mutual TLS)");
+ABSL_FLAG(std::string, tls_key, "", "PEM client private key (mutual TLS)");
+ABSL_FLAG(std::string, speaker, "", "Speaker id (see 'info'); empty = the model's default");
+ABSL_FLAG(std::string, style, "", "Style reference: a BEAT2 npz whose gestural style to follow");
+ABSL_FLAG(std::string, profile, "quality", "quality or low_latency");
+ABSL_FLAG(uint64_t, seed, 0, "Generation seed");
+ABSL_FLAG(std::string, rotation, "axis_angle", "Rotation format of streamed frames: axis_angle or rot6d");
+ABSL_FLAG(bool, omit_face, false, "Ask for frames without jaw, eyes and expressions");
+ABSL_FLAG(bool, json, false, "Print a one-line JSON summary as the last line");
+
+namespace persona::client {
+
+absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel() {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 << 20);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 30000);
+  const std::string ca = absl::GetFlag(FLAGS_tls_ca);
+  if (ca.empty()) {
+    return grpc::CreateCustomChannel(absl::GetFlag(FLAGS_server), grpc::InsecureChannelCredentials(), args);
+  }
+  grpc::SslCredentialsOptions ssl;
+  PERSONA_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadFileToString(ca));
+  if (!absl::GetFlag(FLAGS_tls_cert).empty()) {
+    PERSONA_ASSIGN_OR_RETURN(ssl.pem_cert_chain, ReadFileToString(absl::GetFlag(FLAGS_tls_cert)));
+    PERSONA_ASSIGN_OR_RETURN(ssl.pem_private_key, ReadFileToString(absl::GetFlag(FLAGS_tls_key)));
+  }
+  return grpc::CreateCustomChannel(absl::GetFlag(FLAGS_server), grpc::SslCredentials(ssl), args);
+}
+
+std::chrono::system_clock::time_point UnaryDeadline() {
+  return absl::ToChronoTime(absl::Now() + absl::Seconds(absl::GetFlag(FLAGS_timeout_seconds)));
+}
+
+double Percentile(std::vector<double> values, double p) {
+  if (values.empty()) return 0;
+  std::sort(values.begin(), values.end());
+  const double rank = p / 100.0 * static_cast<double>(values.size() - 1);
+  const size_t low = static_cast<size_t>(rank);
+  const size_t high = std::min(low + 1, values.size() - 1);
+  return values[low] + (rank - static_cast<double>(low)) * (values[high] - values[low]);
+}
+
+absl::Status FillGenerationOptions(persona::v1::GenerationOptions* options) {
+  options->set_speaker_id(absl::GetFlag(FLAGS_speaker));
+  if (const std::string style = absl::GetFlag(FLAGS_style); !style.empty()) {
+    PERSONA_ASSIGN_OR_RETURN(*options->mutable_style()->mutable_beat2_npz(), ReadFileToString(style));
+  }
+  const std::string profile = absl::GetFlag(FLAGS_profile);
+  if (profile == "quality") {
+    options->set_profile(persona::v1::PROFILE_QUALITY);
+  } else if (profile == "low_latency") {
+    options->set_profile(persona::v1::PROFILE_LOW_LATENCY);
+  } else {
+    return absl::InvalidArgumentError(absl::StrCat("--profile must be quality or low_latency, got '", profile, "'"));
+  }
+  options->set_seed(absl::GetFlag(FLAGS_seed));
+  const std::string rotation = absl::GetFlag(FLAGS_rotation);
+  if (rotation == "rot6d") {
+    options->mutable_output()->set_rotation_format(persona::v1::ROTATION_FORMAT_ROT6D);
+  } else if (rotation == "axis_angle") {
+    options->mutable_output()->set_rotation_format(persona::v1::ROTATION_FORMAT_AXIS_ANGLE);
+  } else {
+    return absl::InvalidArgumentError(absl::StrCat("--rotation must be axis_angle or rot6d, got '", rotation, "'"));
+  }
+  options->mutable_output()->set_omit_face(absl::GetFlag(FLAGS_omit_face));
+  return absl::OkStatus();
+}
+
+bool JsonOutput() { return absl::GetFlag(FLAGS_json); }
+
+}  // namespace persona::client

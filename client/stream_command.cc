@@ -1,0 +1,202 @@
+// persona-client stream: a live session over StreamGestures.
+#include <grpcpp/grpcpp.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/str_format.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "client/client_common.h"
+#include "client/commands.h"
+#include "client/motion_output.h"
+#include "core/audio/audio_file.h"
+#include "core/audio/resampler.h"
+#include "nlohmann/json.hpp"
+#include "proto/persona/v1/gesture_service.grpc.pb.h"
+
+ABSL_FLAG(std::string, audio, "", "Audio file (wav, flac, ogg, ...) or, for generate, a folder of them");
+ABSL_FLAG(std::string, out, "", "stream: output BEAT2 npz; generate: output folder");
+ABSL_FLAG(std::string, jsonl, "", "stream: also write every frame as a JSON line to this file");
+ABSL_FLAG(bool, as_fast_as_possible, false, "stream: send audio as fast as the server takes it, not in real time");
+ABSL_FLAG(int, chunk_ms, 100, "stream: audio per message, in milliseconds");
+
+namespace persona::client {
+namespace {
+
+using persona::v1::StreamGesturesRequest;
+using persona::v1::StreamGesturesResponse;
+
+// The client's clock for each chunk sent: (last input sample + 1, time).
+struct SendLog {
+  absl::Mutex mu;
+  std::vector<std::pair<int64_t, absl::Time>> chunks ABSL_GUARDED_BY(mu);
+
+  absl::Time TimeOfSample(int64_t sample) {
+    absl::MutexLock lock(&mu);
+    for (const auto& [end, time] : chunks) {
+      if (end >= sample) return time;
+    }
+    return chunks.empty() ? absl::Now() : chunks.back().second;
+  }
+};
+
+std::string ToS16(const float* samples, size_t count) {
+  std::string bytes(count * 2, '\0');
+  for (size_t i = 0; i < count; ++i) {
+    const float clamped = std::max(-1.0f, std::min(1.0f, samples[i]));
+    const int16_t value = static_cast<int16_t>(std::lrint(clamped * 32767.0f));
+    bytes[2 * i] = static_cast<char>(value & 0xff);
+    bytes[2 * i + 1] = static_cast<char>((value >> 8) & 0xff);
+  }
+  return bytes;
+}
+
+}  // namespace
+
+int RunStream() {
+  const std::string path = absl::GetFlag(FLAGS_audio), out_path = absl::GetFlag(FLAGS_out);
+  if (path.empty() || out_path.empty()) {
+    std::fprintf(stderr, "stream needs --audio=FILE and --out=FILE.npz\n");
+    return 2;
+  }
+  auto audio_file = audio::ReadAudioFile(path);
+  if (!audio_file.ok()) {
+    std::fprintf(stderr, "%s\n", audio_file.status().ToString().c_str());
+    return EXIT_FAILURE;
+  }
+  audio::AudioBuffer audio = *std::move(audio_file);
+  if (audio.sample_rate_hz < 8000 || audio.sample_rate_hz > 48000) {
+    // The server takes 8..48 kHz; resample anything else here.
+    auto resampled = audio::Resample(audio::Downmix(audio), audio.sample_rate_hz, 16000);
+    if (!resampled.ok()) {
+      std::fprintf(stderr, "%s\n", resampled.status().ToString().c_str());
+      return EXIT_FAILURE;
+    }
+    audio = audio::AudioBuffer{16000, 1, *std::move(resampled)};
+  }
+  const int64_t total_frames = static_cast<int64_t>(audio.samples.size()) / audio.num_channels;
+  const double duration = static_cast<double>(total_frames) / audio.sample_rate_hz;
+
+  StreamGesturesRequest config_message;
+  auto* config = config_message.mutable_config();
+  config->mutable_audio()->set_sample_rate_hz(audio.sample_rate_hz);
+  config->mutable_audio()->set_encoding(persona::v1::AUDIO_ENCODING_PCM_S16LE);
+  config->mutable_audio()->set_num_channels(audio.num_channels);
+  if (absl::Status status = FillGenerationOptions(config->mutable_options()); !status.ok()) {
+    std::fprintf(stderr, "%s\n", status.ToString().c_str());
+    return 2;
+  }
+  MotionOutput output;
+  if (absl::Status status = output.Open(absl::GetFlag(FLAGS_jsonl)); !status.ok()) {
+    std::fprintf(stderr, "%s\n", status.ToString().c_str());
+    return EXIT_FAILURE;
+  }
+  auto channel = MakeChannel();
+  if (!channel.ok()) {
+    std::fprintf(stderr, "%s\n", channel.status().ToString().c_str());
+    return EXIT_FAILURE;
+  }
+  auto stub = persona::v1::GestureService::NewStub(*channel);
+  grpc::ClientContext context;
+  // Generous, but always a deadline: the stream lasts about as long as its audio.
+  context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(120 + 3 * duration)));
+  auto stream = stub->StreamGestures(&context);
+
+  const bool fast = absl::GetFlag(FLAGS_as_fast_as_possible);
+  const int64_t chunk_frames =
+      std::max<int64_t>(1, static_cast<int64_t>(audio.sample_rate_hz) * absl::GetFlag(FLAGS_chunk_ms) / 1000);
+  SendLog sent;
+  const absl::Time start = absl::Now();
+  std::thread writer([&] {
+    if (!stream->Write(config_message)) return;
+    StreamGesturesRequest chunk;
+    for (int64_t first = 0; first < total_frames; first += chunk_frames) {
+      const int64_t count = std::min(chunk_frames, total_frames - first);
+      if (!fast) {
+        // A live microphone delivers a chunk once its audio has happened.
+        absl::SleepFor(start + absl::Seconds(static_cast<double>(first + count) / audio.sample_rate_hz) - absl::Now());
+      }
+      *chunk.mutable_audio()->mutable_data() =
+          ToS16(audio.samples.data() + first * audio.num_channels, static_cast<size_t>(count * audio.num_channels));
+      {
+        absl::MutexLock lock(&sent.mu);
+        sent.chunks.emplace_back(first + count, absl::Now());
+      }
+      if (!stream->Write(chunk)) return;
+    }
+    StreamGesturesRequest end;
+    end.mutable_end_of_audio();
+    stream->Write(end);
+    stream->WritesDone();
+  });
+
+  StreamGesturesResponse response;
+  std::vector<double> lags;
+  double first_frame_latency = -1;
+  persona::v1::StreamSummary summary;
+  std::string session_id;
+  absl::Status data_status;
+  while (stream->Read(&response)) {
+    const absl::Time now = absl::Now();
+    if (response.has_started()) {
+      output.Start(response.started());
+      session_id = response.started().session_id();
+    } else if (response.has_frames()) {
+      for (const auto& frame : response.frames().frames()) {
+        if (data_status.ok()) data_status = output.Add(frame);
+        // The frame is complete once the audio up to its end was sent.
+        const int64_t end_sample = static_cast<int64_t>(
+            std::ceil(static_cast<double>(frame.index() + 1) * audio.sample_rate_hz / 30.0));
+        lags.push_back(absl::ToDoubleSeconds(now - sent.TimeOfSample(std::min(end_sample, total_frames))));
+        if (first_frame_latency < 0) first_frame_latency = absl::ToDoubleSeconds(now - sent.TimeOfSample(1));
+      }
+    } else if (response.has_summary()) {
+      summary = response.summary();
+    }
+  }
+  writer.join();
+  const grpc::Status status = stream->Finish();
+  const double wall = absl::ToDoubleSeconds(absl::Now() - start);
+  if (!status.ok()) {
+    std::fprintf(stderr, "stream failed: %s: %s\n", absl::StatusCodeToString(static_cast<absl::StatusCode>(
+                                                         status.error_code())).c_str(),
+                 status.error_message().c_str());
+    return EXIT_FAILURE;
+  }
+  if (!data_status.ok()) {
+    std::fprintf(stderr, "bad data from the server: %s\n", data_status.ToString().c_str());
+    return EXIT_FAILURE;
+  }
+  if (absl::Status written = motion::WriteBeat2Npz(out_path, output.clip()); !written.ok()) {
+    std::fprintf(stderr, "%s\n", written.ToString().c_str());
+    return EXIT_FAILURE;
+  }
+  const double rtf = summary.audio_seconds() > 0 ? summary.compute_seconds() / summary.audio_seconds() : 0;
+  std::fprintf(stderr,
+               "session %s: %lld frames for %.2f s of audio -> %s\n"
+               "first-frame latency %.3f s, lag p50 %.3f s p95 %.3f s p99 %.3f s, real-time factor %.3f, wall %.2f s\n",
+               session_id.c_str(), static_cast<long long>(output.frames()), duration, out_path.c_str(),
+               first_frame_latency, Percentile(lags, 50), Percentile(lags, 95), Percentile(lags, 99), rtf, wall);
+  if (JsonOutput()) {
+    nlohmann::json json = {{"command", "stream"},
+                           {"session_id", session_id},
+                           {"frames", output.frames()},
+                           {"audio_seconds", duration},
+                           {"first_frame_latency_seconds", first_frame_latency},
+                           {"lag_p50_seconds", Percentile(lags, 50)},
+                           {"lag_p95_seconds", Percentile(lags, 95)},
+                           {"lag_p99_seconds", Percentile(lags, 99)},
+                           {"realtime_factor", rtf},
+                           {"server_compute_seconds", summary.compute_seconds()},
+                           {"wall_seconds", wall},
+                           {"out", out_path}};
+    std::printf("%s\n", json.dump().c_str());
+  }
+  return EXIT_SUCCESS;
+}
+
+}  // namespace persona::client

@@ -1,0 +1,228 @@
+#include "core/train/training_set.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "core/audio/features.h"
+#include "core/data/phonemes.h"
+#include "core/model/gesture_model.h"
+#include "core/motion/smplx_layout.h"
+#include "core/util/status_macros.h"
+
+namespace persona::train {
+namespace {
+
+constexpr int kMelBins = audio::kNumMels;
+
+}  // namespace
+
+absl::Status DataSource::Validate() const {
+  if (data_dir.empty() == motion_npz.empty()) {
+    return absl::InvalidArgumentError("give either a BEAT2 directory or one motion npz (with its audio)");
+  }
+  if (!motion_npz.empty() && audio.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("motion ", motion_npz, " needs its audio file"));
+  }
+  if (!(train_fraction > 0.0 && train_fraction <= 1.0)) {
+    return absl::InvalidArgumentError(absl::StrCat("train_fraction ", train_fraction, " must be in (0, 1]"));
+  }
+  if (!motion_npz.empty() && train_fraction >= 1.0) {
+    // One clip and nothing held out: there would be no evaluation data.
+    return absl::InvalidArgumentError("a single clip needs train_fraction < 1 to hold out its tail");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<data::Beat2Dataset> OpenDataset(const DataSource& source, bool held_out) {
+  PERSONA_RETURN_IF_ERROR(source.Validate());
+  data::Beat2DatasetOptions options;
+  options.speakers = source.speakers;
+  options.max_clips = source.max_clips;
+  options.keep_raw_motion = true;
+  if (held_out) {
+    options.begin_fraction = source.train_fraction < 1.0 ? source.train_fraction : 0.0;
+    options.end_fraction = 1.0;
+  } else {
+    options.begin_fraction = 0.0;
+    options.end_fraction = source.train_fraction;
+  }
+  if (!source.motion_npz.empty()) {
+    data::Beat2Dataset::ClipFiles files;
+    files.motion_npz = source.motion_npz;
+    files.audio = source.audio;
+    files.textgrid = source.textgrid;
+    files.sem = source.sem;
+    return data::Beat2Dataset::OpenClip(files, options);
+  }
+  // The held-out data of a directory is the tail of the training clips when
+  // they are split, otherwise the evaluation split.
+  options.split = held_out && source.train_fraction >= 1.0 ? source.eval_split : source.train_split;
+  return data::Beat2Dataset::Open(source.data_dir, options);
+}
+
+std::vector<model::SpeakerEntry> SpeakersOf(const data::Beat2Dataset& dataset) {
+  std::map<int, std::string> names;
+  for (const data::Beat2Clip& clip : dataset.clips()) {
+    std::vector<std::string> fields = absl::StrSplit(clip.id, '_');
+    std::string name = fields.size() > 1 ? fields[1] : absl::StrCat("speaker", clip.speaker_id);
+    names.emplace(clip.speaker_id, name);
+  }
+  std::vector<model::SpeakerEntry> speakers;
+  for (const auto& [id, name] : names) speakers.push_back({absl::StrCat(id), name, false});
+  return speakers;
+}
+
+absl::StatusOr<motion::Normalizer> NormalizerFromData(const data::Beat2Dataset& dataset) {
+  std::vector<double> sum(motion::kFrameFeatureDims, 0.0), sum_sq(motion::kFrameFeatureDims, 0.0);
+  int64_t frames = 0;
+  for (const data::Beat2Clip& clip : dataset.clips()) {
+    for (int t = 0; t < clip.features.num_frames; ++t) {
+      const float* row = clip.features.Frame(t);
+      for (int d = 0; d < motion::kFrameFeatureDims; ++d) {
+        sum[d] += row[d];
+        sum_sq[d] += static_cast<double>(row[d]) * row[d];
+      }
+    }
+    frames += clip.features.num_frames;
+  }
+  if (frames < 2) return absl::InvalidArgumentError("too few frames to compute normalisation statistics");
+  std::vector<float> mean(motion::kFrameFeatureDims), std(motion::kFrameFeatureDims);
+  for (int d = 0; d < motion::kFrameFeatureDims; ++d) {
+    const double m = sum[d] / frames;
+    mean[d] = static_cast<float>(m);
+    std[d] = static_cast<float>(std::sqrt(std::max(0.0, sum_sq[d] / frames - m * m)));
+  }
+  return motion::Normalizer::FromMeanStd(mean, std);
+}
+
+absl::StatusOr<TrainingSet> TrainingSet::Create(const data::Beat2Dataset& dataset,
+                                                const motion::Normalizer& normalizer,
+                                                const model::ModelConfig& config, int stride_frames) {
+  if (stride_frames < 1) return absl::InvalidArgumentError("window stride must be >= 1");
+  TrainingSet set;
+  set.window_frames_ = config.window_frames;
+  set.downsample_ = config.downsample_factor();
+  set.windows_of_speaker_.resize(config.speakers.size());
+  const std::vector<std::string>& vocabulary = dataset.vocabulary();
+  std::vector<bool> speaker_seen(config.speakers.size(), false);
+  for (const data::Beat2Clip& source : dataset.clips()) {
+    const int speaker_index = config.SpeakerIndex(absl::StrCat(source.speaker_id));
+    if (speaker_index < 0) {
+      return absl::InvalidArgumentError(absl::StrCat("clip ", source.id, ": speaker ", source.speaker_id,
+                                                     " is not one of the model's speakers"));
+    }
+    TrainingClip clip;
+    clip.id = source.id;
+    clip.speaker_index = speaker_index;
+    clip.num_frames = source.num_frames;
+    clip.begin_frame = source.begin_frame;
+    motion::FeatureSequence features = source.features;
+    normalizer.Normalize(&features);
+    clip.features = std::move(features.values);
+    clip.audio_features = source.audio_features;
+    clip.first_mel_frame = source.first_mel_frame;
+    clip.mel_frames = source.mel_frames;
+    clip.has_text = source.has_text;
+    clip.has_sem = source.has_sem;
+    clip.word_ids.assign(source.num_frames, 0);
+    if (source.has_text) {
+      for (int t = 0; t < source.num_frames; ++t) {
+        const int32_t id = source.word_ids[t];
+        // Id 0 is silence and -1 no interval: both are "no word" to the model.
+        if (id > 0) clip.word_ids[t] = model::HashWord(vocabulary[id], config.text_buckets);
+      }
+    }
+    clip.phones = source.phones;
+    clip.sem_category = source.sem_category;
+    clip.sem_intensity = source.sem_intensity;
+
+    ++set.coverage_.num_clips;
+    if (clip.has_text) ++set.coverage_.clips_with_text;
+    if (clip.has_text && std::any_of(clip.phones.begin(), clip.phones.end(), [](int16_t p) { return p >= 0; })) {
+      ++set.coverage_.clips_with_phones;
+    }
+    if (clip.has_sem) ++set.coverage_.clips_with_sem;
+    speaker_seen[speaker_index] = true;
+
+    const int clip_index = static_cast<int>(set.clips_.size());
+    for (int start = 0; start + set.window_frames_ <= clip.num_frames; start += stride_frames) {
+      set.windows_of_speaker_[speaker_index].push_back(static_cast<int>(set.windows_.size()));
+      set.windows_.push_back({clip_index, start});
+    }
+    set.clips_.push_back(std::move(clip));
+  }
+  set.coverage_.num_speakers = static_cast<int>(std::count(speaker_seen.begin(), speaker_seen.end(), true));
+  if (set.windows_.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("no clip has the ", set.window_frames_,
+                                                   " frames of one training window"));
+  }
+  return set;
+}
+
+const std::vector<int>& TrainingSet::WindowsOfSpeaker(int speaker_index) const {
+  return windows_of_speaker_[speaker_index];
+}
+
+TokenLabels TrainingSet::Labels(int window, int num_semantic_classes) const {
+  const WindowRef& ref = windows_[window];
+  const TrainingClip& clip = clips_[ref.clip];
+  const int tokens = tokens_per_window();
+  TokenLabels labels;
+  labels.phones.assign(tokens, -1);
+  labels.semantic_targets.assign(static_cast<size_t>(tokens) * num_semantic_classes, 0.0f);
+  labels.semantic_valid.assign(tokens, 0);
+  labels.intensity.assign(tokens, 0.0f);
+  for (int k = 0; k < tokens; ++k) {
+    const int first = ref.start + k * downsample_;
+    if (clip.has_text) {
+      // The token's phone: the most frequent label among its frames (the
+      // earliest wins a tie), so a token is never labelled by a minority.
+      std::map<int, int> counts;
+      for (int f = first; f < first + downsample_; ++f) {
+        if (clip.phones[f] >= 0) ++counts[clip.phones[f]];
+      }
+      int best = -1, best_count = 0;
+      for (int f = first; f < first + downsample_; ++f) {
+        const int phone = clip.phones[f];
+        if (phone >= 0 && counts[phone] > best_count) {
+          best = phone;
+          best_count = counts[phone];
+        }
+      }
+      labels.phones[k] = best;
+    }
+    if (clip.has_sem) {
+      float intensity = 0.0f;
+      for (int f = first; f < first + downsample_; ++f) {
+        const int category = clip.sem_category[f];
+        if (category >= 0 && category < num_semantic_classes) {
+          labels.semantic_targets[static_cast<size_t>(k) * num_semantic_classes + category] = 1.0f;
+          labels.semantic_valid[k] = 1;
+        }
+        intensity += clip.sem_intensity[f];
+      }
+      labels.intensity[k] = intensity / static_cast<float>(downsample_);
+    }
+  }
+  return labels;
+}
+
+std::vector<float> TrainingSet::WindowMel(int window) const {
+  const WindowRef& ref = windows_[window];
+  const TrainingClip& clip = clips_[ref.clip];
+  const int64_t rows = static_cast<int64_t>(window_frames_) * audio::kMelFrameRateHz / audio::kMotionFrameRateHz;
+  const int64_t first = audio::FirstMelFrameOf(clip.begin_frame + ref.start) - clip.first_mel_frame;
+  const int64_t available = static_cast<int64_t>(clip.mel_frames.size()) / kMelBins;
+  // Windows lie inside their clip, so at most a rounding row falls past it
+  // and stays zero.
+  std::vector<float> mel(static_cast<size_t>(rows) * kMelBins, 0.0f);
+  for (int64_t n = 0; n < rows && first + n < available; ++n) {
+    std::copy_n(clip.mel_frames.begin() + (first + n) * kMelBins, kMelBins, mel.begin() + n * kMelBins);
+  }
+  return mel;
+}
+
+}  // namespace persona::train

@@ -1,0 +1,165 @@
+// BidiStreamCore: issues a ServerBidiReactor's operations on behalf of many
+// threads (gRPC reactions, the inference worker, the idle reaper) under the
+// callback API's rules: one write in flight, Finish exactly once, never while
+// a write is outstanding or an operation is being started, and nothing after
+// Finish. Decisions are made under the core's lock; the gRPC calls happen
+// after releasing it, because gRPC may run reactions inline.
+//
+// The reactor pointer is used only until Finish has been called, so the core
+// (shared with other threads) may outlive the reactor. Thread-safe.
+#ifndef PERSONA_SERVER_BIDI_STREAM_CORE_H_
+#define PERSONA_SERVER_BIDI_STREAM_CORE_H_
+
+#include <grpcpp/support/server_callback.h>
+#include <grpcpp/support/status.h>
+
+#include <deque>
+#include <optional>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+
+namespace persona::server {
+
+template <typename Request, typename Response>
+class BidiStreamCore {
+ public:
+  explicit BidiStreamCore(grpc::ServerBidiReactor<Request, Response>* reactor) : reactor_(reactor) {}
+
+  // Queues a response and writes it as soon as the previous one is done.
+  // Returns false (and drops it) once Finish has been requested.
+  bool Send(Response response) {
+    Response* to_write = nullptr;
+    {
+      absl::MutexLock lock(&mu_);
+      if (finish_requested_) return false;
+      queue_.push_back(std::move(response));
+      to_write = NextWriteLocked();
+    }
+    if (to_write != nullptr) StartWrite(to_write);
+    return true;
+  }
+
+  // Ends the stream with `status`: after every queued response when `drain`,
+  // else at once (queued responses are dropped). Later calls are ignored.
+  void Finish(const grpc::Status& status, bool drain) {
+    std::optional<grpc::Status> finish;
+    {
+      absl::MutexLock lock(&mu_);
+      if (finish_requested_) return;
+      finish_requested_ = true;
+      finish_status_ = status;
+      drain_ = drain;
+      if (!drain) queue_.clear();
+      finish = FinishNowLocked();
+    }
+    if (finish) reactor_->Finish(*finish);
+  }
+
+  // Starts a read into `*request` unless one is in flight or the stream is
+  // finishing. Returns whether it started.
+  bool StartRead(Request* request) {
+    {
+      absl::MutexLock lock(&mu_);
+      if (finish_requested_ || read_in_flight_) return false;
+      read_in_flight_ = true;
+      ++starting_;
+    }
+    reactor_->StartRead(request);
+    EndStarting();
+    return true;
+  }
+
+  // Forwarded from the reactor's OnReadDone, before handling the message.
+  void OnReadDone() {
+    absl::MutexLock lock(&mu_);
+    read_in_flight_ = false;
+  }
+
+  // Forwarded from the reactor's OnWriteDone. `ok` false: the client is gone.
+  void OnWriteDone(bool ok) {
+    Response* to_write = nullptr;
+    std::optional<grpc::Status> finish;
+    {
+      absl::MutexLock lock(&mu_);
+      write_in_flight_ = false;
+      if (!ok) {
+        queue_.clear();
+        if (!finish_requested_) {
+          finish_requested_ = true;
+          finish_status_ = grpc::Status(grpc::StatusCode::CANCELLED, "client stopped reading");
+          drain_ = false;
+        }
+      }
+      to_write = NextWriteLocked();
+      if (to_write == nullptr) finish = FinishNowLocked();
+    }
+    if (to_write != nullptr) StartWrite(to_write);
+    if (finish) reactor_->Finish(*finish);
+  }
+
+  // Responses queued or being written.
+  size_t pending() const {
+    absl::MutexLock lock(&mu_);
+    return queue_.size() + (write_in_flight_ ? 1 : 0);
+  }
+  bool finish_requested() const {
+    absl::MutexLock lock(&mu_);
+    return finish_requested_;
+  }
+  // The status the stream finished (or will finish) with.
+  grpc::Status finish_status() const {
+    absl::MutexLock lock(&mu_);
+    return finish_status_;
+  }
+
+ private:
+  Response* NextWriteLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (write_in_flight_ || queue_.empty() || (finish_requested_ && !drain_)) return nullptr;
+    in_flight_ = std::move(queue_.front());
+    queue_.pop_front();
+    write_in_flight_ = true;
+    ++starting_;
+    return &in_flight_;
+  }
+
+  std::optional<grpc::Status> FinishNowLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (!finish_requested_ || finish_called_ || write_in_flight_ || starting_ > 0) return std::nullopt;
+    if (drain_ && !queue_.empty()) return std::nullopt;
+    finish_called_ = true;
+    return finish_status_;
+  }
+
+  void StartWrite(Response* response) {
+    reactor_->StartWrite(response);
+    EndStarting();
+  }
+
+  // An operation started outside the lock has been issued; a Finish that
+  // waited for it may go now.
+  void EndStarting() {
+    std::optional<grpc::Status> finish;
+    {
+      absl::MutexLock lock(&mu_);
+      --starting_;
+      finish = FinishNowLocked();
+    }
+    if (finish) reactor_->Finish(*finish);
+  }
+
+  grpc::ServerBidiReactor<Request, Response>* const reactor_;
+  mutable absl::Mutex mu_;
+  std::deque<Response> queue_ ABSL_GUARDED_BY(mu_);
+  Response in_flight_ ABSL_GUARDED_BY(mu_);  // Alive until its OnWriteDone.
+  bool write_in_flight_ ABSL_GUARDED_BY(mu_) = false;
+  bool read_in_flight_ ABSL_GUARDED_BY(mu_) = false;
+  int starting_ ABSL_GUARDED_BY(mu_) = 0;
+  bool finish_requested_ ABSL_GUARDED_BY(mu_) = false;
+  bool finish_called_ ABSL_GUARDED_BY(mu_) = false;
+  bool drain_ ABSL_GUARDED_BY(mu_) = true;
+  grpc::Status finish_status_ ABSL_GUARDED_BY(mu_);
+};
+
+}  // namespace persona::server
+
+#endif  // PERSONA_SERVER_BIDI_STREAM_CORE_H_

@@ -1,0 +1,79 @@
+// ServerMetrics: persona-server's Prometheus metrics (docs/metrics.md lists
+// every name). It is the engine's EngineObserver and the RPC layer's error
+// counter. prometheus-cpp's metrics are thread-safe, so every method may be
+// called from any thread.
+#ifndef PERSONA_SERVER_METRICS_H_
+#define PERSONA_SERVER_METRICS_H_
+
+#include <prometheus/counter.h>
+#include <prometheus/family.h>
+#include <prometheus/gauge.h>
+#include <prometheus/histogram.h>
+#include <prometheus/registry.h>
+
+#include <deque>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "core/engine/engine_observer.h"
+
+namespace persona::server {
+
+struct BuildInfo {
+  std::string version, model, device, precision;
+};
+
+class ServerMetrics : public engine::EngineObserver {
+ public:
+  ServerMetrics(std::shared_ptr<prometheus::Registry> registry, const BuildInfo& build, int max_sessions);
+
+  // EngineObserver.
+  void OnBatch(int batch_size, double compute_seconds) override;
+  void OnQueueWait(double seconds) override;
+  void OnQueueDepth(int depth) override;
+  void OnFramesEmitted(int64_t count) override;
+  void OnFrameLag(double lag_seconds) override;
+  void OnFirstFrame(double latency_seconds) override;
+  void OnAudioReceived(double seconds) override;
+  void OnActiveSessions(int count) override;
+  void OnSessionEnded(engine::SessionOutcome outcome, double audio_seconds, double compute_seconds) override;
+
+  // An RPC ended with a non-OK status (`code_name`, e.g. "INVALID_ARGUMENT").
+  void OnRpcError(const std::string& rpc, const std::string& code_name);
+  void SetDraining(bool draining);
+  // Recomputes the one-minute real-time factor; called about once a second.
+  void Tick(absl::Time now);
+
+  int active_sessions() const;
+
+ private:
+  std::shared_ptr<prometheus::Registry> registry_;
+  prometheus::Gauge& sessions_active_;
+  prometheus::Family<prometheus::Counter>& sessions_total_;
+  prometheus::Family<prometheus::Counter>& rpc_errors_;
+  prometheus::Counter& frames_;
+  prometheus::Counter& audio_seconds_;
+  prometheus::Counter& compute_seconds_;
+  prometheus::Histogram& first_frame_latency_;
+  prometheus::Histogram& lag_;
+  prometheus::Histogram& window_compute_;
+  prometheus::Histogram& queue_wait_;
+  prometheus::Histogram& batch_size_;
+  prometheus::Gauge& queue_depth_;
+  prometheus::Gauge& realtime_factor_;
+  prometheus::Gauge& draining_;
+
+  mutable absl::Mutex mu_;
+  std::map<std::string, prometheus::Counter*> error_counters_ ABSL_GUARDED_BY(mu_);
+  // (time, audio seconds total, compute seconds total) samples, last minute.
+  std::deque<std::tuple<absl::Time, double, double>> samples_ ABSL_GUARDED_BY(mu_);
+  int active_ ABSL_GUARDED_BY(mu_) = 0;
+};
+
+}  // namespace persona::server
+
+#endif  // PERSONA_SERVER_METRICS_H_

@@ -1,0 +1,274 @@
+#include "server/proto_convert.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "core/motion/motion_clip.h"
+#include "core/motion/rotation.h"
+#include "core/motion/smplx_layout.h"
+#include "core/util/status_macros.h"
+#include "core/util/version.h"
+
+namespace persona::server {
+namespace {
+
+using persona::v1::OutputOptions;
+
+bool WantsRot6d(const OutputOptions& output) {
+  return output.rotation_format() == persona::v1::ROTATION_FORMAT_ROT6D;
+}
+
+// Appends joints [first, first + count) of `poses` in the output format.
+void AppendJoints(const float* poses, int first, int count, bool rot6d,
+                  google::protobuf::RepeatedField<float>* out) {
+  for (int joint = first; joint < first + count; ++joint) {
+    const float* axis_angle = poses + 3 * joint;
+    if (rot6d) {
+      float six[6];
+      motion::AxisAngleToRot6d(axis_angle, six);
+      out->Add(six, six + 6);
+    } else {
+      out->Add(axis_angle, axis_angle + 3);
+    }
+  }
+}
+
+absl::StatusOr<motion::MotionClip> ClipFromProto(const persona::v1::SmplxClip& proto) {
+  const int64_t frames = proto.num_frames();
+  if (frames <= 0) return absl::InvalidArgumentError("style.clip.num_frames must be > 0");
+  if (proto.poses_size() != frames * motion::kPoseDims) {
+    return absl::InvalidArgumentError(absl::StrCat("style.clip.poses has ", proto.poses_size(), " values, expected ",
+                                                   frames, " x ", motion::kPoseDims));
+  }
+  if (proto.expressions_size() != 0 && proto.expressions_size() != frames * motion::kNumExpressions) {
+    return absl::InvalidArgumentError(absl::StrCat("style.clip.expressions has ", proto.expressions_size(),
+                                                   " values, expected 0 or ", frames, " x ",
+                                                   motion::kNumExpressions));
+  }
+  if (proto.transl_size() != 0 && proto.transl_size() != frames * 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("style.clip.transl has ", proto.transl_size(), " values, expected 0 or ", frames, " x 3"));
+  }
+  motion::MotionClip clip;
+  clip.num_frames = static_cast<int>(frames);
+  clip.poses.assign(proto.poses().begin(), proto.poses().end());
+  if (proto.expressions_size() > 0) {
+    clip.expressions.assign(proto.expressions().begin(), proto.expressions().end());
+  } else {
+    clip.expressions.assign(static_cast<size_t>(frames) * motion::kNumExpressions, 0.0f);
+  }
+  if (proto.transl_size() > 0) {
+    clip.trans.assign(proto.transl().begin(), proto.transl().end());
+  } else {
+    clip.trans.assign(static_cast<size_t>(frames) * 3, 0.0);
+  }
+  clip.betas.assign(motion::kNumBetas, 0.0f);
+  return clip;
+}
+
+}  // namespace
+
+absl::Status ApplyGenerationOptions(const persona::v1::GenerationOptions& proto, const engine::Engine& engine,
+                                    const ServerOptions& limits, engine::SessionOptions* options) {
+  const model::ModelConfig& config = engine.model_config();
+  const std::string speaker = proto.speaker_id().empty() ? config.default_speaker_id : proto.speaker_id();
+  options->speaker_index = config.SpeakerIndex(speaker);
+  if (options->speaker_index < 0) {
+    std::vector<std::string> known;
+    for (const auto& s : config.speakers) known.push_back(s.id);
+    return absl::InvalidArgumentError(absl::StrCat("unknown speaker_id '", speaker, "'; this model knows: ",
+                                                   absl::StrJoin(known, ", ")));
+  }
+  switch (proto.style().source_case()) {
+    case persona::v1::StyleReference::kBeat2Npz: {
+      auto clip = motion::ReadBeat2NpzBytes(proto.style().beat2_npz(), "style.beat2_npz");
+      if (!clip.ok()) return absl::InvalidArgumentError(clip.status().message());
+      options->style_clip = *std::move(clip);
+      break;
+    }
+    case persona::v1::StyleReference::kClip: {
+      PERSONA_ASSIGN_OR_RETURN(options->style_clip, ClipFromProto(proto.style().clip()));
+      break;
+    }
+    case persona::v1::StyleReference::SOURCE_NOT_SET:
+      break;
+  }
+  if (options->style_clip.has_value()) {
+    if (absl::Status valid = options->style_clip->Validate("style"); !valid.ok()) {
+      return absl::InvalidArgumentError(valid.message());
+    }
+    if (options->style_clip->num_frames < 4 || options->style_clip->num_frames > limits.max_style_frames) {
+      return absl::InvalidArgumentError(absl::StrCat("style clip has ", options->style_clip->num_frames,
+                                                     " frames; allowed 4..", limits.max_style_frames));
+    }
+  }
+  std::string profile;
+  if (proto.profile() == persona::v1::PROFILE_UNSPECIFIED || proto.profile() == persona::v1::PROFILE_QUALITY) {
+    profile = "quality";
+  } else if (proto.profile() == persona::v1::PROFILE_LOW_LATENCY) {
+    profile = "low_latency";
+  } else {
+    return absl::InvalidArgumentError(absl::StrCat("unknown profile ", proto.profile()));
+  }
+  PERSONA_ASSIGN_OR_RETURN(options->profile, engine.Profile(profile));
+  if (!persona::v1::RotationFormat_IsValid(proto.output().rotation_format())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("unknown output.rotation_format ", proto.output().rotation_format()));
+  }
+  options->seed = proto.seed();
+  return absl::OkStatus();
+}
+
+absl::StatusOr<engine::SessionOptions> SessionOptionsFromProto(const persona::v1::SessionConfig& config,
+                                                               const engine::Engine& engine,
+                                                               const ServerOptions& limits) {
+  engine::SessionOptions options;
+  const persona::v1::AudioFormat& audio = config.audio();
+  if (audio.encoding() == persona::v1::AUDIO_ENCODING_PCM_S16LE) {
+    options.audio.encoding = audio::PcmEncoding::kS16le;
+  } else if (audio.encoding() == persona::v1::AUDIO_ENCODING_PCM_F32LE) {
+    options.audio.encoding = audio::PcmEncoding::kF32le;
+  } else {
+    return absl::InvalidArgumentError("audio.encoding must be AUDIO_ENCODING_PCM_S16LE or AUDIO_ENCODING_PCM_F32LE");
+  }
+  options.audio.sample_rate_hz = static_cast<int>(audio.sample_rate_hz());
+  options.audio.num_channels = audio.num_channels() == 0 ? 1 : static_cast<int>(audio.num_channels());
+  if (audio.sample_rate_hz() < 8000 || audio.sample_rate_hz() > 48000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("audio.sample_rate_hz ", audio.sample_rate_hz(), " not supported (8000..48000)"));
+  }
+  if (options.audio.num_channels > 8) {
+    return absl::InvalidArgumentError(absl::StrCat("audio.num_channels ", audio.num_channels(), " (at most 8)"));
+  }
+  PERSONA_RETURN_IF_ERROR(ApplyGenerationOptions(config.options(), engine, limits, &options));
+  return options;
+}
+
+absl::StatusOr<std::vector<engine::WordTiming>> WordsFromProto(const persona::v1::WordTimings& words) {
+  std::vector<engine::WordTiming> out;
+  for (const auto& word : words.words()) {
+    if (!(word.start_seconds() >= 0) || !(word.end_seconds() >= word.start_seconds()) ||
+        !std::isfinite(word.end_seconds())) {
+      return absl::InvalidArgumentError(absl::StrCat("word '", word.word(), "' has bad times [",
+                                                     word.start_seconds(), ", ", word.end_seconds(), "]"));
+    }
+    out.push_back({word.word(), word.start_seconds(), word.end_seconds()});
+  }
+  return out;
+}
+
+persona::v1::ChannelLayout LayoutFor(const OutputOptions& output) {
+  persona::v1::ChannelLayout layout;
+  const bool rot6d = WantsRot6d(output);
+  layout.set_rotation_format(rot6d ? persona::v1::ROTATION_FORMAT_ROT6D : persona::v1::ROTATION_FORMAT_AXIS_ANGLE);
+  layout.set_values_per_joint(rot6d ? 6 : 3);
+  for (int joint = 1; joint <= 21; ++joint) layout.add_body_joint_names(motion::JointName(joint));
+  for (int joint = 25; joint < motion::kNumJoints; ++joint) layout.add_hand_joint_names(motion::JointName(joint));
+  layout.set_has_face(!output.omit_face());
+  layout.set_num_expressions(output.omit_face() ? 0 : motion::kNumExpressions);
+  return layout;
+}
+
+persona::v1::SessionStarted MakeSessionStarted(const std::string& session_id, const engine::Engine& engine,
+                                               const engine::SessionOptions& options,
+                                               const OutputOptions& output) {
+  persona::v1::SessionStarted started;
+  started.set_session_id(session_id);
+  started.set_model_name(engine.model_config().name);
+  started.set_frame_rate_hz(motion::kFrameRateHz);
+  *started.mutable_layout() = LayoutFor(output);
+  const std::vector<float>& betas = engine.speaker_betas(options.speaker_index);
+  started.mutable_betas()->Add(betas.begin(), betas.end());
+  started.set_profile(options.profile.name == "low_latency" ? persona::v1::PROFILE_LOW_LATENCY
+                                                            : persona::v1::PROFILE_QUALITY);
+  started.set_window_frames(options.profile.plan.window_frames);
+  started.set_hop_frames(options.profile.plan.hop_frames);
+  return started;
+}
+
+void AppendFrames(const std::vector<engine::OutputFrame>& frames, const OutputOptions& output,
+                  persona::v1::MotionFrames* out) {
+  const bool rot6d = WantsRot6d(output);
+  for (const engine::OutputFrame& frame : frames) {
+    persona::v1::MotionFrame* proto = out->add_frames();
+    proto->set_index(static_cast<uint64_t>(frame.index));
+    proto->set_time_code_seconds(frame.time_code_seconds);
+    const float* poses = frame.poses.data();
+    AppendJoints(poses, 0, 1, rot6d, proto->mutable_global_orient());
+    AppendJoints(poses, 1, 21, rot6d, proto->mutable_body_pose());
+    AppendJoints(poses, motion::kLeftHandOffset / 3, 30, rot6d, proto->mutable_hand_pose());
+    if (!output.omit_face()) {
+      AppendJoints(poses, motion::kJawJoint, 1, rot6d, proto->mutable_jaw_pose());
+      AppendJoints(poses, motion::kLeftEyeJoint, 2, rot6d, proto->mutable_eye_pose());
+      proto->mutable_expressions()->Add(frame.expressions.begin(), frame.expressions.end());
+    }
+    proto->mutable_transl()->Add(frame.transl.begin(), frame.transl.end());
+  }
+}
+
+persona::v1::StreamSummary MakeSummary(const engine::SessionSummary& summary) {
+  persona::v1::StreamSummary proto;
+  proto.set_frames(static_cast<uint64_t>(summary.frames));
+  proto.set_audio_seconds(summary.audio_seconds);
+  proto.set_compute_seconds(summary.compute_seconds);
+  proto.set_first_frame_latency_seconds(summary.first_frame_latency_seconds);
+  return proto;
+}
+
+persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerOptions& options) {
+  const model::ModelConfig& config = engine.model_config();
+  persona::v1::ModelInfo info;
+  info.set_model_name(config.name);
+  info.set_model_config(config.preset);
+  info.set_server_version(Version());
+  info.set_frame_rate_hz(motion::kFrameRateHz);
+  for (const auto& speaker : config.speakers) {
+    auto* s = info.add_speakers();
+    s->set_id(speaker.id);
+    s->set_name(speaker.name);
+    s->set_has_default_style(speaker.has_default_style);
+  }
+  info.set_default_speaker_id(config.default_speaker_id);
+  for (const engine::StreamProfile& profile : engine.profiles()) {
+    auto* p = info.add_profiles();
+    p->set_profile(profile.name == "low_latency" ? persona::v1::PROFILE_LOW_LATENCY : persona::v1::PROFILE_QUALITY);
+    p->set_name(profile.name);
+    p->set_window_frames(profile.plan.window_frames);
+    p->set_hop_frames(profile.plan.hop_frames);
+    p->set_locked_prefix_tokens(profile.plan.locked_prefix_tokens());
+    p->set_decoding_steps(profile.decoding.steps);
+    p->set_algorithmic_latency_seconds(profile.plan.AlgorithmicLatencySeconds());
+  }
+  persona::v1::Limits* limits = info.mutable_limits();
+  limits->set_max_sessions(options.max_sessions);
+  limits->set_max_chunk_bytes(static_cast<uint32_t>(options.max_chunk_bytes));
+  limits->set_min_sample_rate_hz(8000);
+  limits->set_max_sample_rate_hz(48000);
+  limits->set_idle_timeout_seconds(options.idle_timeout_seconds);
+  limits->set_max_stream_audio_seconds(options.max_stream_audio_seconds);
+  limits->set_max_upload_bytes(static_cast<uint64_t>(options.max_upload_bytes));
+  limits->set_max_style_frames(options.max_style_frames);
+  info.set_device(engine.device());
+  info.set_precision(engine.precision());
+  info.set_speech_encoder(config.speech.kind);
+  return info;
+}
+
+motion::MotionClip FramesToClip(const std::vector<engine::OutputFrame>& frames, const std::vector<float>& betas) {
+  motion::MotionClip clip;
+  clip.num_frames = static_cast<int>(frames.size());
+  clip.poses.reserve(frames.size() * motion::kPoseDims);
+  clip.expressions.reserve(frames.size() * motion::kNumExpressions);
+  clip.trans.reserve(frames.size() * 3);
+  for (const engine::OutputFrame& frame : frames) {
+    clip.poses.insert(clip.poses.end(), frame.poses.begin(), frame.poses.end());
+    clip.expressions.insert(clip.expressions.end(), frame.expressions.begin(), frame.expressions.end());
+    clip.trans.insert(clip.trans.end(), frame.transl.begin(), frame.transl.end());
+  }
+  clip.betas = betas;
+  clip.betas.resize(motion::kNumBetas, 0.0f);
+  return clip;
+}
+
+}  // namespace persona::server

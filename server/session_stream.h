@@ -1,0 +1,317 @@
+// SessionStream: what StreamGestures and Generate share. One object per RPC,
+// owned jointly by its gRPC reactor (until OnDone), the engine session (as
+// its FrameSink) and the idle reaper. It turns engine output into response
+// messages, enforces the idle timeout, and ends the RPC exactly once with a
+// precise status. Subclasses handle their request messages.
+//
+// Thread-safe: reactions, engine callbacks and the reaper may call in
+// concurrently. No lock is held while calling the session or gRPC.
+#ifndef PERSONA_SERVER_SESSION_STREAM_H_
+#define PERSONA_SERVER_SESSION_STREAM_H_
+
+#include <grpcpp/grpcpp.h>
+
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
+#include "core/engine/engine.h"
+#include "core/util/log.h"
+#include "server/bidi_stream_core.h"
+#include "server/metrics.h"
+#include "server/proto_convert.h"
+#include "server/server_options.h"
+#include "server/status_conversion.h"
+
+namespace persona::server {
+
+// Something the reaper checks for idleness about ten times a second.
+class IdleCheckable {
+ public:
+  virtual ~IdleCheckable() = default;
+  virtual void CheckIdle(absl::Time now) = 0;
+};
+
+// The live streams, for idle checks. Thread-safe.
+class StreamRegistry {
+ public:
+  void Add(const std::shared_ptr<IdleCheckable>& stream) {
+    absl::MutexLock lock(&mu_);
+    streams_.insert(stream);
+  }
+  void Remove(const std::shared_ptr<IdleCheckable>& stream) {
+    absl::MutexLock lock(&mu_);
+    streams_.erase(stream);
+  }
+  // Calls CheckIdle on every stream, outside the registry's lock.
+  void CheckIdle(absl::Time now) {
+    std::vector<std::shared_ptr<IdleCheckable>> live;
+    {
+      absl::MutexLock lock(&mu_);
+      live.assign(streams_.begin(), streams_.end());
+    }
+    for (auto& stream : live) stream->CheckIdle(now);
+  }
+  size_t size() const {
+    absl::MutexLock lock(&mu_);
+    return streams_.size();
+  }
+
+ private:
+  mutable absl::Mutex mu_;
+  std::set<std::shared_ptr<IdleCheckable>> streams_ ABSL_GUARDED_BY(mu_);
+};
+
+// What every stream needs from the server. Outlives all streams.
+struct ServiceContext {
+  engine::Engine* engine = nullptr;
+  ServerOptions options;
+  ServerMetrics* metrics = nullptr;
+  StreamRegistry* registry = nullptr;
+};
+
+// A random session id ("s-" + 16 hex digits); unguessable, unique in practice.
+std::string NewSessionId();
+
+template <typename Request, typename Response>
+class SessionStream : public engine::FrameSink,
+                      public IdleCheckable,
+                      public std::enable_shared_from_this<SessionStream<Request, Response>> {
+ public:
+  using RequestType = Request;
+  using ResponseType = Response;
+
+  SessionStream(grpc::ServerBidiReactor<Request, Response>* reactor, ServiceContext* context, std::string rpc_name)
+      : context_(context), rpc_name_(std::move(rpc_name)), core_(reactor), last_message_(absl::Now()) {}
+
+  // Registers for idle checks and starts reading. Call once, right after
+  // construction (needs shared_from_this).
+  void Begin() {
+    context_->registry->Add(this->shared_from_this());
+    core_.StartRead(&request_);
+  }
+
+  // Reactor hooks.
+  void OnReadDone(bool ok) {
+    // Move the message out before the read counts as done: another thread
+    // may start the next read into the buffer right after.
+    Request request = std::move(request_);
+    request_.Clear();
+    core_.OnReadDone();
+    if (!ok) {
+      SetReadsClosed();
+      OnHalfClose();
+      return;
+    }
+    {
+      absl::MutexLock lock(&mu_);
+      last_message_ = absl::Now();
+    }
+    if (absl::Status status = HandleRequest(request); !status.ok()) {
+      Fail(status);
+      return;
+    }
+    ResumeReading();
+  }
+
+  void OnWriteDone(bool ok) {
+    core_.OnWriteDone(ok);
+    if (!ok) CancelSession();
+    // Output drained below the limit: audio may flow again.
+    ResumeReading();
+  }
+
+  void OnCancel() {
+    CancelSession();
+    core_.Finish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled by the client"), /*drain=*/false);
+  }
+
+  void OnDone() {
+    CancelSession();
+    const grpc::Status status = core_.finish_status();
+    if (!status.ok() && context_->metrics != nullptr) {
+      context_->metrics->OnRpcError(rpc_name_, GrpcCodeName(status.error_code()));
+    }
+    std::string id;
+    {
+      absl::MutexLock lock(&mu_);
+      id = session_id_;
+    }
+    PERSONA_LOG(Info) << "rpc ended" << LogField("rpc", rpc_name_) << LogField("session", id.empty() ? "-" : id)
+                      << LogField("code", GrpcCodeName(status.error_code()))
+                      << LogField("message", status.error_message());
+    context_->registry->Remove(this->shared_from_this());
+  }
+
+  // engine::FrameSink.
+  void OnFrames(std::vector<engine::OutputFrame> frames) override {
+    constexpr size_t kMaxFramesPerMessage = 128;
+    for (size_t begin = 0; begin < frames.size(); begin += kMaxFramesPerMessage) {
+      const size_t end = std::min(frames.size(), begin + kMaxFramesPerMessage);
+      std::vector<engine::OutputFrame> part(frames.begin() + begin, frames.begin() + end);
+      OnFrameBatch(part);
+    }
+  }
+  void OnFinished(const engine::SessionSummary& summary) override {
+    OnSessionFinished(summary);
+  }
+  void OnError(const absl::Status& status) override { Fail(status); }
+  void OnAudioCapacity() override {
+    {
+      absl::MutexLock lock(&mu_);
+      engine_paused_ = false;
+    }
+    ResumeReading();
+  }
+
+  // IdleCheckable.
+  void CheckIdle(absl::Time now) override {
+    double idle = 0;
+    {
+      absl::MutexLock lock(&mu_);
+      if (!WaitingForClientLocked() || engine_paused_) return;
+      idle = absl::ToDoubleSeconds(now - last_message_);
+    }
+    if (idle > context_->options.idle_timeout_seconds) {
+      Fail(absl::DeadlineExceededError(absl::StrCat("no message for ", context_->options.idle_timeout_seconds,
+                                                    " s (idle_timeout_seconds)")));
+    }
+  }
+
+ protected:
+  // Handles one client message; a non-OK status ends the RPC with it.
+  virtual absl::Status HandleRequest(const Request& request) = 0;
+  // The client half-closed.
+  virtual void OnHalfClose() = 0;
+  // Output hooks; the defaults stream frames and the summary.
+  virtual void OnFrameBatch(const std::vector<engine::OutputFrame>& frames) {
+    Response response;
+    AppendFrames(frames, output_options(), response.mutable_frames());
+    Send(std::move(response));
+  }
+  virtual void OnSessionFinished(const engine::SessionSummary& summary) {
+    Response response;
+    *response.mutable_summary() = MakeSummary(summary);
+    Send(std::move(response));
+    Finish(absl::OkStatus());
+  }
+  // True while the stream expects client messages (idle timeout applies).
+  virtual bool WaitingForClientLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) = 0;
+
+  // Opens the engine session with this stream as its sink.
+  absl::Status OpenSession(engine::SessionOptions options, const persona::v1::OutputOptions& output) {
+    auto self = std::static_pointer_cast<engine::FrameSink>(this->shared_from_this());
+    const std::string id = NewSessionId();
+    persona::v1::SessionStarted started = MakeSessionStarted(id, *context_->engine, options, output);
+    const std::string profile = options.profile.name;
+    const int speaker = options.speaker_index;
+    const bool has_style = options.style_clip.has_value();
+    const int rate = options.audio.sample_rate_hz;
+    auto session = context_->engine->OpenSession(std::move(options), self);
+    if (!session.ok()) return session.status();
+    {
+      absl::MutexLock lock(&mu_);
+      session_ = *session;
+      session_id_ = id;
+      output_ = output;
+    }
+    PERSONA_LOG(Info) << "session started" << LogField("rpc", rpc_name_) << LogField("session", id)
+                      << LogField("speaker", context_->engine->model_config().speakers[speaker].id)
+                      << LogField("profile", profile) << LogField("style_reference", has_style)
+                      << LogField("sample_rate_hz", rate);
+    Response response;
+    *response.mutable_started() = std::move(started);
+    Send(std::move(response));
+    return absl::OkStatus();
+  }
+
+  std::shared_ptr<engine::Session> session() const {
+    absl::MutexLock lock(&mu_);
+    return session_;
+  }
+  persona::v1::OutputOptions output_options() const {
+    absl::MutexLock lock(&mu_);
+    return output_;
+  }
+  bool session_open_locked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return session_ != nullptr; }
+  std::string session_id() const {
+    absl::MutexLock lock(&mu_);
+    return session_id_;
+  }
+
+  void Send(Response response) { core_.Send(std::move(response)); }
+  void Finish(const absl::Status& status) { core_.Finish(ToGrpcStatus(status), /*drain=*/status.ok()); }
+  void Fail(const absl::Status& status) {
+    CancelSession();
+    core_.Finish(ToGrpcStatus(status), /*drain=*/false);
+  }
+  void SetEnginePaused(bool paused) {
+    absl::MutexLock lock(&mu_);
+    engine_paused_ = paused;
+  }
+  void SetReadsClosed() {
+    absl::MutexLock lock(&mu_);
+    reads_closed_ = true;
+  }
+  void CancelSession() {
+    std::shared_ptr<engine::Session> session;
+    {
+      absl::MutexLock lock(&mu_);
+      session.swap(session_);
+    }
+    if (session != nullptr) session->Cancel();
+  }
+
+  ServiceContext* const context_;
+  const std::string rpc_name_;
+  mutable absl::Mutex mu_;
+
+ private:
+  // Starts the next read unless the engine or the output asked to pause.
+  void ResumeReading() {
+    {
+      absl::MutexLock lock(&mu_);
+      if (reads_closed_ || engine_paused_) return;
+    }
+    if (core_.pending() > static_cast<size_t>(context_->options.max_pending_responses)) return;
+    core_.StartRead(&request_);
+  }
+
+  BidiStreamCore<Request, Response> core_;
+  Request request_;  // Only touched by the single outstanding read.
+  std::shared_ptr<engine::Session> session_ ABSL_GUARDED_BY(mu_);
+  std::string session_id_ ABSL_GUARDED_BY(mu_);
+  persona::v1::OutputOptions output_ ABSL_GUARDED_BY(mu_);
+  absl::Time last_message_ ABSL_GUARDED_BY(mu_);
+  bool engine_paused_ ABSL_GUARDED_BY(mu_) = false;
+  bool reads_closed_ ABSL_GUARDED_BY(mu_) = false;
+};
+
+// The gRPC reactor: forwards reactions to its SessionStream and deletes
+// itself in OnDone, as the callback API requires.
+template <typename Stream>
+class SessionReactor : public grpc::ServerBidiReactor<typename Stream::RequestType, typename Stream::ResponseType> {
+ public:
+  explicit SessionReactor(ServiceContext* context) : stream_(std::make_shared<Stream>(this, context)) {
+    stream_->Begin();
+  }
+  void OnReadDone(bool ok) override { stream_->OnReadDone(ok); }
+  void OnWriteDone(bool ok) override { stream_->OnWriteDone(ok); }
+  void OnCancel() override { stream_->OnCancel(); }
+  void OnDone() override {
+    stream_->OnDone();
+    delete this;
+  }
+
+ private:
+  std::shared_ptr<Stream> stream_;
+};
+
+}  // namespace persona::server
+
+#endif  // PERSONA_SERVER_SESSION_STREAM_H_
