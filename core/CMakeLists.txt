@@ -115,3 +115,20 @@ persona_target_defaults(persona_engine)
 target_link_libraries(persona_engine PUBLIC persona_model_api persona_audio persona_motion
   absl::synchronization absl::time absl::status absl::statusor)
 add_library(persona::engine ALIAS persona_engine)
+
+# persona_train: the training pipeline and the evaluation metrics behind
+# persona-train and persona-eval (docs/training.md). With persona_model the
+# only library whose sources include libtorch; its public headers
+# trainer.h, evaluator.h, training_set.h, metrics.h, onsets.h, plots.h and
+# progress.h are torch-free.
+add_library(persona_train STATIC
+  train/losses.cc
+  train/progress.cc
+  train/train_checkpoint.cc
+  train/trainer.cc
+  train/training_set.cc)
+persona_target_defaults(persona_train)
+target_link_libraries(persona_train
+  PUBLIC persona_model persona_data persona_engine persona_motion persona_audio persona_util
+  PRIVATE nlohmann_json::nlohmann_json absl::str_format)
+add_library(persona::train ALIAS persona_train)

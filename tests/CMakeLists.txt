@@ -32,9 +32,14 @@ persona_add_tests(util_tests
   SOURCES core/util/log_test.cc core/util/blas_info_test.cc
   LIBS persona::util)
 
+persona_add_tests(server_tests
+  SOURCES server/server_integration_test.cc
+  LIBS persona::server persona_random_model
+  LABELS integration)
+
 persona_add_tests(server_binary_tests
   SOURCES server/server_binary_test.cc
-  LIBS persona::util
+  LIBS persona::util persona::audio persona::motion persona_random_model
   LABELS integration)
 add_dependencies(server_binary_tests persona-server persona-client)
 

@@ -1,7 +1,8 @@
 # Operator tools: persona-train, persona-bench (and persona-eval).
 add_executable(persona-train train/main.cc)
 persona_target_defaults(persona-train)
-target_link_libraries(persona-train PRIVATE persona::util absl::flags_parse absl::flags_usage)
+target_link_libraries(persona-train PRIVATE persona::train persona::model persona::util
+  absl::flags_parse absl::flags_usage absl::strings)
 
 add_executable(persona-bench
   bench/main.cc

@@ -145,13 +145,13 @@ MaskedInput SemanticAwareMask(const torch::Tensor& ids, const torch::Tensor& sem
 
   auto score = semantic_score.to(torch::kCPU, torch::kFloat32);
   // Uniform picks: the smallest random draws.
-  auto random_rank = random_draw.argsort(1).argsort(1);
+  auto random_rank = random_draw.argsort(int64_t{1}).argsort(int64_t{1});
   auto forced = random_rank.lt(random_counts.unsqueeze(1));
   // Priority picks among the rest: highest P = -score (1 - t) first; the
   // tie-break is far below any priority difference that matters.
   auto priority = -score * (1.0 - t).unsqueeze(1) + 1e-6 * tie_break;
   priority = priority.masked_fill(forced, -INFINITY);
-  auto priority_rank = (-priority).argsort(1).argsort(1);
+  auto priority_rank = (-priority).argsort(int64_t{1}).argsort(int64_t{1});
   auto chosen = forced.logical_or(priority_rank.lt((counts - random_counts).unsqueeze(1)));
 
   auto input = ids.to(torch::kCPU).clone();

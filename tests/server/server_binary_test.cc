@@ -1,13 +1,18 @@
 // End-to-end checks of the persona-server executable itself: start-up log,
-// health, and a clean exit on SIGTERM.
+// health, and the SIGTERM drain that still delivers every owed frame.
 #include <signal.h>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "core/audio/audio_file.h"
+#include "core/motion/motion_clip.h"
 #include "tests/testing/fixtures.h"
+#include "tests/testing/random_model.h"
 #include "tests/testing/subprocess.h"
 
 namespace persona {
@@ -17,39 +22,100 @@ using ::testing::HasSubstr;
 
 // Extracts the integer value of `key=` from a logfmt line.
 int FieldInt(const std::string& line, const std::string& key) {
-  const size_t at = line.find(key + "=");
+  const size_t at = line.find(" " + key + "=");
   if (at == std::string::npos) return -1;
-  const size_t begin = at + key.size() + 1;
+  const size_t begin = at + key.size() + 2;
   const size_t end = line.find(' ', begin);
   int value = -1;
   if (!absl::SimpleAtoi(line.substr(begin, end - begin), &value)) return -1;
   return value;
 }
 
-TEST(ServerBinaryTest, LogsPortsVersionBlasThreadsThenExitsCleanlyOnSigterm) {
-  testing::Subprocess server(
-      {testing::BinaryDir() + "/persona-server", "--port=0", "--metrics_port=0"});
-  auto first = server.ReadStderrLine(absl::Seconds(120));
-  ASSERT_TRUE(first.has_value()) << "server printed nothing";
-  EXPECT_THAT(*first, HasSubstr("persona-server listening"));
-  const int grpc_port = FieldInt(*first, "grpc_port");
-  EXPECT_GT(grpc_port, 0) << *first;
-  EXPECT_GT(FieldInt(*first, "metrics_port"), 0) << *first;
-  EXPECT_THAT(*first, HasSubstr("version="));
-  EXPECT_THAT(*first, HasSubstr("blas="));
-  EXPECT_GT(FieldInt(*first, "torch_threads"), 0) << *first;
+class ServerBinaryTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = testing::MakeTempDir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    model_dir_ = dir_ + "/model";
+    ASSERT_TRUE(testing::WriteRandomModelDirectory(testing::SmallTestConfig(), 5, model_dir_).ok());
+  }
+  // Starts the server and returns its first log line.
+  std::string StartServer(std::unique_ptr<testing::Subprocess>* server, std::vector<std::string> extra = {}) {
+    std::vector<std::string> argv = {testing::BinaryDir() + "/persona-server", "--port=0", "--metrics_port=0",
+                                     "--listen_address=127.0.0.1", "--model=" + model_dir_};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    *server = std::make_unique<testing::Subprocess>(argv);
+    auto first = (*server)->ReadStderrLine(absl::Seconds(120));
+    return first.value_or("");
+  }
+  std::string dir_, model_dir_;
+};
+
+TEST_F(ServerBinaryTest, LogsPortsVersionBlasThreadsThenExitsCleanlyOnSigterm) {
+  std::unique_ptr<testing::Subprocess> server;
+  const std::string first = StartServer(&server);
+  EXPECT_THAT(first, HasSubstr("persona-server listening"));
+  const int grpc_port = FieldInt(first, "grpc_port");
+  EXPECT_GT(grpc_port, 0) << first;
+  EXPECT_GT(FieldInt(first, "metrics_port"), 0) << first;
+  EXPECT_THAT(first, HasSubstr("version="));
+  EXPECT_THAT(first, HasSubstr("blas="));
+  EXPECT_GT(FieldInt(first, "torch_threads"), 0) << first;
 
   const testing::CommandResult health = testing::RunCommand(
-      {testing::BinaryDir() + "/persona-client", "health",
-       absl::StrCat("--server=localhost:", grpc_port)},
+      {testing::BinaryDir() + "/persona-client", "health", absl::StrCat("--server=127.0.0.1:", grpc_port)},
       absl::Seconds(30));
   EXPECT_EQ(health.exit_code, 0) << health.stderr_text;
   EXPECT_THAT(health.stdout_text, HasSubstr("SERVING"));
 
-  server.Signal(SIGTERM);
-  auto code = server.Wait(absl::Seconds(60));
+  server->Signal(SIGTERM);
+  auto code = server->Wait(absl::Seconds(60));
   ASSERT_TRUE(code.has_value()) << "server did not exit after SIGTERM";
   EXPECT_EQ(*code, 0);
+}
+
+TEST_F(ServerBinaryTest, RefusesToStartWithABadModelDirectory) {
+  testing::Subprocess server({testing::BinaryDir() + "/persona-server", "--port=0", "--metrics_port=-1",
+                              "--model=" + dir_ + "/missing"});
+  auto code = server.Wait(absl::Seconds(120));
+  ASSERT_TRUE(code.has_value());
+  EXPECT_NE(*code, 0);
+  bool named = false;
+  for (const std::string& line : server.stderr_lines()) named = named || line.find("missing") != std::string::npos;
+  while (auto line = server.ReadStderrLine(absl::Milliseconds(100))) named = named || line->find("missing") != std::string::npos;
+  EXPECT_TRUE(named) << "the error names the directory";
+}
+
+TEST_F(ServerBinaryTest, SigtermMidStreamStillDeliversEveryOwedFrame) {
+  // Six seconds of speech-like tone, streamed at real-time pace.
+  audio::AudioBuffer audio{16000, 1, {}};
+  for (int i = 0; i < 6 * 16000; ++i) {
+    const double t = i / 16000.0;
+    audio.samples.push_back(static_cast<float>(0.2 * std::sin(2 * M_PI * 3 * t) * std::sin(2 * M_PI * 200 * t)));
+  }
+  const std::string wav = dir_ + "/speech.wav";
+  ASSERT_TRUE(audio::WriteAudioFile(wav, audio, audio::AudioFileFormat::kWavPcm16).ok());
+
+  std::unique_ptr<testing::Subprocess> server;
+  const std::string first = StartServer(&server, {"--drain_deadline_seconds=60"});
+  const int grpc_port = FieldInt(first, "grpc_port");
+  ASSERT_GT(grpc_port, 0) << first;
+  const std::string out = dir_ + "/out.npz";
+  testing::Subprocess client({testing::BinaryDir() + "/persona-client", "stream",
+                              absl::StrCat("--server=127.0.0.1:", grpc_port), "--audio=" + wav, "--out=" + out});
+  absl::SleepFor(absl::Seconds(2));
+  server->Signal(SIGTERM);  // Mid-stream: four seconds of audio still to come.
+  auto client_code = client.Wait(absl::Seconds(120));
+  ASSERT_TRUE(client_code.has_value());
+  std::string client_log;
+  while (auto line = client.ReadStderrLine(absl::Milliseconds(100))) client_log += *line + "\n";
+  for (const auto& line : client.stderr_lines()) client_log += line + "\n";
+  EXPECT_EQ(*client_code, 0) << client_log;
+  auto clip = motion::ReadBeat2Npz(out);
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  EXPECT_EQ(clip->num_frames, 180) << "every owed frame arrives despite the drain";
+  auto server_code = server->Wait(absl::Seconds(60));
+  ASSERT_TRUE(server_code.has_value());
+  EXPECT_EQ(*server_code, 0);
 }
 
 }  // namespace

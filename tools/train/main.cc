@@ -1,13 +1,136 @@
-// persona-train: trains the PersonaGest model (see docs/training.md).
+// persona-train: trains a PersonaGest model on BEAT2 data and exports a
+// model directory persona-server loads (docs/training.md).
+//
+//   persona-train --motion=clip.npz --audio=clip.wav --train_fraction=0.8 \
+//       --stats=DIR --preset=small --out=runs/default
+//   persona-train --data=BEAT2_DIR --preset=paper --device=cuda:0 --out=runs/paper
+//   persona-train ... --resume        (continue from the newest checkpoint)
 #include <cstdio>
 #include <cstdlib>
+#include <string>
+#include <thread>
+#include <vector>
 
+#include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "core/model/torch_runtime.h"
+#include "core/train/progress.h"
+#include "core/train/trainer.h"
+
+ABSL_FLAG(std::string, data, "", "BEAT2 directory (smplxflame_30/, wave16k/, textgrid/, sem/, train_test_split.csv)");
+ABSL_FLAG(std::string, motion, "", "One clip's BEAT2 motion npz (instead of --data)");
+ABSL_FLAG(std::string, audio, "", "That clip's audio file");
+ABSL_FLAG(std::string, textgrid, "", "That clip's TextGrid (optional; without it the phoneme loss is off)");
+ABSL_FLAG(std::string, sem, "", "That clip's sem file (optional; without it the semantic loss is off)");
+ABSL_FLAG(double, train_fraction, -1,
+          "Fraction of each clip to train on; the tail is held out (default 0.8 for one clip, 1 for --data)");
+ABSL_FLAG(std::string, speakers, "", "Comma-separated BEAT2 speaker ids to keep (default all)");
+ABSL_FLAG(std::string, stats, "",
+          "Directory with beatx_2_330_{mean,std}.npy and beatx_2_trans_{mean,std}.npy (default: statistics of the "
+          "training data)");
+ABSL_FLAG(std::string, preset, "small", "Model size: small or paper");
+ABSL_FLAG(std::string, name, "", "Model name (default persona-<preset>)");
+ABSL_FLAG(int64_t, stage1_steps, 20000, "RVQ-VAE training steps");
+ABSL_FLAG(int64_t, stage2_steps, 20000, "CMT + SRT training steps");
+ABSL_FLAG(int, batch, 128, "Windows per batch");
+ABSL_FLAG(int, window_stride, 20, "Frames between training windows");
+ABSL_FLAG(double, stage1_lr, 2e-4, "RVQ-VAE learning rate");
+ABSL_FLAG(double, cmt_lr, 2e-4, "Content Masked Transformer learning rate");
+ABSL_FLAG(double, srt_lr, 8e-4, "Style Residual Transformer learning rate");
+ABSL_FLAG(double, commit_weight, 0.02, "Weight of the commitment loss");
+ABSL_FLAG(uint64_t, seed, 1, "Random seed (model init, data order, masking, dropout)");
+ABSL_FLAG(int, threads, 0, "libtorch intra-op threads (0 = all cores)");
+ABSL_FLAG(int, blas_threads, -1, "BLAS threads (-1 = same as --threads)");
+ABSL_FLAG(std::string, device, "cpu", "cpu or cuda:N");
+ABSL_FLAG(std::string, out, "", "Run directory: run_config.json, train_log.csv, checkpoints/, model/");
+ABSL_FLAG(int64_t, checkpoint_every, 1000, "Write a checkpoint every N steps (0 = never)");
+ABSL_FLAG(int, keep_checkpoints, 2, "Checkpoints kept in <out>/checkpoints");
+ABSL_FLAG(bool, resume, false, "Resume from the newest checkpoint in --out");
+ABSL_FLAG(std::string, resume_from, "", "Resume from this checkpoint file");
+ABSL_FLAG(int64_t, stop_after_step, 0, "Checkpoint and stop after this global step (0 = train to the end)");
+ABSL_FLAG(std::string, whisper_weights, "",
+          "Converted Whisper-base encoder safetensors: use the whisper_base speech encoder, frozen");
+ABSL_FLAG(bool, progress, true, "Show a progress bar on stderr");
+
+namespace {
+
+std::string CommandLine(int argc, char** argv) {
+  std::vector<std::string> parts(argv, argv + argc);
+  return absl::StrJoin(parts, " ");
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage("persona-train --data=DIR --out=DIR [flags]");
+  absl::SetProgramUsageMessage(
+      "persona-train (--data=DIR | --motion=NPZ --audio=WAV) --out=DIR [--preset=small|paper] [flags]");
   absl::ParseCommandLine(argc, argv);
-  std::fprintf(stderr, "persona-train: training is not implemented yet\n");
-  return EXIT_FAILURE;
+  using persona::train::TrainOptions;
+  TrainOptions options;
+  options.command_line = CommandLine(argc, argv);
+  options.data.data_dir = absl::GetFlag(FLAGS_data);
+  options.data.motion_npz = absl::GetFlag(FLAGS_motion);
+  options.data.audio = absl::GetFlag(FLAGS_audio);
+  options.data.textgrid = absl::GetFlag(FLAGS_textgrid);
+  options.data.sem = absl::GetFlag(FLAGS_sem);
+  const double fraction = absl::GetFlag(FLAGS_train_fraction);
+  options.data.train_fraction = fraction > 0 ? fraction : (options.data.motion_npz.empty() ? 1.0 : 0.8);
+  for (absl::string_view id : absl::StrSplit(absl::GetFlag(FLAGS_speakers), ',', absl::SkipEmpty())) {
+    int speaker = 0;
+    if (!absl::SimpleAtoi(id, &speaker)) {
+      std::fprintf(stderr, "persona-train: --speakers: '%s' is not a speaker id\n", std::string(id).c_str());
+      return EXIT_FAILURE;
+    }
+    options.data.speakers.push_back(speaker);
+  }
+  options.stats_dir = absl::GetFlag(FLAGS_stats);
+  options.preset = absl::GetFlag(FLAGS_preset);
+  options.model_name = absl::GetFlag(FLAGS_name);
+  options.stage1_steps = absl::GetFlag(FLAGS_stage1_steps);
+  options.stage2_steps = absl::GetFlag(FLAGS_stage2_steps);
+  options.batch = absl::GetFlag(FLAGS_batch);
+  options.window_stride = absl::GetFlag(FLAGS_window_stride);
+  options.stage1_lr = absl::GetFlag(FLAGS_stage1_lr);
+  options.cmt_lr = absl::GetFlag(FLAGS_cmt_lr);
+  options.srt_lr = absl::GetFlag(FLAGS_srt_lr);
+  options.commit_weight = absl::GetFlag(FLAGS_commit_weight);
+  options.seed = absl::GetFlag(FLAGS_seed);
+  options.device = absl::GetFlag(FLAGS_device);
+  options.out_dir = absl::GetFlag(FLAGS_out);
+  options.checkpoint_every = absl::GetFlag(FLAGS_checkpoint_every);
+  options.keep_checkpoints = absl::GetFlag(FLAGS_keep_checkpoints);
+  options.resume = absl::GetFlag(FLAGS_resume);
+  options.resume_from = absl::GetFlag(FLAGS_resume_from);
+  options.stop_after_step = absl::GetFlag(FLAGS_stop_after_step);
+  options.whisper_weights = absl::GetFlag(FLAGS_whisper_weights);
+  options.progress = absl::GetFlag(FLAGS_progress);
+
+  const int threads = absl::GetFlag(FLAGS_threads) > 0 ? absl::GetFlag(FLAGS_threads)
+                                                       : static_cast<int>(std::thread::hardware_concurrency());
+  if (absl::Status status = persona::model::ConfigureTorchRuntime(threads, absl::GetFlag(FLAGS_blas_threads));
+      !status.ok()) {
+    std::fprintf(stderr, "persona-train: %s\n", status.ToString().c_str());
+    return EXIT_FAILURE;
+  }
+  absl::StatusOr<persona::train::TrainResult> result = persona::train::RunTraining(options);
+  if (!result.ok()) {
+    std::fprintf(stderr, "persona-train: %s\n", result.status().ToString().c_str());
+    return EXIT_FAILURE;
+  }
+  for (const auto& loss : result->losses) {
+    std::fprintf(stderr, "  loss %-32s %s  (%s)\n", loss.name.c_str(), loss.on ? "on " : "OFF", loss.reason.c_str());
+  }
+  if (!result->finished) {
+    std::fprintf(stderr, "persona-train: stopped after step %lld (checkpoint in %s/checkpoints); resume with --resume\n",
+                 static_cast<long long>(options.stop_after_step), options.out_dir.c_str());
+    return EXIT_SUCCESS;
+  }
+  std::fprintf(stderr, "persona-train: model written to %s (this run %s, total %s)\n", result->model_dir.c_str(),
+               persona::train::FormatDuration(result->wall_seconds).c_str(),
+               persona::train::FormatDuration(result->total_seconds).c_str());
+  return EXIT_SUCCESS;
 }

@@ -1,0 +1,98 @@
+# Alerts for persona-server. They read the recording rules of recording.yml,
+# so load both files. Runbook notes: docs/operations.md, "Alerts".
+groups:
+- name: persona-alerts
+  rules:
+  - alert: PersonaRealtimeFactorAboveOne
+    # Per pod: a session stays on its pod, so one slow pod is enough for its
+    # clients' frame lag to grow without bound.
+    expr: instance:persona_realtime_factor:rate5m > 1
+    for: 5m
+    labels:
+      severity: critical
+    annotations:
+      summary: "persona-server {{ $labels.instance }} is slower than real time"
+      description: >-
+        Real-time factor {{ $value | printf "%.2f" }} over 5 minutes (model seconds per audio
+        second). Live streams on this pod fall further behind every second. Check
+        persona_batch_size and persona_queue_depth: too many sessions for the device, or a
+        GPU pod running on CPU.
+
+  - alert: PersonaHighErrorRatio
+    expr: job:persona_rpc_errors:ratio_rate5m > 0.05
+    for: 10m
+    labels:
+      severity: warning
+    annotations:
+      summary: "More than 5% of persona sessions end in an error"
+      description: >-
+        {{ $value | humanizePercentage }} of StreamGestures and Generate sessions ended with a
+        non-OK status over 5 minutes. The "Errors by code" panel tells client errors
+        (INVALID_ARGUMENT, CANCELLED) from capacity (RESOURCE_EXHAUSTED) and server faults.
+
+  - alert: PersonaServerErrors
+    expr: job:persona_rpc_server_errors:ratio_rate5m > 0.01
+    for: 5m
+    labels:
+      severity: critical
+    annotations:
+      summary: "persona-server fails more than 1% of sessions itself"
+      description: >-
+        {{ $value | humanizePercentage }} of sessions ended with INTERNAL, UNKNOWN, DATA_LOSS or
+        UNIMPLEMENTED over 5 minutes. Read the server logs (level=error).
+
+  - alert: PersonaPodNearSessionLimit
+    # Readiness turns NOT_SERVING at the limit, so a full pod takes no new
+    # streams; this says the fleet's balancing or the HPA is not keeping up.
+    expr: instance:persona_sessions:saturation_ratio > 0.9
+    for: 5m
+    labels:
+      severity: warning
+    annotations:
+      summary: "persona-server {{ $labels.instance }} is at {{ $value | humanizePercentage }} of --max_sessions"
+      description: >-
+        Sessions active have stayed above 90% of persona_sessions_max for 5 minutes. New
+        sessions on this pod will get RESOURCE_EXHAUSTED.
+
+  - alert: PersonaFleetNearSessionLimit
+    expr: job:persona_sessions:saturation_ratio > 0.85
+    for: 15m
+    labels:
+      severity: critical
+    annotations:
+      summary: "The persona-server fleet is at {{ $value | humanizePercentage }} of its session capacity"
+      description: >-
+        The HPA targets 75% of --max_sessions per pod; staying above 85% for 15 minutes means
+        it cannot add pods (maxReplicas reached, no free GPU nodes, or the custom metric is
+        missing: kubectl describe hpa persona-server).
+
+  - alert: PersonaDrainTooLong
+    # Draining is bounded by --drain_deadline_seconds (540 s in
+    # deploy/k8s/base/server.flags): past it the server cancels what is left
+    # and exits. 555 s = the deadline + one scrape, and still before the
+    # kubelet's SIGKILL (10 s preStop + 555 s < 600 s grace period), so a
+    # process stuck in shutdown is seen before it is killed.
+    # tests/deploy checks these numbers against the manifests.
+    expr: max by (job, instance) (persona_draining) == 1
+    for: 555s
+    # The pod disappears soon after; keep the alert long enough to be read.
+    keep_firing_for: 15m
+    labels:
+      severity: warning
+    annotations:
+      summary: "persona-server {{ $labels.instance }} is still draining after its drain deadline"
+      description: >-
+        persona_draining has been 1 for longer than --drain_deadline_seconds. Its in-flight
+        streams should have been cancelled and the process should have exited; it is stuck in
+        shutdown and will be killed (SIGKILL) at terminationGracePeriodSeconds.
+
+  - alert: PersonaTargetDown
+    # Without this every rate-based alert above goes silent (no data) when the
+    # server is down. `up` is the scrape's own series, not a server metric.
+    expr: up{job="persona-server"} == 0
+    for: 2m
+    labels:
+      severity: critical
+    annotations:
+      summary: "Prometheus cannot scrape persona-server {{ $labels.instance }}"
+      description: "The /metrics endpoint on {{ $labels.instance }} has failed every scrape for 2 minutes."

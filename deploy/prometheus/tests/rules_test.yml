@@ -1,0 +1,186 @@
+# promtool unit tests of recording.yml and alerts.yml:
+#   promtool test rules deploy/prometheus/tests/rules_test.yml
+# (ctest runs it: tests/deploy/CMakeLists.txt).
+rule_files:
+- ../rules/recording.yml
+- ../rules/alerts.yml
+evaluation_interval: 1m
+
+tests:
+# 60 sessions a minute, every first frame between 2 s and 3 s: the quantiles
+# interpolate linearly inside the (2, 3] bucket.
+- name: first-frame latency quantiles from the histogram buckets
+  interval: 1m
+  input_series:
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",le="1"}'
+    values: '0+0x10'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",le="2"}'
+    values: '0+0x10'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",le="3"}'
+    values: '0+30x10'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",le="+Inf"}'
+    values: '0+30x10'
+  # A second pod: the fleet quantile sums both pods' buckets first.
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",le="1"}'
+    values: '0+0x10'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",le="2"}'
+    values: '0+0x10'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",le="3"}'
+    values: '0+30x10'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",le="+Inf"}'
+    values: '0+30x10'
+  promql_expr_test:
+  - expr: job:persona_first_frame_latency_seconds:p50_rate5m
+    eval_time: 10m
+    exp_samples:
+    - labels: 'job:persona_first_frame_latency_seconds:p50_rate5m{job="persona-server"}'
+      value: 2.5
+  - expr: job:persona_first_frame_latency_seconds:p95_rate5m
+    eval_time: 10m
+    exp_samples:
+    - labels: 'job:persona_first_frame_latency_seconds:p95_rate5m{job="persona-server"}'
+      value: 2.95
+
+- name: real-time factor from the counters, and its alert
+  interval: 1m
+  input_series:
+  # Pod a: 90 model seconds per 60 audio seconds (RTF 1.5): behind real time.
+  - series: 'persona_compute_seconds_total{job="persona-server",instance="a:9464"}'
+    values: '0+90x20'
+  - series: 'persona_audio_seconds_total{job="persona-server",instance="a:9464"}'
+    values: '0+60x20'
+  # Pod b: 30 per 60 (RTF 0.5): fine, must not alert.
+  - series: 'persona_compute_seconds_total{job="persona-server",instance="b:9464"}'
+    values: '0+30x20'
+  - series: 'persona_audio_seconds_total{job="persona-server",instance="b:9464"}'
+    values: '0+60x20'
+  promql_expr_test:
+  - expr: instance:persona_realtime_factor:rate5m
+    eval_time: 10m
+    exp_samples:
+    - labels: 'instance:persona_realtime_factor:rate5m{job="persona-server",instance="a:9464"}'
+      value: 1.5
+    - labels: 'instance:persona_realtime_factor:rate5m{job="persona-server",instance="b:9464"}'
+      value: 0.5
+  - expr: job:persona_realtime_factor:rate5m
+    eval_time: 10m
+    exp_samples:
+    - labels: 'job:persona_realtime_factor:rate5m{job="persona-server"}'
+      value: 1
+  alert_rule_test:
+  # The recorded series exists from 1m on; 5m `for` after that it fires.
+  - alertname: PersonaRealtimeFactorAboveOne
+    eval_time: 4m
+    exp_alerts: []
+  - alertname: PersonaRealtimeFactorAboveOne
+    eval_time: 10m
+    exp_alerts:
+    - exp_labels:
+        severity: critical
+        job: persona-server
+        instance: a:9464
+      exp_annotations:
+        summary: "persona-server a:9464 is slower than real time"
+        description: >-
+          Real-time factor 1.50 over 5 minutes (model seconds per audio
+          second). Live streams on this pod fall further behind every second. Check
+          persona_batch_size and persona_queue_depth: too many sessions for the device, or a
+          GPU pod running on CPU.
+
+- name: error ratio counts session RPCs only
+  interval: 1m
+  input_series:
+  - series: 'persona_sessions_total{job="persona-server",instance="a:9464",outcome="completed"}'
+    values: '0+48x20'
+  - series: 'persona_sessions_total{job="persona-server",instance="a:9464",outcome="failed"}'
+    values: '0+16x20'
+  - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="INTERNAL"}'
+    values: '0+8x20'
+  - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="Generate",code="INVALID_ARGUMENT"}'
+    values: '0+8x20'
+  # Not a session: left out of the ratio.
+  - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="GetModelInfo",code="INTERNAL"}'
+    values: '0+50x20'
+  promql_expr_test:
+  - expr: job:persona_rpc_errors:ratio_rate5m
+    eval_time: 15m
+    exp_samples:
+    - labels: 'job:persona_rpc_errors:ratio_rate5m{job="persona-server"}'
+      value: 0.25
+  - expr: job:persona_rpc_server_errors:ratio_rate5m
+    eval_time: 15m
+    exp_samples:
+    - labels: 'job:persona_rpc_server_errors:ratio_rate5m{job="persona-server"}'
+      value: 0.125
+  alert_rule_test:
+  - alertname: PersonaServerErrors
+    eval_time: 15m
+    exp_alerts:
+    - exp_labels:
+        severity: critical
+        job: persona-server
+      exp_annotations:
+        summary: "persona-server fails more than 1% of sessions itself"
+        description: >-
+          12.5% of sessions ended with INTERNAL, UNKNOWN, DATA_LOSS or
+          UNIMPLEMENTED over 5 minutes. Read the server logs (level=error).
+
+- name: saturation near the session limit
+  interval: 1m
+  input_series:
+  - series: 'persona_sessions_active{job="persona-server",instance="a:9464"}'
+    values: '60x20'
+  - series: 'persona_sessions_max{job="persona-server",instance="a:9464"}'
+    values: '64x20'
+  - series: 'persona_sessions_active{job="persona-server",instance="b:9464"}'
+    values: '8x20'
+  - series: 'persona_sessions_max{job="persona-server",instance="b:9464"}'
+    values: '64x20'
+  promql_expr_test:
+  - expr: job:persona_sessions:saturation_ratio
+    eval_time: 5m
+    exp_samples:
+    - labels: 'job:persona_sessions:saturation_ratio{job="persona-server"}'
+      value: 0.53125
+  alert_rule_test:
+  - alertname: PersonaPodNearSessionLimit
+    eval_time: 10m
+    exp_alerts:
+    - exp_labels:
+        severity: warning
+        job: persona-server
+        instance: a:9464
+      exp_annotations:
+        summary: "persona-server a:9464 is at 93.75% of --max_sessions"
+        description: >-
+          Sessions active have stayed above 90% of persona_sessions_max for 5 minutes. New
+          sessions on this pod will get RESOURCE_EXHAUSTED.
+  - alertname: PersonaFleetNearSessionLimit
+    eval_time: 20m
+    exp_alerts: []
+
+- name: drain past its deadline
+  interval: 15s
+  input_series:
+  - series: 'persona_draining{job="persona-server",instance="a:9464"}'
+    values: '1x60'
+  - series: 'persona_draining{job="persona-server",instance="b:9464"}'
+    values: '0x60'
+  alert_rule_test:
+  # Draining for 540 s (the drain deadline) is still normal.
+  - alertname: PersonaDrainTooLong
+    eval_time: 9m
+    exp_alerts: []
+  - alertname: PersonaDrainTooLong
+    eval_time: 10m
+    exp_alerts:
+    - exp_labels:
+        severity: warning
+        job: persona-server
+        instance: a:9464
+      exp_annotations:
+        summary: "persona-server a:9464 is still draining after its drain deadline"
+        description: >-
+          persona_draining has been 1 for longer than --drain_deadline_seconds. Its in-flight
+          streams should have been cancelled and the process should have exited; it is stuck in
+          shutdown and will be killed (SIGKILL) at terminationGracePeriodSeconds.
