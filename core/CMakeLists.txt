@@ -40,7 +40,11 @@ add_library(persona_model STATIC
   model/torch_gesture_model.cc
   model/torch_runtime.cc)
 persona_target_defaults(persona_model)
-target_link_libraries(persona_model PUBLIC persona_model_api persona_audio ${TORCH_LIBRARIES})
+# The BLAS libtorch uses (libblas.so.3, resolved by the alternatives system),
+# called directly for batched small matrix products (nn/layers.cc).
+find_library(PERSONA_BLAS_LIBRARY blas REQUIRED)
+target_link_libraries(persona_model PUBLIC persona_model_api persona_audio ${TORCH_LIBRARIES}
+  PRIVATE ${PERSONA_BLAS_LIBRARY})
 add_library(persona::model ALIAS persona_model)
 
 # ---- Motion, audio and dataset layer (docs/data.md). No torch, no gRPC.
@@ -122,13 +126,17 @@ add_library(persona::engine ALIAS persona_engine)
 # trainer.h, evaluator.h, training_set.h, metrics.h, onsets.h, plots.h and
 # progress.h are torch-free.
 add_library(persona_train STATIC
+  train/evaluator.cc
   train/losses.cc
+  train/metrics.cc
+  train/onsets.cc
+  train/plots.cc
   train/progress.cc
   train/train_checkpoint.cc
   train/trainer.cc
   train/training_set.cc)
 persona_target_defaults(persona_train)
 target_link_libraries(persona_train
-  PUBLIC persona_model persona_data persona_engine persona_motion persona_audio persona_util
-  PRIVATE nlohmann_json::nlohmann_json absl::str_format)
+  PUBLIC persona_model persona_data persona_engine persona_motion persona_audio persona_npy persona_util
+  PRIVATE nlohmann_json::nlohmann_json absl::str_format PkgConfig::CAIRO PkgConfig::FFTW3F)
 add_library(persona::train ALIAS persona_train)

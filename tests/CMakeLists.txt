@@ -111,3 +111,19 @@ target_link_libraries(persona_data_bench PRIVATE persona_testing persona::audio 
 if(PERSONA_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
+add_subdirectory(deploy)
+
+# ---- Training and evaluation (docs/training.md).
+persona_add_tests(train_tests
+  SOURCES
+    core/train/evaluator_test.cc
+    core/train/metrics_test.cc
+    core/train/trainer_test.cc
+  LIBS persona::train nlohmann_json::nlohmann_json)
+
+# The persona-train / persona-eval executables end to end.
+persona_add_tests(tools_tests
+  SOURCES tools/train_eval_tools_test.cc
+  LIBS persona::data persona::util
+  LABELS integration)
+add_dependencies(tools_tests persona-train persona-eval)

@@ -1,12 +1,19 @@
-# Operator tools: persona-train, persona-bench (and persona-eval).
+# Operator tools: persona-train, persona-eval, persona-bench.
 add_executable(persona-train train/main.cc)
 persona_target_defaults(persona-train)
 target_link_libraries(persona-train PRIVATE persona::train persona::model persona::util
   absl::flags_parse absl::flags_usage absl::strings)
 
+add_executable(persona-eval eval/main.cc)
+persona_target_defaults(persona-eval)
+target_link_libraries(persona-eval PRIVATE persona::train persona::model persona::util
+  absl::flags_parse absl::flags_usage absl::strings)
+
 add_executable(persona-bench
   bench/main.cc
-  bench/model_bench.cc)
+  bench/model_bench.cc
+  bench/sessions_bench.cc)
 persona_target_defaults(persona-bench)
-target_link_libraries(persona-bench PRIVATE persona::util persona::model nlohmann_json::nlohmann_json
+target_compile_definitions(persona-bench PRIVATE PERSONA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(persona-bench PRIVATE persona::util persona::model persona::engine nlohmann_json::nlohmann_json
   absl::flags_parse absl::flags_usage absl::str_format)

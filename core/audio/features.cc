@@ -32,27 +32,32 @@ double MelToHz(double mel) {
   return mel < 15.0 ? kFSp * mel : 1000.0 * std::exp(log_step * (mel - 15.0));
 }
 
-std::vector<float> BuildMelFilterbank() {
-  // librosa.filters.mel(sr=16000, n_fft=400, n_mels=80, fmin=0, fmax=8000,
-  // htk=False, norm='slaney'), computed in double and stored as float.
-  std::vector<double> mel_hz(kNumMels + 2);
-  const double mel_max = HzToMel(kSampleRateHz / 2.0);
-  for (int i = 0; i < kNumMels + 2; ++i) mel_hz[i] = MelToHz(mel_max * i / (kNumMels + 1));
-  std::vector<float> weights(static_cast<size_t>(kNumMels) * kNumFftBins, 0.0f);
-  for (int m = 0; m < kNumMels; ++m) {
+}  // namespace
+
+std::vector<float> SlaneyMelFilterbank(int sample_rate_hz, int fft_size, int num_mels) {
+  // librosa.filters.mel(sr, n_fft, n_mels, fmin=0, fmax=sr/2, htk=False,
+  // norm='slaney'), computed in double and stored as float.
+  const int bins = fft_size / 2 + 1;
+  std::vector<double> mel_hz(num_mels + 2);
+  const double mel_max = HzToMel(sample_rate_hz / 2.0);
+  for (int i = 0; i < num_mels + 2; ++i) mel_hz[i] = MelToHz(mel_max * i / (num_mels + 1));
+  std::vector<float> weights(static_cast<size_t>(num_mels) * bins, 0.0f);
+  for (int m = 0; m < num_mels; ++m) {
     const double lower_width = mel_hz[m + 1] - mel_hz[m];
     const double upper_width = mel_hz[m + 2] - mel_hz[m + 1];
     const double area_norm = 2.0 / (mel_hz[m + 2] - mel_hz[m]);
-    for (int k = 0; k < kNumFftBins; ++k) {
-      const double hz = static_cast<double>(k) * kSampleRateHz / kFftSize;
+    for (int k = 0; k < bins; ++k) {
+      const double hz = static_cast<double>(k) * sample_rate_hz / fft_size;
       const double rising = (hz - mel_hz[m]) / lower_width;
       const double falling = (mel_hz[m + 2] - hz) / upper_width;
-      weights[static_cast<size_t>(m) * kNumFftBins + k] =
+      weights[static_cast<size_t>(m) * bins + k] =
           static_cast<float>(std::max(0.0, std::min(rising, falling)) * area_norm);
     }
   }
   return weights;
 }
+
+namespace {
 
 // The filterbank's nonzero runs: each band covers a few bins.
 struct MelBand {
@@ -128,7 +133,7 @@ int64_t NumMelFrames(int64_t num_samples_16k) {
 }
 
 const std::vector<float>& MelFilterbank() {
-  static const std::vector<float>* const filterbank = new std::vector<float>(BuildMelFilterbank());
+  static const std::vector<float>* const filterbank = new std::vector<float>(SlaneyMelFilterbank(kSampleRateHz, kFftSize, kNumMels));
   return *filterbank;
 }
 

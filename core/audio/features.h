@@ -62,6 +62,11 @@ int64_t NumMelFrames(int64_t num_samples_16k);
 // The mel filterbank, kNumMels rows of kNumFftBins weights (row-major).
 const std::vector<float>& MelFilterbank();
 
+// librosa.filters.mel(sr=sample_rate_hz, n_fft=fft_size, n_mels=num_mels)
+// (fmin 0, fmax sr/2, Slaney scale and area norm): num_mels rows of
+// fft_size / 2 + 1 weights. MelFilterbank() is (16000, 400, 80).
+std::vector<float> SlaneyMelFilterbank(int sample_rate_hz, int fft_size, int num_mels);
+
 // FFTW's planner is not thread-safe; every FFTW plan creation or
 // destruction in the process must hold this mutex.
 absl::Mutex& FftwPlannerMutex();

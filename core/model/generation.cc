@@ -28,6 +28,20 @@ torch::Tensor GumbelFromUniform(const torch::Tensor& uniform) {
   return -torch::log(-torch::log(uniform.clamp(1e-20, 1.0 - 1e-7)));
 }
 
+// Draws one token per row from the top-k filtered, tempered distribution of
+// `logits` (B, T, V) with the Gumbel-max trick. Only the k kept logits can
+// win, so the noise is drawn for those alone (V / k times fewer random
+// numbers than noising the whole vocabulary; same distribution).
+torch::Tensor SampleTopK(const torch::Tensor& logits, double filter, double temperature,
+                         const std::vector<at::Generator>& generators) {
+  const int64_t vocabulary = logits.size(-1);
+  const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
+  auto [values, indices] = logits.topk(k, -1);
+  auto noise = GumbelFromUniform(PerSampleUniform(generators, {logits.size(1), k}, logits.device()));
+  auto choice = (values / std::max(temperature, 1e-10) + noise).argmax(-1, /*keepdim=*/true);
+  return indices.gather(-1, choice).squeeze(-1);
+}
+
 // Masks `counts[b]` tokens per row among the candidates (finite score):
 // a share `random_share` chosen uniformly at random, the rest those with
 // the lowest score.
@@ -119,12 +133,12 @@ torch::Tensor DecodeContent(nn::ContentMaskedTransformer& cmt, int part, const G
     if (observer) observer(part, step, ids, is_mask);
 
     auto logits = GuidedContentLogits(cmt, ids, speech, batch.speaker, params.cmt_cfg_scale);
-    auto filtered = TopKFilter(logits, params.topk_filter);
-    auto gumbel = GumbelFromUniform(PerSampleUniform(batch.generators, {tokens, logits.size(-1)}, device));
-    auto predicted = (filtered / std::max(params.temperature, 1e-10f) + gumbel).argmax(-1);
+    auto predicted = SampleTopK(logits, params.topk_filter, params.temperature, batch.generators);
     ids = torch::where(is_mask, predicted, ids);
-    // Confidence from the unfiltered guided distribution (as MoMask).
-    auto confidence = torch::softmax(logits, -1).gather(-1, predicted.unsqueeze(-1)).squeeze(-1);
+    // Confidence from the unfiltered guided distribution (as MoMask):
+    // exp(logit - logsumexp) without materialising the softmax.
+    auto confidence =
+        torch::exp(logits.gather(-1, predicted.unsqueeze(-1)).squeeze(-1) - torch::logsumexp(logits, -1));
     auto remask_score = params.remask_alpha * semantic * (1.0 - t) + params.remask_beta * confidence;
     scores = torch::where(is_mask, remask_score, torch::full_like(scores, INFINITY));
   }
@@ -135,7 +149,7 @@ torch::Tensor DecodeContent(nn::ContentMaskedTransformer& cmt, int part, const G
 torch::Tensor DecodeStyle(nn::StyleResidualTransformer& srt, int part, const GenerationBatch& batch,
                           const torch::Tensor& content) {
   const DecodingOptions& params = batch.params;
-  const int64_t samples = content.size(0), tokens = content.size(1);
+  const int64_t samples = content.size(0);
   const torch::Device device = content.device();
   auto global = batch.global_style.select(1, part);
   auto history = srt->InputEmbedding(content, {}, 0);
@@ -147,9 +161,7 @@ torch::Tensor DecodeStyle(nn::StyleResidualTransformer& srt, int part, const Gen
                       .to(torch::kFloat32);
     logits = GuidanceMix(logits.narrow(0, 0, samples), logits.narrow(0, samples, samples),
                          params.srt_cfg_scale);
-    auto filtered = TopKFilter(logits, params.topk_filter);
-    auto gumbel = GumbelFromUniform(PerSampleUniform(batch.generators, {tokens, logits.size(-1)}, device));
-    auto predicted = (filtered / std::max(params.temperature, 1e-10f) + gumbel).argmax(-1);
+    auto predicted = SampleTopK(logits, params.topk_filter, params.temperature, batch.generators);
     layers.push_back(predicted);
     history = srt->AddLayer(history, predicted, layer);
   }

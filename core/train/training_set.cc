@@ -101,6 +101,19 @@ absl::StatusOr<motion::Normalizer> NormalizerFromData(const data::Beat2Dataset& 
 absl::StatusOr<TrainingSet> TrainingSet::Create(const data::Beat2Dataset& dataset,
                                                 const motion::Normalizer& normalizer,
                                                 const model::ModelConfig& config, int stride_frames) {
+  return Build(dataset, normalizer, config, stride_frames, /*require_windows=*/true);
+}
+
+absl::StatusOr<TrainingSet> TrainingSet::CreateForEvaluation(const data::Beat2Dataset& dataset,
+                                                             const motion::Normalizer& normalizer,
+                                                             const model::ModelConfig& config, int stride_frames) {
+  return Build(dataset, normalizer, config, stride_frames, /*require_windows=*/false);
+}
+
+absl::StatusOr<TrainingSet> TrainingSet::Build(const data::Beat2Dataset& dataset,
+                                               const motion::Normalizer& normalizer,
+                                               const model::ModelConfig& config, int stride_frames,
+                                               bool require_windows) {
   if (stride_frames < 1) return absl::InvalidArgumentError("window stride must be >= 1");
   TrainingSet set;
   set.window_frames_ = config.window_frames;
@@ -155,7 +168,7 @@ absl::StatusOr<TrainingSet> TrainingSet::Create(const data::Beat2Dataset& datase
     set.clips_.push_back(std::move(clip));
   }
   set.coverage_.num_speakers = static_cast<int>(std::count(speaker_seen.begin(), speaker_seen.end(), true));
-  if (set.windows_.empty()) {
+  if (require_windows && set.windows_.empty()) {
     return absl::InvalidArgumentError(absl::StrCat("no clip has the ", set.window_frames_,
                                                    " frames of one training window"));
   }
@@ -210,19 +223,20 @@ TokenLabels TrainingSet::Labels(int window, int num_semantic_classes) const {
   return labels;
 }
 
-std::vector<float> TrainingSet::WindowMel(int window) const {
-  const WindowRef& ref = windows_[window];
-  const TrainingClip& clip = clips_[ref.clip];
-  const int64_t rows = static_cast<int64_t>(window_frames_) * audio::kMelFrameRateHz / audio::kMotionFrameRateHz;
-  const int64_t first = audio::FirstMelFrameOf(clip.begin_frame + ref.start) - clip.first_mel_frame;
+std::vector<float> ClipMelRows(const TrainingClip& clip, int start, int frames) {
+  const int64_t rows = static_cast<int64_t>(frames) * audio::kMelFrameRateHz / audio::kMotionFrameRateHz;
+  const int64_t first = audio::FirstMelFrameOf(clip.begin_frame + start) - clip.first_mel_frame;
   const int64_t available = static_cast<int64_t>(clip.mel_frames.size()) / kMelBins;
-  // Windows lie inside their clip, so at most a rounding row falls past it
-  // and stays zero.
   std::vector<float> mel(static_cast<size_t>(rows) * kMelBins, 0.0f);
   for (int64_t n = 0; n < rows && first + n < available; ++n) {
     std::copy_n(clip.mel_frames.begin() + (first + n) * kMelBins, kMelBins, mel.begin() + n * kMelBins);
   }
   return mel;
+}
+
+std::vector<float> TrainingSet::WindowMel(int window) const {
+  const WindowRef& ref = windows_[window];
+  return ClipMelRows(clips_[ref.clip], ref.start, window_frames_);
 }
 
 }  // namespace persona::train

@@ -103,6 +103,11 @@ struct TokenLabels {
   std::vector<float> intensity;         // Mean sem intensity of the token's frames.
 };
 
+// The 100 Hz mel rows of frames [start, start + frames) of `clip`: exactly
+// frames * 100 / 30 rows from the first row frame `start` owns, as the
+// serving engine cuts a window's rows; rows past the clip stay zero.
+std::vector<float> ClipMelRows(const TrainingClip& clip, int start, int frames);
+
 // The normalised training data. Immutable after Create: thread-safe.
 class TrainingSet {
  public:
@@ -113,6 +118,11 @@ class TrainingSet {
   static absl::StatusOr<TrainingSet> Create(const data::Beat2Dataset& dataset,
                                             const motion::Normalizer& normalizer,
                                             const model::ModelConfig& config, int stride_frames);
+  // The same with clips shorter than a window kept (they give no window)
+  // and no error when no window exists; for evaluation data.
+  static absl::StatusOr<TrainingSet> CreateForEvaluation(const data::Beat2Dataset& dataset,
+                                                         const motion::Normalizer& normalizer,
+                                                         const model::ModelConfig& config, int stride_frames);
 
   const std::vector<TrainingClip>& clips() const { return clips_; }
   const std::vector<WindowRef>& windows() const { return windows_; }
@@ -125,13 +135,14 @@ class TrainingSet {
 
   // Token-rate labels of window `window`.
   TokenLabels Labels(int window, int num_semantic_classes) const;
-  // 100 Hz mel rows of window `window`: exactly
-  // window_frames * 100 / 30 rows (zero-padded past the clip), as the
-  // serving engine cuts them.
+  // ClipMelRows of window `window`.
   std::vector<float> WindowMel(int window) const;
 
  private:
   TrainingSet() = default;
+  static absl::StatusOr<TrainingSet> Build(const data::Beat2Dataset& dataset, const motion::Normalizer& normalizer,
+                                           const model::ModelConfig& config, int stride_frames,
+                                           bool require_windows);
 
   std::vector<TrainingClip> clips_;
   std::vector<WindowRef> windows_;

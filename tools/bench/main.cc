@@ -14,6 +14,7 @@
 #include "absl/flags/usage.h"
 #include "core/util/blas_info.h"
 #include "tools/bench/model_bench.h"
+#include "tools/bench/sessions_bench.h"
 
 ABSL_FLAG(std::string, config, "small", "Model preset for the model benchmark: small or paper");
 ABSL_FLAG(std::string, device, "cpu", "cpu or cuda:N");
@@ -26,6 +27,15 @@ ABSL_FLAG(int, windows, 5, "Measured model calls (after one warm-up)");
 ABSL_FLAG(int, steps, 0, "Decoding steps (0 = the config's 18)");
 ABSL_FLAG(int, locked_tokens, 0, "Locked prefix tokens per window (0 = first window)");
 ABSL_FLAG(bool, json, false, "Print the figures as one JSON object on the last line");
+ABSL_FLAG(std::string, trace, "", "Model benchmark: write a Chrome trace of the measured calls");
+ABSL_FLAG(int, sessions, 0, "Run N concurrent real-time-paced sessions through the engine");
+ABSL_FLAG(bool, sweep, false, "With --sessions: try 1, 2, 4, ... up to N and report the largest real-time N");
+ABSL_FLAG(std::string, profile, "quality", "Sessions benchmark profile: quality or low_latency");
+ABSL_FLAG(std::string, model, "", "Sessions benchmark model directory (empty: random weights of --config)");
+ABSL_FLAG(std::string, audio, "", "Sessions benchmark audio (empty: models/samples/sample_utterance.flac)");
+ABSL_FLAG(double, seconds, 20, "Audio per session in the sessions benchmark");
+ABSL_FLAG(int, max_batch_size, 16, "Sessions benchmark: windows per model call");
+ABSL_FLAG(double, max_queue_delay_ms, 5, "Sessions benchmark: batching delay");
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("persona-bench [--config=small|paper] [--sessions=N] [--json]");
@@ -34,6 +44,28 @@ int main(int argc, char** argv) {
   if (!blas.optimized) {
     std::fprintf(stderr, "warning: BLAS is %s (%s); figures will be far below production\n",
                  blas.vendor.c_str(), blas.library_path.c_str());
+  }
+  if (absl::GetFlag(FLAGS_sessions) > 0) {
+    persona::bench::SessionsBenchOptions sessions;
+    sessions.sessions = absl::GetFlag(FLAGS_sessions);
+    sessions.sweep = absl::GetFlag(FLAGS_sweep);
+    sessions.profile = absl::GetFlag(FLAGS_profile);
+    sessions.model_dir = absl::GetFlag(FLAGS_model);
+    sessions.preset = absl::GetFlag(FLAGS_config);
+    sessions.audio_path = absl::GetFlag(FLAGS_audio);
+    sessions.seconds = absl::GetFlag(FLAGS_seconds);
+    sessions.threads = absl::GetFlag(FLAGS_threads);
+    sessions.blas_threads = absl::GetFlag(FLAGS_blas_threads) < 0 ? 1 : absl::GetFlag(FLAGS_blas_threads);
+    sessions.precision = absl::GetFlag(FLAGS_precision);
+    sessions.max_batch_size = absl::GetFlag(FLAGS_max_batch_size);
+    sessions.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
+    sessions.json = absl::GetFlag(FLAGS_json);
+    const absl::Status status = persona::bench::RunSessionsBench(sessions);
+    if (!status.ok()) {
+      std::fprintf(stderr, "persona-bench: %s\n", status.ToString().c_str());
+      return EXIT_FAILURE;
+    }
+    return EXIT_SUCCESS;
   }
   persona::bench::ModelBenchOptions options;
   options.preset = absl::GetFlag(FLAGS_config);
@@ -47,6 +79,7 @@ int main(int argc, char** argv) {
   options.steps = absl::GetFlag(FLAGS_steps);
   options.locked_tokens = absl::GetFlag(FLAGS_locked_tokens);
   options.json = absl::GetFlag(FLAGS_json);
+  options.trace_path = absl::GetFlag(FLAGS_trace);
   const absl::Status status = persona::bench::RunModelBench(options);
   if (!status.ok()) {
     std::fprintf(stderr, "persona-bench: %s\n", status.ToString().c_str());

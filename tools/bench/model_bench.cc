@@ -9,6 +9,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include <torch/csrc/autograd/profiler_legacy.h>
+
 #include "core/audio/features.h"
 #include "core/model/torch_gesture_model.h"
 #include "core/model/torch_runtime.h"
@@ -81,6 +83,8 @@ absl::Status RunModelBench(const ModelBenchOptions& options) {
       gesture_model->GenerateWindows(MakeRequests(config, options.batch, options.locked_tokens, steps, 0), nullptr)
           .status());
 
+  std::unique_ptr<torch::autograd::profiler::RecordProfile> trace;
+  if (!options.trace_path.empty()) trace = std::make_unique<torch::autograd::profiler::RecordProfile>(options.trace_path);
   std::vector<double> total, speech, cmt, srt, decode, encode;
   for (int round = 1; round <= options.windows; ++round) {
     model::BatchTimings timings;
@@ -99,6 +103,7 @@ absl::Status RunModelBench(const ModelBenchOptions& options) {
     encode.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
 
+  trace.reset();
   const double window_seconds = config.window_frames / 30.0;
   const double hop_seconds = options.hop_frames / 30.0;
   const model::TorchRuntimeInfo runtime = model::GetTorchRuntimeInfo();

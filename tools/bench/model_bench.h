@@ -22,6 +22,7 @@ struct ModelBenchOptions {
   int locked_tokens = 0;   // 0: a first window (all 32 tokens decoded).
   int hop_frames = 96;     // For the streaming figure.
   bool json = false;
+  std::string trace_path;  // Chrome trace of the measured calls (libtorch profiler).
 };
 
 absl::Status RunModelBench(const ModelBenchOptions& options);

@@ -1,7 +1,7 @@
 // persona-train: trains a PersonaGest model on BEAT2 data and exports a
 // model directory persona-server loads (docs/training.md).
 //
-//   persona-train --motion=clip.npz --audio=clip.wav --train_fraction=0.8 \
+//   persona-train --motion=clip.npz --audio=clip.wav --train_fraction=0.8
 //       --stats=DIR --preset=small --out=runs/default
 //   persona-train --data=BEAT2_DIR --preset=paper --device=cuda:0 --out=runs/paper
 //   persona-train ... --resume        (continue from the newest checkpoint)
@@ -44,7 +44,8 @@ ABSL_FLAG(double, srt_lr, 8e-4, "Style Residual Transformer learning rate");
 ABSL_FLAG(double, commit_weight, 0.02, "Weight of the commitment loss");
 ABSL_FLAG(uint64_t, seed, 1, "Random seed (model init, data order, masking, dropout)");
 ABSL_FLAG(int, threads, 0, "libtorch intra-op threads (0 = all cores)");
-ABSL_FLAG(int, blas_threads, -1, "BLAS threads (-1 = same as --threads)");
+ABSL_FLAG(int, blas_threads, 1,
+          "BLAS threads (-1 = same as --threads); 1 is fastest here: OpenBLAS threads spin against libtorch's");
 ABSL_FLAG(std::string, device, "cpu", "cpu or cuda:N");
 ABSL_FLAG(std::string, out, "", "Run directory: run_config.json, train_log.csv, checkpoints/, model/");
 ABSL_FLAG(int64_t, checkpoint_every, 1000, "Write a checkpoint every N steps (0 = never)");

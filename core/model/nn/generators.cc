@@ -107,7 +107,7 @@ torch::Tensor StyleResidualTransformerImpl::forward(const torch::Tensor& input_e
   // Tied projection: logits = h . E_layer^T + b_layer, per sample.
   auto weights = style_embedding_.index_select(0, layer);  // (B, codes, d)
   auto bias = output_bias_.index_select(0, layer).unsqueeze(1);
-  return torch::bmm(hidden, weights.transpose(1, 2)) + bias;
+  return BatchedMatmul(hidden, weights, /*transpose_b=*/true) + bias;
 }
 
 }  // namespace persona::model::nn

@@ -1,5 +1,8 @@
 #include "core/model/nn/layers.h"
 
+#include <ATen/Parallel.h>
+#include <cblas.h>
+
 #include <cmath>
 
 namespace persona::model::nn {
@@ -15,15 +18,44 @@ torch::Tensor SinusoidalPositions(int64_t length, int64_t dim) {
   return table;
 }
 
+torch::Tensor BatchedMatmul(const torch::Tensor& a, const torch::Tensor& b, bool transpose_b) {
+  const bool direct = a.device().is_cpu() && a.scalar_type() == torch::kFloat32 &&
+                      b.scalar_type() == torch::kFloat32 && !torch::GradMode::is_enabled() && a.dim() >= 3 &&
+                      a.dim() == b.dim();
+  if (!direct) return torch::matmul(a, transpose_b ? b.transpose(-2, -1) : b);
+  const int64_t m = a.size(-2), k = a.size(-1);
+  const int64_t n = transpose_b ? b.size(-2) : b.size(-1);
+  auto a3 = a.reshape({-1, m, k}).contiguous();
+  auto b3 = b.reshape({-1, b.size(-2), b.size(-1)}).contiguous();
+  const int64_t batch = a3.size(0);
+  TORCH_CHECK(b3.size(0) == batch, "BatchedMatmul: batch sizes differ");
+  TORCH_CHECK((transpose_b ? b3.size(2) : b3.size(1)) == k, "BatchedMatmul: inner dimensions differ");
+  std::vector<int64_t> shape = a.sizes().vec();
+  shape.back() = n;
+  auto out = torch::empty({batch, m, n}, a3.options());
+  const float* pa = a3.data_ptr<float>();
+  const float* pb = b3.data_ptr<float>();
+  float* pc = out.data_ptr<float>();
+  const int64_t b_stride = b3.size(1) * b3.size(2);
+  at::parallel_for(0, batch, 1, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      cblas_sgemm(CblasRowMajor, CblasNoTrans, transpose_b ? CblasTrans : CblasNoTrans, static_cast<int>(m),
+                  static_cast<int>(n), static_cast<int>(k), 1.0f, pa + i * m * k, static_cast<int>(k),
+                  pb + i * b_stride, static_cast<int>(b3.size(2)), 0.0f, pc + i * m * n, static_cast<int>(n));
+    }
+  });
+  return out.view(shape);
+}
+
 torch::Tensor Attention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
                         const torch::Tensor& key_padding_mask) {
   const double scale = 1.0 / std::sqrt(static_cast<double>(q.size(-1)));
-  auto scores = torch::matmul(q, k.transpose(-2, -1)) * scale;
+  auto scores = BatchedMatmul(q, k, /*transpose_b=*/true) * scale;
   if (key_padding_mask.defined()) {
     scores = scores.masked_fill(key_padding_mask.unsqueeze(1).unsqueeze(2),
                                 -std::numeric_limits<float>::infinity());
   }
-  return torch::matmul(torch::softmax(scores, -1), v);
+  return BatchedMatmul(torch::softmax(scores, -1), v, /*transpose_b=*/false);
 }
 
 MultiHeadAttentionImpl::MultiHeadAttentionImpl(int64_t model_dim, int64_t num_heads,

@@ -31,6 +31,13 @@ class MultiHeadAttentionImpl : public torch::nn::Module {
 };
 TORCH_MODULE(MultiHeadAttention);
 
+// a @ b (or a @ b^T with transpose_b) over the last two dimensions, with
+// any leading batch dimensions. Debian's libtorch has no MKL, so torch::bmm
+// runs its batch as one dispatcher round-trip (select, select, addmm) per
+// matrix, which dominated decoding (docs/performance.md); for float32 CPU
+// tensors outside autograd this issues the BLAS calls directly instead.
+torch::Tensor BatchedMatmul(const torch::Tensor& a, const torch::Tensor& b, bool transpose_b);
+
 // Scaled dot-product attention over (B, H, L, head_dim) tensors.
 torch::Tensor Attention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
                         const torch::Tensor& key_padding_mask);

@@ -322,10 +322,12 @@ PhonemePredictorImpl::PhonemePredictorImpl(int64_t dim, int64_t hidden, int64_t 
     auto v1 = torch::randn({hidden, hidden, 3}) / std::sqrt(3.0 * hidden);
     auto v2 = torch::randn({hidden, hidden, 1}) / std::sqrt(1.0 * hidden);
     conv[0] = register_parameter(prefix + "conv1_v", v1);
-    conv[1] = register_parameter(prefix + "conv1_g", v1.flatten(1).norm(2, 1));
+    // register_parameter made v1/v2 require grad: detach the norms so the
+    // gains are leaf tensors an optimizer accepts.
+    conv[1] = register_parameter(prefix + "conv1_g", v1.flatten(1).norm(2, 1).detach());
     conv[2] = register_parameter(prefix + "conv1_bias", torch::zeros({hidden}));
     conv[3] = register_parameter(prefix + "conv2_v", v2);
-    conv[4] = register_parameter(prefix + "conv2_g", v2.flatten(1).norm(2, 1));
+    conv[4] = register_parameter(prefix + "conv2_g", v2.flatten(1).norm(2, 1).detach());
     conv[5] = register_parameter(prefix + "conv2_bias", torch::zeros({hidden}));
     units_.push_back(conv);
     std::array<torch::Tensor, 4> snake;

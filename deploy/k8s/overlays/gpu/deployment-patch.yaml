@@ -23,6 +23,11 @@ spec:
         effect: NoSchedule
       containers:
       - name: persona-server
+        env:
+        # The root filesystem is read-only and the image user has no home:
+        # let the CUDA driver keep its JIT cache in the /tmp emptyDir.
+        - name: CUDA_CACHE_PATH
+          value: /tmp/cuda-cache
         resources:
           # The CPU cores run audio decoding, features and gRPC for all the
           # GPU's sessions (and set --threads); the model runs on the GPU.

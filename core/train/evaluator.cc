@@ -1,0 +1,849 @@
+// The evaluation pipeline. This file is the libtorch boundary of
+// persona-eval: exceptions from libtorch are caught in RunEvaluation and
+// FrechetDistance and become absl::Status.
+#include "core/train/evaluator.h"
+
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "core/audio/audio_file.h"
+#include "core/audio/features.h"
+#include "core/engine/overlap_add.h"
+#include "core/engine/window_plan.h"
+#include "core/model/checkpoint.h"
+#include "core/model/nn/persona_net.h"
+#include "core/model/torch_device.h"
+#include "core/model/torch_gesture_model.h"
+#include "core/motion/smplx_layout.h"
+#include "core/train/plots.h"
+#include "core/util/file_io.h"
+#include "core/util/npy.h"
+#include "core/util/status_macros.h"
+
+namespace persona::train {
+namespace {
+
+namespace fs = std::filesystem;
+using model::nn::PersonaNet;
+using nlohmann::json;
+
+constexpr int kFeatureDims = motion::kFrameFeatureDims;
+constexpr int kProbeStride = 20;
+constexpr int kProbeSteps = 300;
+constexpr double kProbeLearningRate = 0.01;
+constexpr char kCardSection[] = "## Held-out evaluation";
+const char* const kPartNames[] = {"upper", "hands", "lower", "face"};
+
+// Per-sequence inputs shared by every system under test.
+struct Sequence {
+  int clip = 0;               // Index into the evaluation TrainingSet / dataset.
+  int frames = 0;
+  int model_speaker = 0;      // Speaker index the model generates for.
+  motion::FeatureSequence truth;  // Un-normalised.
+  std::vector<float> audio;   // 16 kHz samples of the sequence.
+  std::vector<float> truth_latents;  // Tokens x (4 code_dim).
+  std::vector<float> truth_positions;
+};
+
+// What one system produced for one sequence.
+struct SystemOutput {
+  motion::FeatureSequence features;  // Un-normalised.
+  std::vector<float> latents;
+};
+
+// Accumulates a system's metrics over sequences (and generation runs).
+struct SystemMetrics {
+  std::vector<double> chunk_jrmse[5];  // Per part + weighted, per 128-frame chunk.
+  double bc_weighted_sum = 0;
+  double bc_weight = 0;
+  L1Diversity diversity;
+  std::vector<float> latents;
+};
+
+// "baseline: mean pose" -> "mean pose".
+std::string ShortName(const std::string& row) {
+  const std::string prefix = "baseline: ";
+  return row.rfind(prefix, 0) == 0 ? row.substr(prefix.size()) : row;
+}
+
+MetricValue Value(double mean, double std = 0) { return {true, mean, std, ""}; }
+MetricValue Missing(std::string note) { return {false, 0, 0, std::move(note)}; }
+
+std::pair<double, double> MeanStd(const std::vector<double>& values) {
+  if (values.empty()) return {0, 0};
+  double mean = 0;
+  for (double v : values) mean += v;
+  mean /= values.size();
+  double var = 0;
+  for (double v : values) var += (v - mean) * (v - mean);
+  return {mean, values.size() > 1 ? std::sqrt(var / (values.size() - 1)) : 0.0};
+}
+
+torch::Tensor FromFloats(const float* data, std::vector<int64_t> shape) {
+  return torch::from_blob(const_cast<float*>(data), shape, torch::kFloat32).clone();
+}
+
+class Evaluator {
+ public:
+  explicit Evaluator(EvalOptions options) : options_(std::move(options)) {}
+
+  absl::StatusOr<EvalReport> Run() {
+    PERSONA_RETURN_IF_ERROR(Load());
+    report_.model_dir = options_.model_dir;
+    PERSONA_RETURN_IF_ERROR(PrepareSequences());
+    // Systems: reconstruction, generation runs, baselines.
+    SystemMetrics reconstruction, mean_pose, replay;
+    std::vector<SystemMetrics> generation(options_.generation_runs);
+    L1Diversity truth_diversity;
+    double truth_bc_sum = 0, truth_bc_weight = 0;
+    for (Sequence& sequence : sequences_) {
+      truth_diversity.Add(sequence.truth_positions, sequence.frames);
+      if (auto bc = SequenceBc(sequence, sequence.truth_positions)) {
+        truth_bc_sum += *bc * Weight(sequence);
+        truth_bc_weight += Weight(sequence);
+      }
+      Score(sequence, Reconstruct(sequence), &reconstruction);
+      Score(sequence, Encode(sequence, MeanPose(sequence)), &mean_pose);
+      Score(sequence, Encode(sequence, Replay(sequence)), &replay);
+      for (int run = 0; run < options_.generation_runs; ++run) {
+        PERSONA_ASSIGN_OR_RETURN(motion::FeatureSequence generated, Generate(sequence, run));
+        Score(sequence, Encode(sequence, std::move(generated)), &generation[run]);
+      }
+    }
+    std::vector<float> truth_latents;
+    for (const Sequence& s : sequences_) truth_latents.insert(truth_latents.end(), s.truth_latents.begin(), s.truth_latents.end());
+
+    const std::optional<double> truth_bc =
+        truth_bc_weight > 0 ? std::optional<double>(truth_bc_sum / truth_bc_weight) : std::nullopt;
+    EvalRow truth{kGroundTruthRow, {}};
+    for (const std::string& name : EvalMetricNames()) truth.metrics[name] = Missing("reference");
+    truth.metrics["jrmse"] = truth.metrics["jrmse_upper"] = truth.metrics["jrmse_hands"] =
+        truth.metrics["jrmse_lower"] = truth.metrics["jrmse_face"] = Value(0);
+    truth.metrics["fgd"] = Value(0);
+    truth.metrics["bc"] = truth_bc ? Value(*truth_bc) : Missing("no audio onsets");
+    truth.metrics["nbc"] = truth_bc ? Value(1) : Missing("no BC");
+    truth.metrics["l1div"] = Value(truth_diversity.Value());
+    report_.rows.push_back(truth);
+    PERSONA_ASSIGN_OR_RETURN(EvalRow rec_row, Summarise(kReconstructionRow, {&reconstruction}, truth_latents, truth_bc));
+    report_.rows.push_back(rec_row);
+    std::vector<const SystemMetrics*> runs;
+    for (const SystemMetrics& g : generation) runs.push_back(&g);
+    PERSONA_ASSIGN_OR_RETURN(EvalRow gen_row, Summarise(kGenerationRow, runs, truth_latents, truth_bc));
+    report_.rows.push_back(gen_row);
+    PERSONA_ASSIGN_OR_RETURN(EvalRow mean_row, Summarise(kMeanPoseRow, {&mean_pose}, truth_latents, truth_bc));
+    report_.rows.push_back(mean_row);
+    PERSONA_ASSIGN_OR_RETURN(EvalRow replay_row, Summarise(kReplayRow, {&replay}, truth_latents, truth_bc));
+    report_.rows.push_back(replay_row);
+    Compare();
+    PERSONA_RETURN_IF_ERROR(RunProbe());
+    PERSONA_RETURN_IF_ERROR(WriteOutputs());
+    return report_;
+  }
+
+ private:
+  // ---------------------------------------------------------------- loading
+
+  absl::Status Load() {
+    if (options_.generation_runs < 1) return absl::InvalidArgumentError("generation_runs must be >= 1");
+    PERSONA_ASSIGN_OR_RETURN(device_, model::ParseTorchDevice(options_.device));
+    PERSONA_ASSIGN_OR_RETURN(net_, model::LoadPersonaNetDirectory(options_.model_dir));
+    net_->to(device_);
+    net_->eval();
+    model::ModelLoadOptions load;
+    load.device = options_.device;
+    PERSONA_ASSIGN_OR_RETURN(served_, model::LoadGestureModel(options_.model_dir, load));
+    const model::ModelConfig config = net_->config();
+    auto mean = net_->normalizer_mean.to(torch::kCPU).contiguous();
+    auto std = net_->normalizer_std.to(torch::kCPU).contiguous();
+    PERSONA_ASSIGN_OR_RETURN(
+        motion::Normalizer normalizer,
+        motion::Normalizer::FromMeanStd(absl::MakeConstSpan(mean.data_ptr<float>(), kFeatureDims),
+                                        absl::MakeConstSpan(std.data_ptr<float>(), kFeatureDims)));
+    normalizer_.emplace(std::move(normalizer));
+
+    PERSONA_ASSIGN_OR_RETURN(data::Beat2Dataset train, OpenDataset(options_.data, /*held_out=*/false));
+    PERSONA_ASSIGN_OR_RETURN(data::Beat2Dataset held_out, OpenDataset(options_.data, /*held_out=*/true));
+    // Speakers the model does not know still need an index for the probe's
+    // labels; they generate as the model's default speaker.
+    data_config_ = config;
+    for (const data::Beat2Dataset* dataset : {&train, &held_out}) {
+      for (const model::SpeakerEntry& speaker : SpeakersOf(*dataset)) {
+        if (data_config_.SpeakerIndex(speaker.id) < 0) data_config_.speakers.push_back(speaker);
+      }
+    }
+    PERSONA_ASSIGN_OR_RETURN(TrainingSet train_set,
+                             TrainingSet::CreateForEvaluation(train, *normalizer_, data_config_, kProbeStride));
+    PERSONA_ASSIGN_OR_RETURN(TrainingSet eval_set,
+                             TrainingSet::CreateForEvaluation(held_out, *normalizer_, data_config_, kProbeStride));
+    train_set_.emplace(std::move(train_set));
+    eval_set_.emplace(std::move(eval_set));
+    train_data_.emplace(std::move(train));
+    eval_data_.emplace(std::move(held_out));
+    if (train_data_->clips().empty()) return absl::InvalidArgumentError("no training clips for the baselines");
+
+    if (!options_.mean_velocity.empty()) {
+      PERSONA_ASSIGN_OR_RETURN(NpyArray array, ReadNpyFile(options_.mean_velocity));
+      PERSONA_ASSIGN_OR_RETURN(std::vector<float> values, array.ToFloats());
+      if (values.size() != static_cast<size_t>(motion::kNumJoints)) {
+        return absl::InvalidArgumentError(absl::StrCat(options_.mean_velocity, ": ", values.size(),
+                                                       " values, expected ", motion::kNumJoints));
+      }
+      mean_velocity_ = std::move(values);
+      mean_velocity_source_ = absl::StrCat("BEAT2 mean joint velocity from ", options_.mean_velocity);
+    }
+    return absl::OkStatus();
+  }
+
+  std::string AudioPath(const data::Beat2Clip& clip) const {
+    if (!options_.data.motion_npz.empty()) return options_.data.audio;
+    return (fs::path(options_.data.data_dir) / "wave16k" / (clip.id + ".wav")).string();
+  }
+
+  absl::Status PrepareSequences() {
+    const int window = net_->config().window_frames;
+    const std::vector<data::Beat2Clip>& clips = eval_data_->clips();
+    std::vector<float> all_positions;
+    int all_frames = 0;
+    for (size_t c = 0; c < clips.size(); ++c) {
+      const data::Beat2Clip& clip = clips[c];
+      if (clip.num_frames < window) {
+        report_.notes.push_back(absl::StrCat(clip.id, ": ", clip.num_frames, " held-out frames, shorter than a ",
+                                             window, "-frame window: skipped"));
+        continue;
+      }
+      Sequence sequence;
+      sequence.clip = static_cast<int>(c);
+      sequence.frames = clip.num_frames;
+      const int speaker = net_->config().SpeakerIndex(absl::StrCat(clip.speaker_id));
+      sequence.model_speaker = speaker >= 0 ? speaker : net_->config().SpeakerIndex(net_->config().default_speaker_id);
+      sequence.truth = clip.features;
+      PERSONA_ASSIGN_OR_RETURN(std::vector<float> samples, audio::LoadMono16k(AudioPath(clip)));
+      const int64_t begin = audio::MotionFrameStartSample(clip.begin_frame);
+      const int64_t end = std::min<int64_t>(static_cast<int64_t>(samples.size()),
+                                            audio::MotionFrameStartSample(clip.begin_frame + clip.num_frames));
+      sequence.audio.assign(samples.begin() + std::min<int64_t>(begin, end), samples.begin() + end);
+      sequence.truth_positions = Positions(clip.features, clip);
+      all_positions.insert(all_positions.end(), sequence.truth_positions.begin(), sequence.truth_positions.end());
+      all_frames += sequence.frames;
+      sequences_.push_back(std::move(sequence));
+    }
+    if (sequences_.empty()) return absl::InvalidArgumentError("no held-out sequence is long enough to evaluate");
+    if (mean_velocity_.empty()) {
+      mean_velocity_ = MeanJointSpeeds(all_positions, all_frames, options_.bc.frame_rate_hz);
+      for (float& v : mean_velocity_) v = std::max(v, 1e-6f);
+      mean_velocity_source_ = "mean joint speed of the held-out ground truth (no --mean_vel file given)";
+    }
+    report_.notes.push_back(absl::StrCat("BC velocity normaliser: ", mean_velocity_source_));
+    for (Sequence& sequence : sequences_) {
+      report_.sequences += 1;
+      report_.frames += sequence.frames;
+      sequence.truth_latents = Encode(sequence, sequence.truth).latents;
+    }
+    return absl::OkStatus();
+  }
+
+  std::vector<float> Positions(const motion::FeatureSequence& features, const data::Beat2Clip& clip) const {
+    motion::MotionClip motion = motion::FeaturesToClip(features, clip.origin, clip.motion.betas);
+    return MetricJointPositions(motion, options_.bc.zero_global_orient);
+  }
+
+  double Weight(const Sequence& s) const { return std::max(0, s.frames - 2 * options_.bc.trim_frames); }
+
+  std::optional<double> SequenceBc(const Sequence& s, const std::vector<float>& positions) const {
+    return BeatConsistency(positions, s.frames, s.audio, mean_velocity_, options_.bc);
+  }
+
+  // ----------------------------------------------------- RVQ-VAE passes
+
+  // Window starts covering [0, frames): every W frames, the last aligned to
+  // the end.
+  std::vector<int> CoveringStarts(int frames) const {
+    const int window = net_->config().window_frames;
+    std::vector<int> starts;
+    for (int s = 0; s + window <= frames; s += window) starts.push_back(s);
+    if (starts.back() + window < frames) starts.push_back(frames - window);
+    return starts;
+  }
+
+  // The RVQ-VAE (eval mode) over the covering windows of `features`
+  // (un-normalised) with the sequence's audio: the reconstruction and the
+  // encoder latents (tokens in the overlap of the last window dropped).
+  SystemOutput RvqPass(const Sequence& sequence, const motion::FeatureSequence& features,
+                       bool want_reconstruction) {
+    torch::NoGradGuard no_grad;
+    const TrainingClip& clip = eval_set_->clips()[sequence.clip];
+    const model::ModelConfig& config = net_->config();
+    const int window = config.window_frames, down = config.downsample_factor();
+    const std::vector<int> starts = CoveringStarts(sequence.frames);
+    const int64_t batch = static_cast<int64_t>(starts.size());
+    motion::FeatureSequence normalized = features;
+    normalizer_->Normalize(&normalized);
+    auto motion = torch::empty({batch, window, kFeatureDims});
+    auto audio = torch::empty({batch, window, audio::kFrameFeatureDims});
+    auto words = torch::zeros({batch, window}, torch::kLong);
+    std::vector<torch::Tensor> mels;
+    for (int64_t b = 0; b < batch; ++b) {
+      motion[b].copy_(FromFloats(normalized.Frame(starts[b]), {window, kFeatureDims}));
+      audio[b].copy_(FromFloats(clip.audio_features.data() + static_cast<size_t>(starts[b]) * audio::kFrameFeatureDims,
+                                {window, audio::kFrameFeatureDims}));
+      for (int t = 0; t < window; ++t) words[b][t] = clip.word_ids[starts[b] + t];
+      if (config.speech.kind == "whisper_base") {
+        std::vector<float> mel = ClipMelRows(clip, starts[b], window);
+        mels.push_back(torch::tensor(mel).view({-1, audio::kNumMels}));
+      }
+    }
+    auto& rvq = net_->rvq();
+    torch::Tensor mel = mels.empty() ? torch::Tensor() : torch::stack(mels).to(device_);
+    model::nn::RvqForward out = rvq->forward(net_->SplitParts(motion.to(device_)), audio.to(device_), mel,
+                                             clip.has_text ? words.to(device_) : torch::Tensor(), torch::Tensor());
+    SystemOutput result;
+    auto latents = torch::cat(out.latents, -1).to(torch::kCPU).contiguous();  // (B, T', 4 D)
+    const int64_t tokens = latents.size(1), dims = latents.size(2);
+    int covered = 0;
+    for (int64_t b = 0; b < batch; ++b) {
+      for (int64_t k = 0; k < tokens; ++k) {
+        if (starts[b] + k * down < covered) continue;
+        const float* row = latents[b][k].data_ptr<float>();
+        result.latents.insert(result.latents.end(), row, row + dims);
+      }
+      covered = starts[b] + window;
+    }
+    if (want_reconstruction) {
+      auto decoded = net_->Denormalize(net_->JoinParts(out.reconstruction)).to(torch::kCPU).contiguous();
+      result.features.num_frames = sequence.frames;
+      result.features.values.assign(static_cast<size_t>(sequence.frames) * kFeatureDims, 0.0f);
+      for (int64_t b = 0; b < batch; ++b) {
+        std::copy_n(decoded[b].data_ptr<float>(), window * kFeatureDims, result.features.Frame(starts[b]));
+      }
+    }
+    return result;
+  }
+
+  SystemOutput Reconstruct(const Sequence& sequence) {
+    SystemOutput output = RvqPass(sequence, sequence.truth, /*want_reconstruction=*/true);
+    output.latents = RvqPass(sequence, output.features, false).latents;
+    return output;
+  }
+
+  SystemOutput Encode(const Sequence& sequence, motion::FeatureSequence features) {
+    SystemOutput output;
+    output.latents = RvqPass(sequence, features, false).latents;
+    output.features = std::move(features);
+    return output;
+  }
+
+  // ------------------------------------------------------------ baselines
+
+  motion::FeatureSequence MeanPose(const Sequence& sequence) const {
+    std::vector<double> mean(kFeatureDims, 0.0);
+    int64_t frames = 0;
+    for (const data::Beat2Clip& clip : train_data_->clips()) {
+      for (int t = 0; t < clip.features.num_frames; ++t) {
+        for (int d = 0; d < kFeatureDims; ++d) mean[d] += clip.features.Frame(t)[d];
+      }
+      frames += clip.features.num_frames;
+    }
+    motion::FeatureSequence held;
+    held.num_frames = sequence.frames;
+    held.values.resize(static_cast<size_t>(sequence.frames) * kFeatureDims);
+    for (int t = 0; t < sequence.frames; ++t) {
+      for (int d = 0; d < kFeatureDims; ++d) held.Frame(t)[d] = static_cast<float>(mean[d] / frames);
+    }
+    return held;
+  }
+
+  // The first training clip of the sequence's speaker (else the first
+  // training clip) from its first frame, looped if shorter.
+  motion::FeatureSequence Replay(const Sequence& sequence) const {
+    const int speaker = eval_data_->clips()[sequence.clip].speaker_id;
+    const data::Beat2Clip* source = &train_data_->clips().front();
+    for (const data::Beat2Clip& clip : train_data_->clips()) {
+      if (clip.speaker_id == speaker) {
+        source = &clip;
+        break;
+      }
+    }
+    motion::FeatureSequence replay;
+    replay.num_frames = sequence.frames;
+    replay.values.resize(static_cast<size_t>(sequence.frames) * kFeatureDims);
+    for (int t = 0; t < sequence.frames; ++t) {
+      std::copy_n(source->features.Frame(t % source->features.num_frames), kFeatureDims, replay.Frame(t));
+    }
+    return replay;
+  }
+
+  // ----------------------------------------------------------- generation
+
+  std::vector<float> SilenceFeatures() {
+    if (silence_.empty()) {
+      auto silence = audio::ComputeFeatures(std::vector<float>(audio::kSampleRateHz, 0.0f));
+      // Frame 15 of one second of silence: past the edge effects, as the engine uses.
+      silence_.assign(silence->Frame(15), silence->Frame(15) + audio::kFrameFeatureDims);
+    }
+    return silence_;
+  }
+
+  // The served model over the sequence's audio with the engine's quality
+  // plan; each run has its own seeds.
+  absl::StatusOr<motion::FeatureSequence> Generate(const Sequence& sequence, int run) {
+    const TrainingClip& clip = eval_set_->clips()[sequence.clip];
+    const model::ModelConfig& config = served_->config();
+    const engine::WindowPlan plan = engine::QualityPlan();
+    const std::vector<float> silence = SilenceFeatures();
+    engine::OverlapAdd overlap(plan, kFeatureDims);
+    const int64_t windows = plan.WindowCount(sequence.frames);
+    std::array<std::vector<int32_t>, motion::kNumBodyParts> previous;
+    for (int64_t k = 0; k < windows; ++k) {
+      model::WindowRequest request;
+      request.speaker_index = sequence.model_speaker;
+      request.decoding = config.generation;
+      request.seed = (options_.seed + 7919ULL * static_cast<uint64_t>(run)) * 1000003ULL + static_cast<uint64_t>(k);
+      const int64_t start = plan.WindowStart(k);
+      request.audio_features.resize(static_cast<size_t>(plan.window_frames) * audio::kFrameFeatureDims);
+      for (int i = 0; i < plan.window_frames; ++i) {
+        const int64_t t = start + i;
+        const float* row = t >= 0 && t < sequence.frames ? clip.audio_features.data() + t * audio::kFrameFeatureDims
+                                                         : silence.data();
+        std::copy_n(row, audio::kFrameFeatureDims, request.audio_features.begin() + i * audio::kFrameFeatureDims);
+      }
+      if (served_->needs_mel()) request.mel_frames = ClipMelRows(clip, static_cast<int>(start), plan.window_frames);
+      if (clip.has_text) {
+        request.word_ids.assign(plan.window_frames, 0);
+        for (int i = 0; i < plan.window_frames && start + i < sequence.frames; ++i) {
+          request.word_ids[i] = clip.word_ids[start + i];
+        }
+      }
+      if (k > 0) {
+        for (int part = 0; part < motion::kNumBodyParts; ++part) {
+          request.locked_tokens[part].assign(previous[part].begin() + plan.hop_tokens(),
+                                             previous[part].begin() + plan.hop_tokens() + plan.locked_prefix_tokens());
+        }
+      }
+      model::BatchTimings timings;
+      PERSONA_ASSIGN_OR_RETURN(std::vector<model::WindowResult> results,
+                               served_->GenerateWindows(absl::MakeConstSpan(&request, 1), &timings));
+      previous = results[0].content_tokens;
+      overlap.AddWindow(k, results[0].motion_features);
+    }
+    std::vector<float> frames;
+    overlap.PopFinal(sequence.frames, /*end_of_stream=*/true, &frames);
+    motion::FeatureSequence generated;
+    generated.num_frames = sequence.frames;
+    generated.values = std::move(frames);
+    generated.values.resize(static_cast<size_t>(sequence.frames) * kFeatureDims, 0.0f);
+    return generated;
+  }
+
+  // -------------------------------------------------------------- scoring
+
+  void Score(const Sequence& sequence, const SystemOutput& output, SystemMetrics* metrics) {
+    const int window = net_->config().window_frames;
+    for (int start = 0; start < sequence.frames; start += window) {
+      const int length = std::min(window, sequence.frames - start);
+      motion::FeatureSequence a, b;
+      a.num_frames = b.num_frames = length;
+      a.values.assign(output.features.Frame(start), output.features.Frame(start) + length * kFeatureDims);
+      b.values.assign(sequence.truth.Frame(start), sequence.truth.Frame(start) + length * kFeatureDims);
+      PartErrors errors = Jrmse(a, b);
+      for (int p = 0; p < 4; ++p) metrics->chunk_jrmse[p].push_back(errors.part[p]);
+      metrics->chunk_jrmse[4].push_back(errors.weighted);
+    }
+    const std::vector<float> positions = Positions(output.features, eval_data_->clips()[sequence.clip]);
+    if (auto bc = SequenceBc(sequence, positions)) {
+      metrics->bc_weighted_sum += *bc * Weight(sequence);
+      metrics->bc_weight += Weight(sequence);
+    }
+    metrics->diversity.Add(positions, sequence.frames);
+    metrics->latents.insert(metrics->latents.end(), output.latents.begin(), output.latents.end());
+  }
+
+  // One row from one or more runs: JRMSE mean/std over chunks of all runs,
+  // the other metrics mean/std over runs.
+  absl::StatusOr<EvalRow> Summarise(const std::string& name, const std::vector<const SystemMetrics*>& runs,
+                                    const std::vector<float>& truth_latents, std::optional<double> truth_bc) {
+    EvalRow row{name, {}};
+    const char* const jrmse_names[5] = {"jrmse_upper", "jrmse_hands", "jrmse_lower", "jrmse_face", "jrmse"};
+    for (int p = 0; p < 5; ++p) {
+      std::vector<double> all;
+      for (const SystemMetrics* run : runs) all.insert(all.end(), run->chunk_jrmse[p].begin(), run->chunk_jrmse[p].end());
+      auto [mean, std] = MeanStd(all);
+      row.metrics[jrmse_names[p]] = Value(mean, std);
+    }
+    std::vector<double> fgd, bc, nbc, div;
+    const int dims = 4 * net_->config().rvq.code_dim;
+    for (const SystemMetrics* run : runs) {
+      PERSONA_ASSIGN_OR_RETURN(double distance, FrechetDistance(truth_latents, run->latents, dims));
+      fgd.push_back(distance);
+      if (run->bc_weight > 0) {
+        bc.push_back(run->bc_weighted_sum / run->bc_weight);
+        if (truth_bc && *truth_bc > 0) nbc.push_back(bc.back() / *truth_bc);
+      }
+      div.push_back(run->diversity.Value());
+    }
+    auto put = [&row](const char* key, const std::vector<double>& values, const char* missing) {
+      if (values.empty()) {
+        row.metrics[key] = Missing(missing);
+      } else {
+        auto [mean, std] = MeanStd(values);
+        row.metrics[key] = Value(mean, std);
+      }
+    };
+    put("fgd", fgd, "");
+    put("bc", bc, "no audio onsets");
+    put("nbc", nbc, "no ground-truth BC");
+    put("l1div", div, "");
+    return row;
+  }
+
+  void Compare() {
+    const EvalRow* generation = report_.Row(kGenerationRow);
+    const EvalRow* reconstruction = report_.Row(kReconstructionRow);
+    const EvalRow* truth = report_.Row(kGroundTruthRow);
+    for (const EvalRow* system : {reconstruction, generation}) {
+      for (const std::string& metric : EvalMetricNames()) {
+        if (metric == "nbc") continue;  // BC carries the same comparison.
+        const MetricValue& value = system->metrics.at(metric);
+        if (!value.available) continue;
+        std::vector<std::string> beats, loses;
+        for (const char* baseline : {kMeanPoseRow, kReplayRow}) {
+          const MetricValue& other = report_.Row(baseline)->metrics.at(metric);
+          if (!other.available) continue;
+          bool better;
+          if (metric == "l1div") {
+            // Diversity: closer to the ground truth's is better (the paper
+            // prefers higher, but more than the truth is not more natural).
+            const double target = truth->metrics.at("l1div").mean;
+            better = std::abs(value.mean - target) < std::abs(other.mean - target);
+          } else {
+            better = HigherIsBetter(metric) ? value.mean > other.mean : value.mean < other.mean;
+          }
+          (better ? beats : loses).push_back(ShortName(baseline));
+        }
+        std::string line = absl::StrCat(system->name, " ", metric, ": ");
+        if (!beats.empty()) absl::StrAppend(&line, "beats ", absl::StrJoin(beats, " and "));
+        if (!loses.empty()) absl::StrAppend(&line, beats.empty() ? "" : "; ", "does NOT beat ", absl::StrJoin(loses, " and "));
+        report_.comparisons.push_back(line);
+      }
+    }
+  }
+
+  // ------------------------------------------------------------------ probe
+
+  // Time-pooled content and style latents per window: kind -> part -> (N, D).
+  std::map<std::string, std::map<std::string, torch::Tensor>> ProbeFeatures(const TrainingSet& set,
+                                                                            std::vector<int64_t>* labels) {
+    torch::NoGradGuard no_grad;
+    const int window = set.window_frames();
+    std::map<std::string, std::map<std::string, std::vector<torch::Tensor>>> pieces;
+    const auto& windows = set.windows();
+    for (size_t first = 0; first < windows.size(); first += 32) {
+      const size_t count = std::min<size_t>(32, windows.size() - first);
+      auto motion = torch::empty({static_cast<int64_t>(count), window, kFeatureDims});
+      auto audio = torch::empty({static_cast<int64_t>(count), window, audio::kFrameFeatureDims});
+      std::vector<torch::Tensor> mels;
+      for (size_t i = 0; i < count; ++i) {
+        const WindowRef& ref = windows[first + i];
+        const TrainingClip& clip = set.clips()[ref.clip];
+        motion[i].copy_(FromFloats(clip.features.data() + static_cast<size_t>(ref.start) * kFeatureDims, {window, kFeatureDims}));
+        audio[i].copy_(FromFloats(clip.audio_features.data() + static_cast<size_t>(ref.start) * audio::kFrameFeatureDims,
+                                  {window, audio::kFrameFeatureDims}));
+        if (net_->config().speech.kind == "whisper_base") {
+          mels.push_back(torch::tensor(set.WindowMel(static_cast<int>(first + i))).view({-1, audio::kNumMels}));
+        }
+        labels->push_back(clip.speaker_index);
+      }
+      torch::Tensor mel = mels.empty() ? torch::Tensor() : torch::stack(mels).to(device_);
+      model::nn::RvqForward out = net_->rvq()->forward(net_->SplitParts(motion.to(device_)), audio.to(device_), mel,
+                                                       torch::Tensor(), torch::Tensor());
+      for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
+        pieces["content"][kPartNames[part]].push_back(out.content[part].mean(1).to(torch::kCPU));
+        pieces["style"][kPartNames[part]].push_back(out.style[part].mean(1).to(torch::kCPU));
+      }
+    }
+    std::map<std::string, std::map<std::string, torch::Tensor>> features;
+    for (auto& [kind, parts] : pieces) {
+      std::vector<torch::Tensor> all;
+      for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
+        features[kind][kPartNames[part]] = torch::cat(parts[kPartNames[part]]);
+        all.push_back(features[kind][kPartNames[part]]);
+      }
+      features[kind]["all"] = torch::cat(all, 1);
+    }
+    return features;
+  }
+
+  // Softmax regression on standardised features; accuracy on the test set.
+  double ProbeAccuracy(const torch::Tensor& train_x, const torch::Tensor& train_y, const torch::Tensor& test_x,
+                       const torch::Tensor& test_y, int64_t classes) {
+    auto mean = train_x.mean(0, true);
+    auto std = train_x.std(0, true, true).clamp_min(1e-6);
+    auto x = (train_x - mean) / std;
+    auto weight = torch::zeros({x.size(1), classes}, torch::requires_grad());
+    auto bias = torch::zeros({classes}, torch::requires_grad());
+    torch::optim::Adam optimizer({weight, bias}, torch::optim::AdamOptions(kProbeLearningRate).weight_decay(1e-4));
+    for (int step = 0; step < kProbeSteps; ++step) {
+      optimizer.zero_grad();
+      auto loss = torch::nn::functional::cross_entropy(torch::matmul(x, weight) + bias, train_y);
+      loss.backward();
+      optimizer.step();
+    }
+    torch::NoGradGuard no_grad;
+    auto predicted = (torch::matmul((test_x - mean) / std, weight) + bias).argmax(1);
+    return predicted.eq(test_y).to(torch::kFloat64).mean().item<double>();
+  }
+
+  absl::Status RunProbe() {
+    ProbeResult& probe = report_.probe;
+    std::set<int> train_speakers;
+    for (const TrainingClip& clip : train_set_->clips()) train_speakers.insert(clip.speaker_index);
+    probe.num_speakers = static_cast<int>(train_speakers.size());
+    if (train_speakers.size() < 2) {
+      probe.reason = absl::StrCat("the training data has ", train_speakers.size(),
+                                  " speaker: a speaker classifier needs at least two");
+      return absl::OkStatus();
+    }
+    std::vector<int64_t> train_labels, test_labels;
+    auto train_features = ProbeFeatures(*train_set_, &train_labels);
+    if (eval_set_->windows().empty()) {
+      probe.reason = "no held-out window";
+      return absl::OkStatus();
+    }
+    auto test_features = ProbeFeatures(*eval_set_, &test_labels);
+    // Only held-out windows of speakers the probe was trained on count.
+    std::vector<int64_t> keep;
+    for (size_t i = 0; i < test_labels.size(); ++i) {
+      if (train_speakers.count(static_cast<int>(test_labels[i]))) keep.push_back(static_cast<int64_t>(i));
+    }
+    if (keep.empty()) {
+      probe.reason = "no held-out window of a training speaker";
+      return absl::OkStatus();
+    }
+    // Labels as dense class indices.
+    std::map<int64_t, int64_t> dense;
+    for (int s : train_speakers) dense.emplace(s, static_cast<int64_t>(dense.size()));
+    std::vector<int64_t> train_y, test_y;
+    for (int64_t label : train_labels) train_y.push_back(dense.at(label));
+    for (int64_t i : keep) test_y.push_back(dense.at(test_labels[i]));
+    auto keep_index = torch::tensor(keep, torch::kLong);
+    auto train_target = torch::tensor(train_y, torch::kLong);
+    auto test_target = torch::tensor(test_y, torch::kLong);
+    for (auto& [kind, parts] : train_features) {
+      for (auto& [part, x] : parts) {
+        probe.accuracy[kind][part] = ProbeAccuracy(x, train_target, test_features[kind][part].index_select(0, keep_index),
+                                                   test_target, static_cast<int64_t>(dense.size()));
+      }
+    }
+    probe.applicable = true;
+    probe.chance = 1.0 / static_cast<double>(dense.size());
+    return absl::OkStatus();
+  }
+
+  // ---------------------------------------------------------------- output
+
+  absl::Status WriteOutputs() {
+    if (options_.out_dir.empty()) return absl::OkStatus();
+    std::error_code error;
+    fs::create_directories(options_.out_dir, error);
+    if (error) return absl::PermissionDeniedError(absl::StrCat(options_.out_dir, ": ", error.message()));
+    const fs::path out(options_.out_dir);
+    PERSONA_RETURN_IF_ERROR(WriteStringToFile((out / "eval.md").string(), report_.Markdown()));
+    PERSONA_RETURN_IF_ERROR(WriteStringToFile((out / "eval.csv").string(), report_.Csv()));
+    PERSONA_RETURN_IF_ERROR(WriteStringToFile((out / "eval.json").string(), report_.Json()));
+    std::vector<std::string> series;
+    std::vector<std::vector<double>> values, errors;
+    const std::vector<std::string> categories = {"upper", "hands", "lower", "face", "weighted"};
+    const char* const metrics[5] = {"jrmse_upper", "jrmse_hands", "jrmse_lower", "jrmse_face", "jrmse"};
+    for (const EvalRow& row : report_.rows) {
+      if (row.name == kGroundTruthRow) continue;
+      series.push_back(row.name);
+      values.emplace_back();
+      errors.emplace_back();
+      for (const char* metric : metrics) {
+        values.back().push_back(row.metrics.at(metric).mean);
+        errors.back().push_back(row.metrics.at(metric).std);
+      }
+    }
+    PERSONA_RETURN_IF_ERROR(PlotGroupedBars((out / "part_errors.png").string(),
+                                            "Held-out JRMSE per body part (mean +- std over 128-frame chunks)",
+                                            "JRMSE (rot6d, squared)", categories, series, values, errors,
+                                            /*log_scale=*/true));
+    if (!options_.train_log.empty()) {
+      PERSONA_RETURN_IF_ERROR(PlotTrainingCurves(options_.train_log, (out / "training_curves.png").string()));
+    }
+    if (options_.update_model_card) PERSONA_RETURN_IF_ERROR(UpdateModelCard());
+    return absl::OkStatus();
+  }
+
+  absl::Status UpdateModelCard() {
+    const std::string path = (fs::path(options_.model_dir) / model::kModelCardFileName).string();
+    std::string card;
+    if (auto existing = ReadFileToString(path); existing.ok()) card = *existing;
+    const size_t section = card.find(kCardSection);
+    if (section != std::string::npos) card.resize(section);
+    while (!card.empty() && card.back() == '\n') card.pop_back();
+    absl::StrAppend(&card, card.empty() ? "" : "\n\n", kCardSection, "\n\n", "Measured by persona-eval on ",
+                    report_.sequences, " held-out sequence(s), ", report_.frames, " frames (",
+                    absl::StrFormat("%.1f", report_.frames / 30.0), " s).\n\n", report_.Markdown());
+    return WriteStringToFile(path, card);
+  }
+
+  EvalOptions options_;
+  torch::Device device_{torch::kCPU};
+  PersonaNet net_{nullptr};
+  std::unique_ptr<model::GestureModel> served_;
+  std::optional<motion::Normalizer> normalizer_;
+  model::ModelConfig data_config_;
+  std::optional<data::Beat2Dataset> train_data_, eval_data_;
+  std::optional<TrainingSet> train_set_, eval_set_;
+  std::vector<Sequence> sequences_;
+  std::vector<float> mean_velocity_;
+  std::string mean_velocity_source_;
+  std::vector<float> silence_;
+  EvalReport report_;
+};
+
+std::string Format(const MetricValue& value, bool with_std) {
+  if (!value.available) return "n/a";
+  if (with_std && value.std > 0) return absl::StrFormat("%.4g ± %.2g", value.mean, value.std);
+  return absl::StrFormat("%.4g", value.mean);
+}
+
+}  // namespace
+
+const std::vector<std::string>& EvalMetricNames() {
+  static const std::vector<std::string>* const names = new std::vector<std::string>{
+      "jrmse_upper", "jrmse_hands", "jrmse_lower", "jrmse_face", "jrmse", "fgd", "bc", "nbc", "l1div"};
+  return *names;
+}
+
+bool HigherIsBetter(const std::string& metric) { return metric == "bc" || metric == "l1div"; }
+
+const EvalRow* EvalReport::Row(const std::string& name) const {
+  for (const EvalRow& row : rows) {
+    if (row.name == name) return &row;
+  }
+  return nullptr;
+}
+
+std::string EvalReport::Markdown() const {
+  std::string md = absl::StrCat("| system | ", absl::StrJoin(EvalMetricNames(), " | "), " |\n|---|");
+  for (size_t i = 0; i < EvalMetricNames().size(); ++i) absl::StrAppend(&md, "---|");
+  absl::StrAppend(&md, "\n");
+  for (const EvalRow& row : rows) {
+    absl::StrAppend(&md, "| ", row.name, " |");
+    for (const std::string& metric : EvalMetricNames()) {
+      absl::StrAppend(&md, " ", Format(row.metrics.at(metric), true), " |");
+    }
+    absl::StrAppend(&md, "\n");
+  }
+  absl::StrAppend(&md,
+                  "\nJRMSE: mean squared error of the un-normalised rot6d / translation / expression features per "
+                  "part, weighted by Appendix D's dims (face 100, upper 78, hands 180, lower 57); ± is the std over "
+                  "128-frame chunks. FGD: Frechet distance of the RVQ-VAE encoder's concatenated part latents to "
+                  "the ground truth's. BC: beat consistency (threshold 0.3, sigma 0.3 s, 2 s trims, global "
+                  "orientation kept); NBC = BC / BC of the ground truth. L1div: L1 diversity of the joint positions. "
+                  "Generation: ± is the std over runs.\n\n");
+  if (!comparisons.empty()) {
+    absl::StrAppend(&md, "Against the baselines:\n\n");
+    for (const std::string& line : comparisons) absl::StrAppend(&md, "- ", line, "\n");
+    absl::StrAppend(&md, "\n");
+  }
+  absl::StrAppend(&md, "Disentanglement probe (speaker accuracy of a linear classifier): ");
+  if (!probe.applicable) {
+    absl::StrAppend(&md, "not applicable: ", probe.reason, ".\n");
+  } else {
+    absl::StrAppend(&md, probe.num_speakers, " speakers, chance ", absl::StrFormat("%.3f", probe.chance),
+                    "\n\n| latents | upper | hands | lower | all |\n|---|---|---|---|---|\n");
+    for (const auto& [kind, parts] : probe.accuracy) {
+      absl::StrAppend(&md, "| ", kind, " |");
+      for (const char* part : {"upper", "hands", "lower", "all"}) {
+        absl::StrAppend(&md, " ", absl::StrFormat("%.3f", parts.at(part)), " |");
+      }
+      absl::StrAppend(&md, "\n");
+    }
+  }
+  for (const std::string& note : notes) absl::StrAppend(&md, "\n", note, "\n");
+  return md;
+}
+
+std::string EvalReport::Csv() const {
+  std::string csv = "system,metric,available,mean,std\n";
+  for (const EvalRow& row : rows) {
+    for (const std::string& metric : EvalMetricNames()) {
+      const MetricValue& value = row.metrics.at(metric);
+      absl::StrAppend(&csv, row.name, ",", metric, ",", value.available ? 1 : 0, ",",
+                      absl::StrFormat("%.9g", value.mean), ",", absl::StrFormat("%.9g", value.std), "\n");
+    }
+  }
+  return csv;
+}
+
+std::string EvalReport::Json() const {
+  json out;
+  out["model_dir"] = model_dir;
+  out["sequences"] = sequences;
+  out["frames"] = frames;
+  for (const EvalRow& row : rows) {
+    json metrics;
+    for (const auto& [name, value] : row.metrics) {
+      metrics[name] = value.available ? json{{"mean", value.mean}, {"std", value.std}}
+                                      : json{{"available", false}, {"note", value.note}};
+    }
+    out["rows"][row.name] = metrics;
+  }
+  out["comparisons"] = comparisons;
+  out["notes"] = notes;
+  json probe_json = {{"applicable", probe.applicable}, {"reason", probe.reason},
+                     {"num_speakers", probe.num_speakers}, {"chance", probe.chance}};
+  for (const auto& [kind, parts] : probe.accuracy) probe_json["accuracy"][kind] = parts;
+  out["probe"] = probe_json;
+  return out.dump(2) + "\n";
+}
+
+absl::StatusOr<double> FrechetDistance(const std::vector<float>& a, const std::vector<float>& b, int dims) {
+  if (dims <= 0 || a.size() % dims != 0 || b.size() % dims != 0) {
+    return absl::InvalidArgumentError("feature sets must be rows of `dims` values");
+  }
+  const int64_t rows_a = static_cast<int64_t>(a.size()) / dims, rows_b = static_cast<int64_t>(b.size()) / dims;
+  if (rows_a < 2 || rows_b < 2) return absl::InvalidArgumentError("each feature set needs at least two rows");
+  try {
+    torch::NoGradGuard no_grad;
+    auto x = FromFloats(a.data(), {rows_a, dims}).to(torch::kFloat64);
+    auto y = FromFloats(b.data(), {rows_b, dims}).to(torch::kFloat64);
+    auto mu_x = x.mean(0), mu_y = y.mean(0);
+    // np.cov(rowvar=False): unbiased.
+    auto cov_x = torch::matmul((x - mu_x).t(), x - mu_x) / static_cast<double>(rows_a - 1);
+    auto cov_y = torch::matmul((y - mu_y).t(), y - mu_y) / static_cast<double>(rows_b - 1);
+    auto [values_x, vectors_x] = torch::linalg::eigh(cov_x, "L");
+    auto root_x = torch::matmul(vectors_x * values_x.clamp_min(0).sqrt().unsqueeze(0), vectors_x.t());
+    auto middle = torch::matmul(torch::matmul(root_x, cov_y), root_x);
+    middle = (middle + middle.t()) / 2.0;
+    auto trace_root = torch::linalg::eigvalsh(middle, "L").clamp_min(0).sqrt().sum();
+    const double distance = (mu_x - mu_y).pow(2).sum().item<double>() + cov_x.trace().item<double>() +
+                            cov_y.trace().item<double>() - 2.0 * trace_root.item<double>();
+    // Rounding can leave an identical pair a hair below zero.
+    return std::max(0.0, distance);
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("Frechet distance failed: ", e.what()));
+  }
+}
+
+absl::StatusOr<EvalReport> RunEvaluation(const EvalOptions& options) {
+  try {
+    Evaluator evaluator(options);
+    return evaluator.Run();
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("evaluation failed: ", e.what()));
+  }
+}
+
+}  // namespace persona::train

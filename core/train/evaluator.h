@@ -1,0 +1,107 @@
+// persona-eval's engine: the paper's objective metrics (Appendix D) for a
+// model directory on held-out BEAT2 data, next to the ground truth and two
+// trivial baselines measured the same way:
+//   * RVQ-VAE reconstruction: JRMSE per part and weighted, NBC;
+//   * generation through the served model (GestureModel, the engine's
+//     quality window plan: W 128, S 96, an 8-token locked prefix, Hann
+//     overlap-add), several seeded runs: FGD on the RVQ-VAE encoder's
+//     concatenated part latents, BC, L1 diversity, JRMSE against the truth;
+//   * baselines: the training data's mean pose held still, and the first
+//     training clip replayed from its start;
+//   * the disentanglement probe: linear classifiers predicting the speaker
+//     from content latents and from style latents (not applicable with
+//     fewer than two speakers).
+// Results go to a table (markdown, CSV, JSON) and PNG plots.
+//
+// Torch-free header; RunEvaluation blocks the calling thread, libtorch
+// errors become absl::Status.
+#ifndef PERSONA_CORE_TRAIN_EVALUATOR_H_
+#define PERSONA_CORE_TRAIN_EVALUATOR_H_
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/train/metrics.h"
+#include "core/train/training_set.h"
+
+namespace persona::train {
+
+struct EvalOptions {
+  std::string model_dir;
+  DataSource data;             // Training range (probe, baselines) and held-out range.
+  std::string mean_velocity;   // BEAT2 mean_vel_smplxflame_30.npy; empty = from the held-out truth.
+  std::string out_dir;         // eval.md, eval.csv, eval.json, part_errors.png (and training_curves.png).
+  std::string train_log;       // persona-train's train_log.csv to plot; empty = no curves.
+  std::string device = "cpu";
+  uint64_t seed = 1;
+  int generation_runs = 5;     // The paper reports mean and std over five runs.
+  BeatConsistencyOptions bc;
+  bool update_model_card = false;  // Replace the card's evaluation section.
+};
+
+// One number with its spread; `available` false = not computed (the note says why).
+struct MetricValue {
+  bool available = false;
+  double mean = 0;
+  double std = 0;
+  std::string note;
+};
+
+// The metric columns, in table order: jrmse_upper, jrmse_hands,
+// jrmse_lower, jrmse_face, jrmse, fgd, bc, nbc, l1div.
+const std::vector<std::string>& EvalMetricNames();
+// Whether a larger value of the metric is better.
+bool HigherIsBetter(const std::string& metric);
+
+struct EvalRow {
+  std::string name;  // "ground truth", "RVQ-VAE reconstruction", ...
+  std::map<std::string, MetricValue> metrics;
+};
+
+// Speaker accuracy of a linear probe per latent kind and part.
+struct ProbeResult {
+  bool applicable = false;
+  std::string reason;  // Why not, when not applicable.
+  int num_speakers = 0;
+  double chance = 0;
+  // "content" / "style" -> part ("upper", "hands", "lower", "all") -> accuracy.
+  std::map<std::string, std::map<std::string, double>> accuracy;
+};
+
+struct EvalReport {
+  std::string model_dir;
+  int sequences = 0;
+  int frames = 0;
+  std::vector<EvalRow> rows;
+  ProbeResult probe;
+  // Per metric, which baselines the generation (and reconstruction) beat.
+  std::vector<std::string> comparisons;
+  std::vector<std::string> notes;
+
+  const EvalRow* Row(const std::string& name) const;
+  std::string Markdown() const;
+  std::string Csv() const;
+  std::string Json() const;
+};
+
+// Row names.
+inline constexpr char kGroundTruthRow[] = "ground truth";
+inline constexpr char kReconstructionRow[] = "RVQ-VAE reconstruction";
+inline constexpr char kGenerationRow[] = "generation";
+inline constexpr char kMeanPoseRow[] = "baseline: mean pose";
+inline constexpr char kReplayRow[] = "baseline: training clip replay";
+
+absl::StatusOr<EvalReport> RunEvaluation(const EvalOptions& options);
+
+// Frechet distance between the Gaussians fitted to two feature sets
+// (rows x dims, row-major): |mu_a - mu_b|^2 + tr(Sa) + tr(Sb)
+// - 2 tr((Sa^1/2 Sb Sa^1/2)^1/2), in double through symmetric
+// eigendecompositions (so the matrix root is real). INVALID_ARGUMENT for
+// fewer than two rows or mismatched dims.
+absl::StatusOr<double> FrechetDistance(const std::vector<float>& a, const std::vector<float>& b, int dims);
+
+}  // namespace persona::train
+
+#endif  // PERSONA_CORE_TRAIN_EVALUATOR_H_

@@ -1,0 +1,308 @@
+// The training pipeline on a generated BEAT2-layout dataset (3 speakers,
+// every label kind): losses fall, exact resume, label-dependent losses
+// switch off honestly, checkpoints are safetensors, and the exported model
+// loads in the serving GestureModel and generates.
+#include "core/train/trainer.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "absl/strings/str_split.h"
+#include "core/audio/features.h"
+#include "core/data/synthetic_dataset.h"
+#include "core/model/safetensors.h"
+#include "core/model/torch_gesture_model.h"
+#include "core/train/progress.h"
+#include "core/util/file_io.h"
+#include "tests/testing/fixtures.h"
+#include "tests/testing/status_matchers.h"
+
+namespace persona::train {
+namespace {
+
+namespace fs = std::filesystem;
+using ::persona::testing::IsOk;
+using ::persona::testing::StatusIs;
+using ::testing::HasSubstr;
+
+TrainOptions Options(const std::string& data_dir, const std::string& out, int64_t stage1, int64_t stage2,
+                     int batch) {
+  TrainOptions options;
+  options.data.data_dir = data_dir;
+  options.out_dir = out;
+  options.stage1_steps = stage1;
+  options.stage2_steps = stage2;
+  options.batch = batch;
+  options.checkpoint_every = 0;
+  options.progress = false;
+  options.seed = 11;
+  return options;
+}
+
+double MeanOf(const std::vector<StepLog>& steps, int stage, const std::string& column, bool first, size_t count) {
+  std::vector<double> values;
+  for (const StepLog& log : steps) {
+    auto it = log.values.find(column);
+    if (log.stage == stage && it != log.values.end()) values.push_back(it->second);
+  }
+  EXPECT_GE(values.size(), 2 * count) << column;
+  double sum = 0;
+  for (size_t i = 0; i < count; ++i) sum += first ? values[i] : values[values.size() - 1 - i];
+  return sum / static_cast<double>(count);
+}
+
+// The CSV without its wall-clock column, for comparing runs.
+std::vector<std::string> LogWithoutTimes(const std::string& path) {
+  absl::StatusOr<CsvTable> table = ReadCsv(path);
+  EXPECT_TRUE(table.ok()) << table.status();
+  std::vector<std::string> rows;
+  for (const auto& row : table->rows) {
+    std::string line;
+    for (const std::string& column : table->columns) {
+      if (column != "elapsed_s") line += row.at(column) + ",";
+    }
+    rows.push_back(line);
+  }
+  return rows;
+}
+
+class TrainerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = new std::string(testing::MakeTempDir("trainer_test"));
+    data::SyntheticDatasetOptions data;
+    data.num_speakers = 3;
+    data.clips_per_speaker = 4;
+    data.clip_seconds = 8.0;
+    ASSERT_THAT(data::WriteSyntheticBeat2Dataset(*root_ + "/beat2", data), IsOk());
+  }
+  // One short run shared by the tests that only read its results, trained
+  // on first use (ctest runs every test in its own process).
+  static const TrainResult* Shared() {
+    if (shared_ == nullptr) {
+      absl::StatusOr<TrainResult> result = RunTraining(Options(DataDir(), *root_ + "/shared", 40, 40, 8));
+      EXPECT_THAT(result, IsOk());
+      if (result.ok()) shared_ = new TrainResult(*std::move(result));
+    }
+    return shared_;
+  }
+  static void TearDownTestSuite() {
+    delete shared_;
+    delete root_;
+    shared_ = nullptr;
+    root_ = nullptr;
+  }
+  static std::string DataDir() { return *root_ + "/beat2"; }
+
+  static std::string* root_;
+  static TrainResult* shared_;
+};
+
+std::string* TrainerTest::root_ = nullptr;
+TrainResult* TrainerTest::shared_ = nullptr;
+
+TEST_F(TrainerTest, EachStagesLossFallsOverAShortRun) {
+  const TrainResult* shared = Shared();
+  ASSERT_NE(shared, nullptr);
+  ASSERT_TRUE(shared->finished);
+  ASSERT_EQ(shared->steps.size(), 80u);
+  EXPECT_LT(MeanOf(shared->steps, 1, "loss", false, 5), 0.85 * MeanOf(shared->steps, 1, "loss", true, 5));
+  EXPECT_LT(MeanOf(shared->steps, 1, "rec_geodesic", false, 5),
+            MeanOf(shared->steps, 1, "rec_geodesic", true, 5));
+  EXPECT_LT(MeanOf(shared->steps, 2, "cmt_loss", false, 5), 0.9 * MeanOf(shared->steps, 2, "cmt_loss", true, 5));
+  EXPECT_LT(MeanOf(shared->steps, 2, "srt_loss", false, 5), 0.9 * MeanOf(shared->steps, 2, "srt_loss", true, 5));
+}
+
+TEST_F(TrainerTest, LabelledMultiSpeakerDataTurnsEveryLossOn) {
+  const TrainResult* shared = Shared();
+  ASSERT_NE(shared, nullptr);
+  for (const LossSwitch& loss : shared->losses) EXPECT_TRUE(loss.on) << loss.name << ": " << loss.reason;
+  int semantic = 0, phoneme = 0, contrastive = 0;
+  for (const StepLog& log : shared->steps) {
+    if (log.stage != 1) continue;
+    semantic += log.values.count("semantic");
+    phoneme += log.values.count("phoneme");
+    contrastive += log.values.count("contrastive");
+  }
+  EXPECT_EQ(semantic, 40);
+  EXPECT_EQ(phoneme, 40);
+  // Batches of 8 from 3 speakers nearly always hold positive and negative pairs.
+  EXPECT_GE(contrastive, 35);
+}
+
+TEST_F(TrainerTest, MissingLabelsAndOneSpeakerSwitchLossesOffAndSayWhy) {
+  const std::string data_dir = *root_ + "/unlabelled";
+  data::SyntheticDatasetOptions data;
+  data.num_speakers = 2;
+  data.clips_per_speaker = 3;
+  data.omit_textgrid_every = 1;
+  data.omit_sem_every = 1;
+  ASSERT_THAT(data::WriteSyntheticBeat2Dataset(data_dir, data), IsOk());
+  TrainOptions options = Options(data_dir, *root_ + "/unlabelled_run", 2, 2, 4);
+  options.data.speakers = {1};
+  absl::StatusOr<TrainResult> result = RunTraining(options);
+  ASSERT_THAT(result, IsOk());
+  std::map<std::string, const LossSwitch*> by_name;
+  for (const LossSwitch& loss : result->losses) by_name[loss.name] = &loss;
+  EXPECT_FALSE(by_name.at("semantic multi-label BCE (psi)")->on);
+  EXPECT_THAT(by_name.at("semantic multi-label BCE (psi)")->reason, HasSubstr("no sem files"));
+  EXPECT_FALSE(by_name.at("phoneme CE on content latents")->on);
+  EXPECT_THAT(by_name.at("phoneme CE on content latents")->reason, HasSubstr("no TextGrid"));
+  EXPECT_FALSE(by_name.at("InfoNCE on style latents")->on);
+  EXPECT_THAT(by_name.at("InfoNCE on style latents")->reason, HasSubstr("one speaker"));
+  for (const StepLog& log : result->steps) {
+    EXPECT_EQ(log.values.count("semantic") + log.values.count("phoneme") + log.values.count("contrastive"), 0u);
+  }
+  absl::StatusOr<std::string> card = ReadFileToString(result->model_dir + "/MODEL_CARD.md");
+  ASSERT_THAT(card, IsOk());
+  EXPECT_THAT(*card, HasSubstr("off: no sem files"));
+  EXPECT_THAT(*card, HasSubstr("## Limits"));
+}
+
+TEST_F(TrainerTest, ResumingReproducesTheUninterruptedRunExactly) {
+  const TrainOptions straight = Options(DataDir(), *root_ + "/straight", 4, 4, 4);
+  absl::StatusOr<TrainResult> reference = RunTraining(straight);
+  ASSERT_THAT(reference, IsOk());
+  ASSERT_EQ(reference->steps.size(), 8u);
+
+  TrainOptions interrupted = Options(DataDir(), *root_ + "/interrupted", 4, 4, 4);
+  interrupted.stop_after_step = 2;  // Inside stage 1 ...
+  absl::StatusOr<TrainResult> first = RunTraining(interrupted);
+  ASSERT_THAT(first, IsOk());
+  EXPECT_FALSE(first->finished);
+  interrupted.resume = true;
+  interrupted.stop_after_step = 6;  // ... and inside stage 2.
+  absl::StatusOr<TrainResult> second = RunTraining(interrupted);
+  ASSERT_THAT(second, IsOk());
+  EXPECT_EQ(second->resumed_from_step, 2);
+  interrupted.stop_after_step = 0;
+  absl::StatusOr<TrainResult> third = RunTraining(interrupted);
+  ASSERT_THAT(third, IsOk());
+  EXPECT_TRUE(third->finished);
+  EXPECT_EQ(third->resumed_from_step, 6);
+
+  std::vector<StepLog> resumed = first->steps;
+  resumed.insert(resumed.end(), second->steps.begin(), second->steps.end());
+  resumed.insert(resumed.end(), third->steps.begin(), third->steps.end());
+  ASSERT_EQ(resumed.size(), reference->steps.size());
+  for (size_t i = 0; i < resumed.size(); ++i) {
+    EXPECT_EQ(resumed[i].global_step, reference->steps[i].global_step);
+    // Bit-identical losses, not merely close ones.
+    EXPECT_EQ(resumed[i].values, reference->steps[i].values) << "global step " << resumed[i].global_step;
+  }
+  EXPECT_EQ(LogWithoutTimes(*root_ + "/interrupted/train_log.csv"), LogWithoutTimes(*root_ + "/straight/train_log.csv"));
+  absl::StatusOr<std::string> a = ReadFileToString(reference->model_dir + "/model.safetensors");
+  absl::StatusOr<std::string> b = ReadFileToString(third->model_dir + "/model.safetensors");
+  ASSERT_THAT(a, IsOk());
+  ASSERT_THAT(b, IsOk());
+  EXPECT_TRUE(*a == *b) << "the exported weights differ";
+}
+
+TEST_F(TrainerTest, ResumeRefusesOptionsThatChangeTheNumbers) {
+  TrainOptions options = Options(DataDir(), *root_ + "/changed", 3, 2, 4);
+  options.stop_after_step = 1;
+  ASSERT_THAT(RunTraining(options), IsOk());
+  options.resume = true;
+  options.stop_after_step = 0;
+  options.batch = 6;
+  EXPECT_THAT(RunTraining(options), StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("batch")));
+  TrainOptions fresh = Options(DataDir(), *root_ + "/nothing_to_resume", 3, 2, 4);
+  fresh.resume = true;
+  EXPECT_THAT(RunTraining(fresh), StatusIs(absl::StatusCode::kNotFound));
+}
+
+TEST_F(TrainerTest, CheckpointsAreSafetensorsWithEveryStateAndArePruned) {
+  TrainOptions options = Options(DataDir(), *root_ + "/checkpoints", 3, 4, 4);
+  options.checkpoint_every = 2;
+  options.keep_checkpoints = 2;
+  ASSERT_THAT(RunTraining(options), IsOk());
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(options.out_dir + "/checkpoints")) {
+    names.push_back(entry.path().filename().string());
+  }
+  std::sort(names.begin(), names.end());
+  EXPECT_THAT(names, ::testing::ElementsAre("checkpoint_00000004.safetensors", "checkpoint_00000006.safetensors"));
+  absl::StatusOr<model::SafetensorsFile> file =
+      model::ReadSafetensorsFile(options.out_dir + "/checkpoints/checkpoint_00000006.safetensors");
+  ASSERT_THAT(file, IsOk());
+  EXPECT_EQ(file->tensors.at("rng.torch_cpu").dtype, model::TensorDtype::kU8);
+  EXPECT_EQ(file->tensors.at("rng.trainer").dtype, model::TensorDtype::kU8);
+  EXPECT_EQ(file->tensors.at("data.stage2_order").dtype, model::TensorDtype::kI64);
+  EXPECT_TRUE(file->tensors.count("model.rvq.upper_quantizer0.code_count"));  // EMA statistics.
+  EXPECT_EQ(file->tensors.at("optim.cmt.cmt.upper.token_embedding.weight.step").dtype, model::TensorDtype::kI64);
+  EXPECT_TRUE(file->tensors.count("optim.srt.srt.hands.style_embedding.exp_avg_sq"));
+  EXPECT_TRUE(file->metadata.count("train_state"));
+}
+
+TEST_F(TrainerTest, ExportedModelLoadsInTheServingModelAndGeneratesAWindow) {
+  const TrainResult* shared = Shared();
+  ASSERT_NE(shared, nullptr);
+  absl::StatusOr<std::unique_ptr<model::GestureModel>> loaded =
+      model::LoadGestureModel(shared->model_dir, model::ModelLoadOptions());
+  ASSERT_THAT(loaded, IsOk());
+  model::GestureModel& gesture = **loaded;
+  const model::ModelConfig& config = gesture.config();
+  ASSERT_EQ(config.num_speakers(), 3);
+  for (const model::SpeakerEntry& speaker : config.speakers) EXPECT_TRUE(speaker.has_default_style) << speaker.id;
+  EXPECT_NE(gesture.SpeakerBetas(1), std::vector<float>(gesture.SpeakerBetas(1).size(), 0.0f));
+
+  model::WindowRequest request;
+  request.speaker_index = 1;
+  request.decoding = config.generation;
+  request.decoding.steps = 4;
+  request.seed = 3;
+  std::vector<float> audio(16000 * 5);
+  for (size_t i = 0; i < audio.size(); ++i) audio[i] = 0.2f * std::sin(0.05f * i) * (i % 8000 < 4000);
+  absl::StatusOr<audio::FrameFeatures> features = audio::ComputeFeatures(audio);
+  ASSERT_THAT(features, IsOk());
+  request.audio_features.assign(features->values.begin(),
+                                features->values.begin() + config.window_frames * audio::kFrameFeatureDims);
+  absl::StatusOr<std::vector<model::WindowResult>> results =
+      gesture.GenerateWindows(absl::MakeConstSpan(&request, 1), nullptr);
+  ASSERT_THAT(results, IsOk());
+  ASSERT_EQ(results->size(), 1u);
+  const std::vector<float>& motion = (*results)[0].motion_features;
+  ASSERT_EQ(motion.size(), static_cast<size_t>(config.window_frames) * motion::kFrameFeatureDims);
+  double energy = 0;
+  for (float v : motion) {
+    ASSERT_TRUE(std::isfinite(v));
+    energy += std::abs(v);
+  }
+  EXPECT_GT(energy, 0.0);
+  for (const auto& tokens : (*results)[0].content_tokens) EXPECT_EQ(tokens.size(), 32u);
+}
+
+TEST_F(TrainerTest, RunDirectoryHoldsConfigLogAndModel) {
+  const TrainResult* shared = Shared();
+  ASSERT_NE(shared, nullptr);
+  const std::string run = *root_ + "/shared";
+  absl::StatusOr<std::string> config = ReadFileToString(run + "/run_config.json");
+  ASSERT_THAT(config, IsOk());
+  EXPECT_THAT(*config, HasSubstr("\"seed\": 11"));
+  EXPECT_THAT(*config, HasSubstr("\"losses\""));
+  absl::StatusOr<CsvTable> log = ReadCsv(run + "/train_log.csv");
+  ASSERT_THAT(log, IsOk());
+  EXPECT_EQ(log->columns, TrainLogColumns());
+  EXPECT_EQ(log->rows.size(), 80u);
+  for (const char* file : {"config.json", "model.safetensors", "MODEL_CARD.md"}) {
+    EXPECT_TRUE(fs::exists(shared->model_dir + "/" + file)) << file;
+  }
+}
+
+TEST(TrainerOptionsTest, RejectsSourcesWithoutHeldOutData) {
+  TrainOptions options;
+  options.data.motion_npz = "clip.npz";
+  options.data.audio = "clip.wav";
+  options.data.train_fraction = 1.0;
+  options.out_dir = testing::MakeTempDir("trainer_options");
+  EXPECT_THAT(RunTraining(options), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("train_fraction")));
+  options.data.train_fraction = 0.8;
+  options.data.audio.clear();
+  EXPECT_THAT(RunTraining(options), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("audio")));
+}
+
+}  // namespace
+}  // namespace persona::train

@@ -1,0 +1,91 @@
+// The persona-train and persona-eval executables end to end on a generated
+// BEAT2-layout dataset: flags, a stop and --resume, the run directory, the
+// evaluation table and its files, and errors for bad flags.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "absl/strings/str_split.h"
+#include "absl/time/time.h"
+#include "core/data/synthetic_dataset.h"
+#include "core/util/file_io.h"
+#include "tests/testing/fixtures.h"
+#include "tests/testing/status_matchers.h"
+#include "tests/testing/subprocess.h"
+
+namespace persona {
+namespace {
+
+namespace fs = std::filesystem;
+using ::persona::testing::IsOk;
+using ::testing::HasSubstr;
+
+int CountLines(const std::string& path) {
+  absl::StatusOr<std::string> text = ReadFileToString(path);
+  if (!text.ok()) return -1;
+  return static_cast<int>(std::count(text->begin(), text->end(), '\n'));
+}
+
+class TrainEvalToolsTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    root_ = testing::MakeTempDir("train_eval_tools");
+    data::SyntheticDatasetOptions data;
+    data.num_speakers = 2;
+    data.clips_per_speaker = 3;
+    ASSERT_THAT(data::WriteSyntheticBeat2Dataset(root_ + "/beat2", data), IsOk());
+  }
+  testing::CommandResult Train(std::vector<std::string> extra) {
+    std::vector<std::string> argv = {testing::BinaryDir() + "/persona-train", "--data=" + root_ + "/beat2",
+                                     "--out=" + root_ + "/run", "--stage1_steps=3", "--stage2_steps=3",
+                                     "--batch=4", "--threads=1", "--checkpoint_every=0", "--seed=5"};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    return testing::RunCommand(argv, absl::Minutes(5));
+  }
+  std::string root_;
+};
+
+TEST_F(TrainEvalToolsTest, TrainStopResumeThenEvaluate) {
+  testing::CommandResult stopped = Train({"--stop_after_step=4"});
+  ASSERT_EQ(stopped.exit_code, 0) << stopped.stderr_text;
+  EXPECT_THAT(stopped.stderr_text, HasSubstr("stopped after step 4"));
+  EXPECT_FALSE(fs::exists(root_ + "/run/model/model.safetensors"));
+
+  testing::CommandResult resumed = Train({"--resume"});
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.stderr_text;
+  EXPECT_THAT(resumed.stderr_text, HasSubstr("model written to"));
+  EXPECT_THAT(resumed.stderr_text, HasSubstr("[stage 2 CMT+SRT] 3/3"));
+  EXPECT_EQ(CountLines(root_ + "/run/train_log.csv"), 1 + 6);
+  for (const char* file : {"run_config.json", "model/config.json", "model/model.safetensors", "model/MODEL_CARD.md"}) {
+    EXPECT_TRUE(fs::exists(root_ + "/run/" + file)) << file;
+  }
+
+  testing::CommandResult eval = testing::RunCommand(
+      {testing::BinaryDir() + "/persona-eval", "--model=" + root_ + "/run/model", "--data=" + root_ + "/beat2",
+       "--out=" + root_ + "/eval", "--train_log=" + root_ + "/run/train_log.csv", "--runs=1", "--threads=1"},
+      absl::Minutes(5));
+  ASSERT_EQ(eval.exit_code, 0) << eval.stderr_text;
+  EXPECT_THAT(eval.stdout_text, HasSubstr("| baseline: mean pose |"));
+  EXPECT_THAT(eval.stdout_text, HasSubstr("Disentanglement probe"));
+  for (const char* file : {"eval.md", "eval.csv", "eval.json", "part_errors.png", "training_curves.png"}) {
+    EXPECT_TRUE(fs::exists(root_ + "/eval/" + file)) << file;
+  }
+}
+
+TEST_F(TrainEvalToolsTest, BadFlagsFailWithAMessage) {
+  testing::CommandResult no_out = testing::RunCommand(
+      {testing::BinaryDir() + "/persona-train", "--data=" + root_ + "/beat2"}, absl::Minutes(1));
+  EXPECT_NE(no_out.exit_code, 0);
+  EXPECT_THAT(no_out.stderr_text, HasSubstr("output directory"));
+  testing::CommandResult bad_preset = Train({"--preset=huge"});
+  EXPECT_NE(bad_preset.exit_code, 0);
+  EXPECT_THAT(bad_preset.stderr_text, HasSubstr("unknown model preset"));
+  testing::CommandResult no_model =
+      testing::RunCommand({testing::BinaryDir() + "/persona-eval", "--data=" + root_ + "/beat2"}, absl::Minutes(1));
+  EXPECT_NE(no_model.exit_code, 0);
+  EXPECT_THAT(no_model.stderr_text, HasSubstr("--model"));
+}
+
+}  // namespace
+}  // namespace persona
