@@ -12,3 +12,6 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="${PERSONA_BUILD_DIR:-$root/build}"
 cd "$build_dir"
 ctest --output-on-failure --timeout 1800 -j "${PERSONA_TEST_JOBS:-2}"
+
+# Bounded libFuzzer runs of the file and stream parsers (clang, build-fuzz/).
+"$root/scripts/fuzz.sh"

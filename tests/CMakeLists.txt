@@ -56,6 +56,10 @@ add_executable(persona_make_random_model testing/make_random_model.cc)
 persona_target_defaults(persona_make_random_model)
 target_link_libraries(persona_make_random_model PRIVATE persona_random_model)
 
+add_executable(persona_describe_checkpoint testing/describe_checkpoint.cc)
+persona_target_defaults(persona_describe_checkpoint)
+target_link_libraries(persona_describe_checkpoint PRIVATE persona::model)
+
 # A deterministic GestureModel for engine and server tests (torch-free).
 add_library(persona_fake_model STATIC testing/fake_gesture_model.cc)
 persona_target_defaults(persona_fake_model)
@@ -127,3 +131,7 @@ persona_add_tests(tools_tests
   LIBS persona::data persona::util
   LABELS integration)
 add_dependencies(tools_tests persona-train persona-eval)
+
+add_test(NAME checkpoint_doc_test
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/docs/checkpoint_doc_test.sh
+          $<TARGET_FILE:persona_describe_checkpoint> ${PROJECT_SOURCE_DIR}/docs/checkpoint.md)

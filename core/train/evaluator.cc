@@ -650,6 +650,7 @@ class Evaluator {
   // ---------------------------------------------------------------- output
 
   absl::Status WriteOutputs() {
+    if (options_.update_model_card) PERSONA_RETURN_IF_ERROR(UpdateModelCard());
     if (options_.out_dir.empty()) return absl::OkStatus();
     std::error_code error;
     fs::create_directories(options_.out_dir, error);
@@ -679,7 +680,6 @@ class Evaluator {
     if (!options_.train_log.empty()) {
       PERSONA_RETURN_IF_ERROR(PlotTrainingCurves(options_.train_log, (out / "training_curves.png").string()));
     }
-    if (options_.update_model_card) PERSONA_RETURN_IF_ERROR(UpdateModelCard());
     return absl::OkStatus();
   }
 
