@@ -33,8 +33,8 @@ persona_add_tests(util_tests
   LIBS persona::util)
 
 persona_add_tests(server_tests
-  SOURCES server/server_integration_test.cc
-  LIBS persona::server persona_random_model
+  SOURCES server/server_integration_test.cc server/tls_test.cc
+  LIBS persona::server persona_random_model persona_fake_model
   LABELS integration)
 
 persona_add_tests(server_binary_tests

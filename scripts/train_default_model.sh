@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Reproduces models/default/: the `small` preset trained on the one real
+# BEAT2 clip 2_scott_0_1_1 (first 80 %), evaluated on its held-out last 20 %
+# against the mean-pose and training-replay baselines (docs/training.md).
+#
+#   scripts/train_default_model.sh            # build, train, evaluate, install
+#   scripts/train_default_model.sh --resume   # continue an interrupted run
+#
+# Seeded and deterministic on a given machine and thread count. Builds go
+# through the shared build lock; training runs at nice 10 so other builds
+# keep their share of the CPU. Needs the fixtures (../shared/fixtures/beat2
+# or $PERSONA_FIXTURES) only here: the exported model carries its
+# normalisation statistics.
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+fixtures="${PERSONA_FIXTURES:-$root/../shared/fixtures/beat2}"
+build_dir="${PERSONA_BUILD_DIR:-$root/build}"
+run_dir="${PERSONA_DEFAULT_RUN_DIR:-$build_dir/default_model_run}"
+out_dir="$root/models/default"
+threads="${PERSONA_TRAIN_THREADS:-2}"
+lock="${PERSONA_BUILD_LOCK:-/tmp/persona-build.lock}"
+
+# The recipe (docs/training.md explains each choice).
+stage1_steps=1500
+stage2_steps=2500
+batch=32
+seed=1
+
+resume=()
+if [[ "${1:-}" == "--resume" ]]; then
+  resume=(--resume)
+elif [[ $# -gt 0 ]]; then
+  echo "usage: $0 [--resume]" >&2
+  exit 2
+fi
+
+clip="$fixtures/2_scott_0_1_1"
+for file in "$clip.npz" "$clip.wav" "$fixtures/beatx_2_330_mean.npy" "$fixtures/mean_vel_smplxflame_30.npy"; do
+  [[ -f "$file" ]] || { echo "missing fixture $file (set PERSONA_FIXTURES)" >&2; exit 1; }
+done
+
+start=$(date +%s)
+if [[ ! -f "$build_dir/build.ninja" ]]; then
+  flock "$lock" cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
+fi
+flock "$lock" cmake --build "$build_dir" --target persona-train persona-eval -j2
+
+if [[ ${#resume[@]} -eq 0 ]]; then
+  rm -rf "$run_dir"
+fi
+nice -n 10 "$build_dir/bin/persona-train" \
+  --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 --stats="$fixtures" \
+  --preset=small --name=persona-small-scott \
+  --stage1_steps=$stage1_steps --stage2_steps=$stage2_steps --batch=$batch --seed=$seed \
+  --threads="$threads" --checkpoint_every=250 --out="$run_dir" "${resume[@]}"
+
+nice -n 10 "$build_dir/bin/persona-eval" \
+  --model="$run_dir/model" --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 \
+  --mean_vel="$fixtures/mean_vel_smplxflame_30.npy" --runs=5 --seed=$seed --threads="$threads" \
+  --train_log="$run_dir/train_log.csv" --out="$run_dir/eval" --update_model_card
+
+size=$(stat -c %s "$run_dir/model/model.safetensors")
+if (( size > 16 * 1024 * 1024 )); then
+  echo "model.safetensors is $size bytes, over the 16 MB budget" >&2
+  exit 1
+fi
+
+mkdir -p "$out_dir/eval"
+cp "$run_dir/model/config.json" "$run_dir/model/model.safetensors" "$run_dir/model/MODEL_CARD.md" "$out_dir/"
+cp "$run_dir/run_config.json" "$run_dir/train_log.csv" "$out_dir/"
+cp "$run_dir/eval/eval.md" "$run_dir/eval/eval.csv" "$run_dir/eval/eval.json" \
+   "$run_dir/eval/part_errors.png" "$run_dir/eval/training_curves.png" "$out_dir/eval/"
+echo "models/default written in $(( $(date +%s) - start )) s (build, train, evaluate)" >&2
