@@ -33,6 +33,7 @@ add_library(persona_model STATIC
   model/checkpoint.cc
   model/generation.cc
   model/nn/generators.cc
+  model/nn/grouped.cc
   model/nn/layers.cc
   model/nn/persona_net.cc
   model/nn/rvq_vae.cc

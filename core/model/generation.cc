@@ -1,5 +1,7 @@
 #include "core/model/generation.h"
 
+#include "core/model/nn/grouped.h"
+
 #include <chrono>
 #include <cmath>
 
@@ -26,20 +28,6 @@ torch::Tensor PerSampleUniform(const std::vector<at::Generator>& generators,
 
 torch::Tensor GumbelFromUniform(const torch::Tensor& uniform) {
   return -torch::log(-torch::log(uniform.clamp(1e-20, 1.0 - 1e-7)));
-}
-
-// Draws one token per row from the top-k filtered, tempered distribution of
-// `logits` (B, T, V) with the Gumbel-max trick. Only the k kept logits can
-// win, so the noise is drawn for those alone (V / k times fewer random
-// numbers than noising the whole vocabulary; same distribution).
-torch::Tensor SampleTopK(const torch::Tensor& logits, double filter, double temperature,
-                         const std::vector<at::Generator>& generators) {
-  const int64_t vocabulary = logits.size(-1);
-  const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
-  auto [values, indices] = logits.topk(k, -1);
-  auto noise = GumbelFromUniform(PerSampleUniform(generators, {logits.size(1), k}, logits.device()));
-  auto choice = (values / std::max(temperature, 1e-10) + noise).argmax(-1, /*keepdim=*/true);
-  return indices.gather(-1, choice).squeeze(-1);
 }
 
 // Masks `counts[b]` tokens per row among the candidates (finite score):
@@ -105,67 +93,97 @@ torch::Tensor SemanticScore(const torch::Tensor& semantic_logits) {
 
 namespace {
 
-// Iterative masked decoding of one part's content tokens (section 3.2.1,
-// MoMask's generate() with locked tokens as in its edit()).
-torch::Tensor DecodeContent(nn::ContentMaskedTransformer& cmt, int part, const GenerationBatch& batch,
+// Per-sample noise for every part: (P, B, shape...), each sample's values
+// from its own generator so batching does not change them.
+torch::Tensor PerSampleUniformParts(const std::vector<at::Generator>& generators, int64_t parts,
+                                    at::IntArrayRef shape, const torch::Device& device) {
+  std::vector<int64_t> full = {parts};
+  full.insert(full.end(), shape.begin(), shape.end());
+  return PerSampleUniform(generators, full, device).transpose(0, 1);
+}
+
+// Gumbel-max over the top-k of logits (P, B, T, V) with per-sample noise.
+torch::Tensor SampleTopKParts(const torch::Tensor& logits, double filter, double temperature,
+                              const std::vector<at::Generator>& generators) {
+  const int64_t vocabulary = logits.size(-1);
+  const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
+  auto [values, indices] = logits.topk(k, -1);
+  auto noise = GumbelFromUniform(
+      PerSampleUniformParts(generators, logits.size(0), {logits.size(2), k}, logits.device()));
+  auto choice = (values / std::max(temperature, 1e-10) + noise).argmax(-1, /*keepdim=*/true);
+  return indices.gather(-1, choice).squeeze(-1);
+}
+
+// Iterative masked decoding of every part's content tokens at once (section
+// 3.2.1; MoMask's generate() with locked tokens as in its edit()).
+torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const GenerationBatch& batch,
                             const torch::Tensor& speech, const torch::Tensor& semantic,
                             const DecodeObserver& observer) {
   const DecodingOptions& params = batch.params;
-  const torch::Tensor& locked_ids = batch.locked_tokens[part];
-  const int64_t samples = locked_ids.size(0), tokens = locked_ids.size(1);
+  auto locked_ids = torch::stack(batch.locked_tokens);  // (P, B, T)
+  const int64_t parts = locked_ids.size(0), samples = locked_ids.size(1), tokens = locked_ids.size(2);
   const torch::Device device = locked_ids.device();
   auto locked = locked_ids.ge(0);
-  auto ids = torch::where(locked, locked_ids, torch::full_like(locked_ids, cmt->mask_id()));
+  auto ids = torch::where(locked, locked_ids, torch::full_like(locked_ids, cmt.mask_id()));
   // Scores: +inf never re-masks (locked, or fixed at an earlier step).
-  auto scores = torch::zeros({samples, tokens}, torch::TensorOptions().device(device))
-                    .masked_fill(locked, INFINITY);
-  auto free_counts = locked.logical_not().sum(1).cpu();
+  auto scores = torch::zeros({parts, samples, tokens}, torch::TensorOptions().device(device)).masked_fill(locked, INFINITY);
+  // Every part locks the same tokens of a sample, so counts are per sample.
+  auto free_tensor = locked[0].logical_not().sum(1).cpu();
+  std::vector<int64_t> free_counts(free_tensor.data_ptr<int64_t>(), free_tensor.data_ptr<int64_t>() + samples);
+  auto both = torch::cat({torch::ones({samples}, torch::TensorOptions().dtype(torch::kBool).device(device)),
+                          torch::zeros({samples}, torch::TensorOptions().dtype(torch::kBool).device(device))});
+  auto speech2 = torch::cat({speech, speech});
+  auto speaker2 = torch::cat({batch.speaker, batch.speaker});
+  auto semantic_rows = semantic.unsqueeze(0);  // (1, B, T), shared by the parts
 
   for (int step = 0; step < params.steps; ++step) {
     const double t = params.steps <= 1 ? 1.0 : static_cast<double>(step) / (params.steps - 1);
-    auto counts = torch::empty({samples}, torch::kLong);
-    for (int64_t b = 0; b < samples; ++b) {
-      counts[b] = MaskedCount(step, params.steps, free_counts[b].item<int64_t>());
+    std::vector<int64_t> counts(samples);
+    for (int64_t b = 0; b < samples; ++b) counts[b] = MaskedCount(step, params.steps, free_counts[b]);
+    auto row_counts = torch::tensor(counts, torch::kLong).to(device).repeat({parts});
+    auto is_mask = ChooseMask(scores.view({parts * samples, tokens}), row_counts, params.remask_random,
+                              PerSampleUniformParts(batch.generators, parts, {tokens}, device)
+                                  .reshape({parts * samples, tokens}))
+                       .view({parts, samples, tokens});
+    ids = ids.masked_fill(is_mask, cmt.mask_id());
+    if (observer) {
+      for (int64_t part = 0; part < parts; ++part) observer(static_cast<int>(part), step, ids[part], is_mask[part]);
     }
-    auto is_mask = ChooseMask(scores, counts.to(device), params.remask_random,
-                              PerSampleUniform(batch.generators, {tokens}, device));
-    ids = ids.masked_fill(is_mask, cmt->mask_id());
-    if (observer) observer(part, step, ids, is_mask);
-
-    auto logits = GuidedContentLogits(cmt, ids, speech, batch.speaker, params.cmt_cfg_scale);
-    auto predicted = SampleTopK(logits, params.topk_filter, params.temperature, batch.generators);
+    // Conditional and unconditional rows in one batched forward.
+    auto both_logits = cmt.forward(torch::cat({ids, ids}, 1), speech2, speaker2, both).to(torch::kFloat32);
+    auto logits = GuidanceMix(both_logits.narrow(1, 0, samples), both_logits.narrow(1, samples, samples),
+                              params.cmt_cfg_scale);
+    auto predicted = SampleTopKParts(logits, params.topk_filter, params.temperature, batch.generators);
     ids = torch::where(is_mask, predicted, ids);
     // Confidence from the unfiltered guided distribution (as MoMask):
     // exp(logit - logsumexp) without materialising the softmax.
     auto confidence =
         torch::exp(logits.gather(-1, predicted.unsqueeze(-1)).squeeze(-1) - torch::logsumexp(logits, -1));
-    auto remask_score = params.remask_alpha * semantic * (1.0 - t) + params.remask_beta * confidence;
+    auto remask_score = params.remask_alpha * semantic_rows * (1.0 - t) + params.remask_beta * confidence;
     scores = torch::where(is_mask, remask_score, torch::full_like(scores, INFINITY));
   }
   return ids;
 }
 
-// One body part's style layers, one Style Residual Transformer step each.
-torch::Tensor DecodeStyle(nn::StyleResidualTransformer& srt, int part, const GenerationBatch& batch,
+// The style layers of every styled part, one Style Residual Transformer
+// step per layer. content (P, B, T) -> (P, B, T, layers).
+torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const GenerationBatch& batch,
                           const torch::Tensor& content) {
   const DecodingOptions& params = batch.params;
-  const int64_t samples = content.size(0);
-  const torch::Device device = content.device();
-  auto global = batch.global_style.select(1, part);
-  auto history = srt->InputEmbedding(content, {}, 0);
+  const int64_t samples = content.size(1);
+  auto history = srt.InputEmbedding(content);
+  auto global2 = torch::cat({batch.global_style, batch.global_style});
   auto both = torch::cat({batch.has_style, torch::zeros_like(batch.has_style)});
   std::vector<torch::Tensor> layers;
-  for (int64_t layer = 0; layer < srt->num_style_layers(); ++layer) {
-    auto layer_ids = torch::full({2 * samples}, layer, torch::TensorOptions().dtype(torch::kLong).device(device));
-    auto logits = srt(torch::cat({history, history}), layer_ids, torch::cat({global, global}), both)
-                      .to(torch::kFloat32);
-    logits = GuidanceMix(logits.narrow(0, 0, samples), logits.narrow(0, samples, samples),
-                         params.srt_cfg_scale);
-    auto predicted = SampleTopK(logits, params.topk_filter, params.temperature, batch.generators);
+  for (int64_t layer = 0; layer < srt.num_style_layers(); ++layer) {
+    auto both_logits = srt.forward(torch::cat({history, history}, 1), layer, global2, both).to(torch::kFloat32);
+    auto logits = GuidanceMix(both_logits.narrow(1, 0, samples), both_logits.narrow(1, samples, samples),
+                              params.srt_cfg_scale);
+    auto predicted = SampleTopKParts(logits, params.topk_filter, params.temperature, batch.generators);
     layers.push_back(predicted);
-    history = srt->AddLayer(history, predicted, layer);
+    history = srt.AddLayer(history, predicted, layer);
   }
-  return torch::stack(layers, 2);
+  return torch::stack(layers, 3);
 }
 
 }  // namespace
@@ -195,12 +213,22 @@ torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normal
   return torch::stack(global, 1);  // (1, 3, d)
 }
 
-GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch,
-                          const DecodeObserver& observer) {
+WindowGenerator::WindowGenerator(nn::PersonaNet net) : net_(std::move(net)) {
+  std::vector<nn::ContentMaskedTransformer> cmts;
+  for (int part = 0; part < nn::kNumParts; ++part) cmts.push_back(net_->cmt(part));
+  std::vector<nn::StyleResidualTransformer> srts;
+  for (int part = 0; part < nn::kNumStyledParts; ++part) srts.push_back(net_->srt(part));
+  cmt_ = std::make_unique<nn::GroupedContentTransformer>(cmts, net_->config().cmt);
+  srt_ = std::make_unique<nn::GroupedStyleTransformer>(srts, net_->config().srt);
+}
+
+WindowGenerator::~WindowGenerator() = default;
+
+GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const DecodeObserver& observer) {
   GenerationResult result;
-  auto& rvq = net->rvq();
+  auto& rvq = net_->rvq();
   const int64_t samples = batch.frame_features.size(0);
-  const int64_t tokens = batch.frame_features.size(1) / net->config().downsample_factor();
+  const int64_t tokens = batch.frame_features.size(1) / net_->config().downsample_factor();
 
   auto start = Clock::now();
   auto speech = rvq->EncodeSpeech(batch.frame_features, batch.mel);
@@ -209,22 +237,23 @@ GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch,
   result.timings.speech_seconds = SecondsSince(start);
 
   start = Clock::now();
-  for (int part = 0; part < nn::kNumParts; ++part) {
-    result.content_tokens.push_back(
-        DecodeContent(net->cmt(part), part, batch, speech, result.semantic_scores, observer));
-  }
+  auto content = DecodeContent(*cmt_, batch, speech, result.semantic_scores, observer);
+  for (int part = 0; part < nn::kNumParts; ++part) result.content_tokens.push_back(content[part]);
   result.timings.cmt_seconds = SecondsSince(start);
 
   start = Clock::now();
-  for (int part = 0; part < nn::kNumStyledParts; ++part) {
-    result.style_tokens.push_back(DecodeStyle(net->srt(part), part, batch, result.content_tokens[part]));
-  }
+  auto style = DecodeStyle(*srt_, batch, content.narrow(0, 0, nn::kNumStyledParts));
+  for (int part = 0; part < nn::kNumStyledParts; ++part) result.style_tokens.push_back(style[part]);
   result.timings.srt_seconds = SecondsSince(start);
 
   start = Clock::now();
-  result.features = DecodeTokens(net, result.content_tokens, result.style_tokens, speech);
+  result.features = DecodeTokens(net_, result.content_tokens, result.style_tokens, speech);
   result.timings.decode_seconds = SecondsSince(start);
   return result;
+}
+
+GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch, const DecodeObserver& observer) {
+  return WindowGenerator(net).Generate(batch, observer);
 }
 
 }  // namespace persona::model

@@ -12,6 +12,7 @@
 #include <torch/torch.h>
 
 #include <functional>
+#include <memory>
 #include <vector>
 
 #include "core/model/model_config.h"
@@ -53,6 +54,29 @@ struct GenerationResult {
 using DecodeObserver =
     std::function<void(int part, int step, const torch::Tensor& ids, const torch::Tensor& is_mask)>;
 
+namespace nn {
+class GroupedContentTransformer;
+class GroupedStyleTransformer;
+}  // namespace nn
+
+// Generates windows with a PersonaNet's weights stacked for grouped
+// execution of the per-part transformers (nn/grouped.h). Build once per
+// net and reuse: the stacking copies the transformer weights. Rebuild after
+// the net's weights change. Not thread-safe.
+class WindowGenerator {
+ public:
+  explicit WindowGenerator(nn::PersonaNet net);
+  ~WindowGenerator();
+  GenerationResult Generate(const GenerationBatch& batch, const DecodeObserver& observer = nullptr);
+
+ private:
+  nn::PersonaNet net_;
+  std::unique_ptr<nn::GroupedContentTransformer> cmt_;
+  std::unique_ptr<nn::GroupedStyleTransformer> srt_;
+};
+
+// One-off generation (tests, training diagnostics): builds a WindowGenerator
+// for the call.
 GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch,
                           const DecodeObserver& observer = nullptr);
 

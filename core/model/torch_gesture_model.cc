@@ -2,6 +2,7 @@
 // exceptions are caught here and nowhere else, and become absl::Status.
 #include "core/model/torch_gesture_model.h"
 
+#include <ATen/Parallel.h>
 #include <torch/cuda.h>
 #include <torch/torch.h>
 
@@ -54,6 +55,7 @@ class TorchGestureModel : public GestureModel {
         for (int part = 0; part < nn::kNumParts; ++part) net_->cmt(part)->to(torch::kBFloat16);
         for (int part = 0; part < nn::kNumStyledParts; ++part) net_->srt(part)->to(torch::kBFloat16);
       }
+      generator_ = std::make_unique<WindowGenerator>(net_);
     } catch (const std::exception& e) {
       return absl::InternalError(absl::StrCat("cannot place the model on ", device_name_, ": ", e.what()));
     }
@@ -106,7 +108,7 @@ class TorchGestureModel : public GestureModel {
           done[i] = true;
         }
       }
-      PERSONA_RETURN_IF_ERROR(RunGroup(requests, group, &results, &total));
+      PERSONA_RETURN_IF_ERROR(RunGroupParallel(requests, group, &results, &total));
     }
     total.total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (timings != nullptr) *timings = total;
@@ -155,6 +157,36 @@ class TorchGestureModel : public GestureModel {
       return absl::InvalidArgumentError("style condition was not made by this model");
     }
     if (request.decoding.steps < 1) return absl::InvalidArgumentError("decoding steps must be >= 1");
+    return absl::OkStatus();
+  }
+
+  // On CPU, splits the group across the intra-op threads: each thread runs
+  // its share of the batch with single-threaded operators. The decoding
+  // loop's small operators do not parallelise well inside, but independent
+  // windows do (docs/performance.md). Results do not depend on the split:
+  // every sample has its own generator.
+  absl::Status RunGroupParallel(absl::Span<const WindowRequest> requests, const std::vector<size_t>& group,
+                                std::vector<WindowResult>* results, BatchTimings* timings) {
+    const int64_t chunks =
+        device_.is_cpu() ? std::min<int64_t>(at::get_num_threads(), static_cast<int64_t>(group.size())) : 1;
+    if (chunks <= 1) return RunGroup(requests, group, results, timings);
+    std::vector<absl::Status> statuses(chunks);
+    std::vector<BatchTimings> chunk_timings(chunks);
+    at::parallel_for(0, chunks, 1, [&](int64_t begin, int64_t end) {
+      for (int64_t c = begin; c < end; ++c) {
+        const size_t from = group.size() * c / chunks, to = group.size() * (c + 1) / chunks;
+        std::vector<size_t> part(group.begin() + from, group.begin() + to);
+        statuses[c] = RunGroup(requests, part, results, &chunk_timings[c]);
+      }
+    });
+    for (int64_t c = 0; c < chunks; ++c) {
+      PERSONA_RETURN_IF_ERROR(statuses[c]);
+      // Chunks ran side by side: report the slowest, not the sum.
+      timings->speech_seconds = std::max(timings->speech_seconds, chunk_timings[c].speech_seconds);
+      timings->cmt_seconds = std::max(timings->cmt_seconds, chunk_timings[c].cmt_seconds);
+      timings->srt_seconds = std::max(timings->srt_seconds, chunk_timings[c].srt_seconds);
+      timings->decode_seconds = std::max(timings->decode_seconds, chunk_timings[c].decode_seconds);
+    }
     return absl::OkStatus();
   }
 
@@ -225,7 +257,7 @@ class TorchGestureModel : public GestureModel {
       }
       input.params = requests[group[0]].decoding;
 
-      GenerationResult output = Generate(net_, input);
+      GenerationResult output = generator_->Generate(input);
       auto motion = output.features.to(torch::kCPU, torch::kFloat32).contiguous();
       std::vector<torch::Tensor> content;
       for (const auto& part_tokens : output.content_tokens) {
@@ -251,6 +283,7 @@ class TorchGestureModel : public GestureModel {
   }
 
   nn::PersonaNet net_;
+  std::unique_ptr<WindowGenerator> generator_;  // Built after placement and precision.
   std::vector<std::vector<float>> betas_;  // Per speaker, read once (CPU).
   torch::Device device_;
   std::string device_name_;

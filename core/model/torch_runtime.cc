@@ -4,6 +4,7 @@
 
 #include <thread>
 
+#include <ATen/Context.h>
 #include <ATen/Parallel.h>
 #include <torch/version.h>
 #include <ATen/Version.h>
@@ -30,6 +31,9 @@ absl::Status ConfigureTorchRuntime(int intra_op_threads, int blas_threads) {
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
   try {
     at::set_num_threads(threads > 0 ? threads : 1);
+    // Denormal floats (e.g. softmax tails) cost ~100x per operation on x86;
+    // inference never needs them.
+    at::globalContext().setFlushDenormal(true);
     // libtorch hands matrix products to the BLAS, whose own pool must match.
     SetBlasThreads(blas > 0 ? blas : 1);
   } catch (const std::exception& e) {

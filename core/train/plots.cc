@@ -106,9 +106,9 @@ void Text(cairo_t* cr, double x, double y, const std::string& text, double size,
 struct Box {
   double left, top, right, bottom;
 };
-Box DrawFrame(cairo_t* cr, double x0, double y0, const std::string& title, const std::string& x_label,
+Box DrawFrame(cairo_t* cr, double x0, double y0, double width, const std::string& title, const std::string& x_label,
               const std::string& y_label, const Axis& y_axis) {
-  Box box{x0 + kMarginLeft, y0 + kMarginTop, x0 + kPanelWidth - kMarginRight, y0 + kPanelHeight - kMarginBottom};
+  Box box{x0 + kMarginLeft, y0 + kMarginTop, x0 + width - kMarginRight, y0 + kPanelHeight - kMarginBottom};
   cairo_set_source_rgb(cr, 0, 0, 0);
   Text(cr, (box.left + box.right) / 2, y0 + 18, title, 13, 0.5, 0, true);
   Text(cr, (box.left + box.right) / 2, box.bottom + 34, x_label, 11, 0.5);
@@ -129,20 +129,32 @@ Box DrawFrame(cairo_t* cr, double x0, double y0, const std::string& title, const
   return box;
 }
 
+double TextWidth(cairo_t* cr, const std::string& text, double size) {
+  cairo_save(cr);
+  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_font_size(cr, size);
+  cairo_text_extents_t extents;
+  cairo_text_extents(cr, text.c_str(), &extents);
+  cairo_restore(cr);
+  return extents.x_advance;
+}
+
+// Colour keys under the plot, wrapped so no label runs past the right edge.
 void Legend(cairo_t* cr, const Box& box, const std::vector<std::string>& labels) {
   double x = box.left, y = box.bottom + 56;
   for (size_t i = 0; i < labels.size(); ++i) {
+    const double width = 18 + TextWidth(cr, labels[i], 10);
+    if (x > box.left && x + width > box.right) {
+      x = box.left;
+      y += 16;
+    }
     const Color& c = kPalette[i % kPaletteSize];
     cairo_set_source_rgb(cr, c.r, c.g, c.b);
     cairo_rectangle(cr, x, y - 5, 14, 10);
     cairo_fill(cr);
     cairo_set_source_rgb(cr, 0, 0, 0);
     Text(cr, x + 18, y, labels[i], 10, 0.0);
-    x += 24 + 6.2 * static_cast<double>(labels[i].size());
-    if (x > box.right - 60 && i + 1 < labels.size()) {
-      x = box.left;
-      y += 16;
-    }
+    x += width + 14;
   }
 }
 
@@ -186,7 +198,7 @@ absl::Status PlotLinePanels(const std::string& png_path, const std::vector<LineP
     any = true;
     const Axis y_axis = FitAxis(y_low, y_high, panel.log_y);
     const Axis x_axis{x_low, x_high > x_low ? x_high : x_low + 1, false};
-    const Box box = DrawFrame(cr.get(), x0, 0, panel.title, panel.x_label, panel.y_label, y_axis);
+    const Box box = DrawFrame(cr.get(), x0, 0, kPanelWidth, panel.title, panel.x_label, panel.y_label, y_axis);
     for (double tick : x_axis.Ticks()) {
       Text(cr.get(), x_axis.Map(tick, box.left, box.right), box.bottom + 12, TickLabel(tick), 10, 0.5);
     }
@@ -235,15 +247,14 @@ absl::Status PlotGroupedBars(const std::string& png_path, const std::string& tit
     }
   }
   if (!std::isfinite(low)) return absl::InvalidArgumentError("no plottable bar");
-  const double width = std::max(kPanelWidth, 90.0 * categories.size() + kMarginLeft + kMarginRight);
+  const double width = std::max(kPanelWidth, (40.0 + 36.0 * series.size()) * categories.size() + kMarginLeft + kMarginRight);
   Surface surface(cairo_image_surface_create(CAIRO_FORMAT_RGB24, static_cast<int>(width), static_cast<int>(kPanelHeight)),
                   cairo_surface_destroy);
   Context cr(cairo_create(surface.get()), cairo_destroy);
   cairo_set_source_rgb(cr.get(), 1, 1, 1);
   cairo_paint(cr.get());
   const Axis axis = FitAxis(low, high, log_scale);
-  Box box = DrawFrame(cr.get(), 0, 0, title, "", y_label, axis);
-  box.right = width - kMarginRight;
+  const Box box = DrawFrame(cr.get(), 0, 0, width, title, "", y_label, axis);
   const double group = (box.right - box.left) / categories.size();
   const double bar = group * 0.8 / series.size();
   for (size_t c = 0; c < categories.size(); ++c) {

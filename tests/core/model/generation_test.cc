@@ -12,6 +12,7 @@
 
 #include "core/audio/features.h"
 #include "core/model/checkpoint.h"
+#include "core/model/nn/grouped.h"
 #include "core/model/torch_gesture_model.h"
 #include "core/motion/body_parts.h"
 #include "tests/core/model/test_configs.h"
@@ -179,6 +180,41 @@ TEST_F(GenerationTest, GuidanceEqualsUncondPlusScaleTimesDifference) {
   EXPECT_TRUE(torch::allclose(guided, unconditional + 4.0 * (conditional - unconditional), 1e-4, 1e-5));
   EXPECT_FALSE(torch::allclose(conditional, unconditional)) << "the condition must matter";
   EXPECT_TRUE(GuidanceMix(torch::full({2}, 3.0), torch::full({2}, 1.0), 4.0).equal(torch::full({2}, 9.0)));
+}
+
+// Grouped execution (all parts in one batched pass) is an optimisation only:
+// it must compute what each part's transformer computes.
+TEST_F(GenerationTest, GroupedTransformersMatchThePerPartModules) {
+  torch::InferenceMode guard;
+  const ModelConfig& c = net_->config();
+  const int64_t tokens = c.tokens_per_window(), batch = 3;
+  std::vector<nn::ContentMaskedTransformer> cmts;
+  for (int part = 0; part < nn::kNumParts; ++part) cmts.push_back(net_->cmt(part));
+  nn::GroupedContentTransformer grouped_cmt(cmts, c.cmt);
+  auto ids = torch::randint(0, c.rvq.num_codes + 1, {nn::kNumParts, batch, tokens}, torch::kLong);
+  auto speech = torch::randn({batch, tokens, c.rvq.code_dim});
+  auto speaker = torch::tensor({0, 1, 1}, torch::kLong);
+  auto condition = torch::tensor({true, false, true});
+  auto grouped = grouped_cmt.forward(ids, speech, speaker, condition);
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    auto single = net_->cmt(part)(ids[part], speech, speaker, condition);
+    EXPECT_TRUE(torch::allclose(grouped[part], single, 1e-4, 1e-5)) << "cmt part " << part;
+  }
+  std::vector<nn::StyleResidualTransformer> srts;
+  for (int part = 0; part < nn::kNumStyledParts; ++part) srts.push_back(net_->srt(part));
+  nn::GroupedStyleTransformer grouped_srt(srts, c.srt);
+  auto content = torch::randint(0, c.rvq.num_codes, {nn::kNumStyledParts, batch, tokens}, torch::kLong);
+  auto style_ids = torch::randint(0, c.rvq.num_codes, {nn::kNumStyledParts, batch, tokens}, torch::kLong);
+  auto global = torch::randn({batch, nn::kNumStyledParts, c.srt.latent_dim});
+  auto history = grouped_srt.AddLayer(grouped_srt.InputEmbedding(content), style_ids, 0);
+  auto grouped_logits = grouped_srt.forward(history, 1, global, condition);
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    auto& srt = net_->srt(part);
+    auto single_history = srt->AddLayer(srt->InputEmbedding(content[part], {}, 0), style_ids[part], 0);
+    EXPECT_TRUE(torch::allclose(history[part], single_history, 1e-5, 1e-6)) << "srt history " << part;
+    auto single = srt(single_history, torch::full({batch}, 1, torch::kLong), global.select(1, part), condition);
+    EXPECT_TRUE(torch::allclose(grouped_logits[part], single, 1e-4, 1e-5)) << "srt part " << part;
+  }
 }
 
 TEST(TopKFilterTest, KeepsTheTopTenthOfTheVocabulary) {

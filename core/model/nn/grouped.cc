@@ -1,0 +1,152 @@
+#include "core/model/nn/grouped.h"
+
+#include "absl/strings/str_cat.h"
+#include "core/model/nn/layers.h"
+
+namespace persona::model::nn {
+namespace {
+
+namespace F = torch::nn::functional;
+
+// x (P, N, in) @ W (P, out, in)^T + b (P, out) -> (P, N, out).
+torch::Tensor Linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
+  auto y = BatchedMatmul(x, weight, /*transpose_b=*/true);
+  return bias.defined() ? y + bias.unsqueeze(1) : y;
+}
+
+// Per-part LayerNorm of x (P, N, d) with weights (P, d).
+torch::Tensor LayerNorm(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias, double eps) {
+  auto normed = F::layer_norm(x, F::LayerNormFuncOptions({x.size(-1)}).eps(eps));
+  return normed * weight.unsqueeze(1) + bias.unsqueeze(1);
+}
+
+// Rows of per-part tables (P, rows, d) for ids (P, B, T) -> (P, B, T, d).
+torch::Tensor Embed(const torch::Tensor& table, const torch::Tensor& ids) {
+  const int64_t groups = table.size(0), rows = table.size(1), dim = table.size(2);
+  auto offsets = torch::arange(groups, ids.options()).view({groups, 1, 1}) * rows;
+  auto picked = table.reshape({groups * rows, dim}).index_select(0, (ids + offsets).flatten());
+  auto shape = ids.sizes().vec();
+  shape.push_back(dim);
+  return picked.view(shape);
+}
+
+// The pre-norm Transformer stack (TransformerStack) over x (P, B, L, d).
+torch::Tensor Transformer(const StackedParameters& w, const TransformerConfig& config, torch::Tensor x) {
+  const int64_t groups = x.size(0), batch = x.size(1), length = x.size(2), dim = x.size(3);
+  const int64_t heads = config.num_heads, head_dim = dim / heads;
+  x = x.reshape({groups, batch * length, dim});
+  for (int layer = 0; layer < config.num_layers; ++layer) {
+    const std::string p = absl::StrCat("transformer.layers.", layer, ".");
+    auto h = LayerNorm(x, w[p + "norm1.weight"], w[p + "norm1.bias"], 1e-5);
+    auto qkv = Linear(h, w[p + "qkv.weight"], w[p + "qkv.bias"])
+                   .view({groups, batch, length, 3, heads, head_dim})
+                   .permute({3, 0, 1, 4, 2, 5});  // (3, P, B, H, L, head_dim)
+    auto attended = Attention(qkv[0], qkv[1], qkv[2], {});  // (P, B, H, L, head_dim)
+    attended = attended.permute({0, 1, 3, 2, 4}).reshape({groups, batch * length, dim});
+    x = x + Linear(attended, w[p + "out.weight"], w[p + "out.bias"]);
+    h = LayerNorm(x, w[p + "norm2.weight"], w[p + "norm2.bias"], 1e-5);
+    x = x + Linear(torch::gelu(Linear(h, w[p + "ff1.weight"], w[p + "ff1.bias"])), w[p + "ff2.weight"],
+                   w[p + "ff2.bias"]);
+  }
+  x = LayerNorm(x, w["transformer.final_norm.weight"], w["transformer.final_norm.bias"], 1e-5);
+  return x.view({groups, batch, length, dim});
+}
+
+// The head's hidden features (ClassifierHead::Hidden) of x (P, N, d).
+torch::Tensor HeadHidden(const StackedParameters& w, const torch::Tensor& x) {
+  auto h = torch::gelu(Linear(x, w["head.dense.weight"], w["head.dense.bias"]));
+  return LayerNorm(h, w["head.norm.weight"], w["head.norm.bias"], 1e-12);
+}
+
+}  // namespace
+
+StackedParameters::StackedParameters(const std::vector<std::shared_ptr<torch::nn::Module>>& modules)
+    : groups_(static_cast<int64_t>(modules.size())) {
+  torch::NoGradGuard no_grad;
+  for (const auto& item : modules.front()->named_parameters()) {
+    std::vector<torch::Tensor> parts;
+    for (const auto& module : modules) parts.push_back(module->named_parameters()[item.key()]);
+    stacked_[item.key()] = torch::stack(parts).contiguous();
+  }
+}
+
+const torch::Tensor& StackedParameters::operator[](const std::string& name) const {
+  auto it = stacked_.find(name);
+  TORCH_CHECK(it != stacked_.end(), "grouped transformer has no parameter ", name);
+  return it->second;
+}
+
+namespace {
+
+template <typename Module>
+std::vector<std::shared_ptr<torch::nn::Module>> AsModules(const std::vector<Module>& parts) {
+  std::vector<std::shared_ptr<torch::nn::Module>> modules;
+  for (const auto& part : parts) modules.push_back(part.ptr());
+  return modules;
+}
+
+}  // namespace
+
+GroupedContentTransformer::GroupedContentTransformer(const std::vector<ContentMaskedTransformer>& parts,
+                                                     const TransformerConfig& config)
+    : w_(AsModules(parts)), config_(config), mask_id_(parts.front()->mask_id()) {
+  const auto& weight = w_["speech_projection.weight"];
+  positions_ = SinusoidalPositions(4096, config.latent_dim).to(weight.options());
+}
+
+torch::Tensor GroupedContentTransformer::forward(const torch::Tensor& tokens, const torch::Tensor& speech,
+                                                 const torch::Tensor& speaker,
+                                                 const torch::Tensor& use_condition) const {
+  const int64_t groups = tokens.size(0), batch = tokens.size(1), length = tokens.size(2);
+  const int64_t dim = config_.latent_dim;
+  const auto options = w_["speech_projection.weight"].options();
+  auto positions = positions_.narrow(0, 0, length);
+  auto condition = use_condition.view({1, batch, 1});
+  auto speaker_token = torch::where(condition, w_["speaker_embedding.weight"].index_select(1, speaker),
+                                    w_["null_speaker"].unsqueeze(1));  // (P, B, d)
+  auto projected = Linear(speech.to(options.dtype()).reshape({1, batch * length, -1}).expand({groups, -1, -1}),
+                          w_["speech_projection.weight"], w_["speech_projection.bias"])
+                       .view({groups, batch, length, dim});
+  auto speech_tokens = torch::where(condition.unsqueeze(-1), projected, w_["null_speech"].view({groups, 1, 1, dim}));
+  const auto& segments = w_["segment_embedding.weight"];  // (P, 3, d)
+  auto sequence = torch::cat({(speaker_token + segments.select(1, 0).unsqueeze(1)).unsqueeze(2),
+                              speech_tokens + positions + segments.select(1, 1).view({groups, 1, 1, dim}),
+                              Embed(w_["token_embedding.weight"], tokens) + positions +
+                                  segments.select(1, 2).view({groups, 1, 1, dim})},
+                             2);
+  auto hidden = Transformer(w_, config_, sequence).narrow(2, 1 + length, length).reshape({groups, batch * length, dim});
+  return Linear(HeadHidden(w_, hidden), w_["head.out.weight"], w_["head.out.bias"]).view({groups, batch, length, -1});
+}
+
+GroupedStyleTransformer::GroupedStyleTransformer(const std::vector<StyleResidualTransformer>& parts,
+                                                 const TransformerConfig& config)
+    : w_(AsModules(parts)), config_(config), num_style_layers_(parts.front()->num_style_layers()) {
+  positions_ = SinusoidalPositions(4096, config.latent_dim).to(w_["null_style"].options());
+}
+
+torch::Tensor GroupedStyleTransformer::InputEmbedding(const torch::Tensor& content) const {
+  return Embed(w_["content_embedding.weight"], content);
+}
+
+torch::Tensor GroupedStyleTransformer::AddLayer(const torch::Tensor& history, const torch::Tensor& ids,
+                                                int64_t layer) const {
+  return history + Embed(w_["style_embedding"].select(1, layer), ids);
+}
+
+torch::Tensor GroupedStyleTransformer::forward(const torch::Tensor& history, int64_t layer,
+                                               const torch::Tensor& global_style,
+                                               const torch::Tensor& use_condition) const {
+  const int64_t groups = history.size(0), batch = history.size(1), length = history.size(2);
+  const int64_t dim = config_.latent_dim;
+  auto style = global_style.to(history.dtype()).transpose(0, 1);  // (P, B, d)
+  auto style_token = torch::where(use_condition.view({1, batch, 1}), style, w_["null_style"].unsqueeze(1));
+  auto layer_token = w_["layer_embedding.weight"].select(1, layer).view({groups, 1, 1, dim}).expand({groups, batch, 1, dim});
+  auto sequence = torch::cat({style_token.unsqueeze(2), layer_token, history + positions_.narrow(0, 0, length)}, 2);
+  auto hidden = HeadHidden(w_, Transformer(w_, config_, sequence).narrow(2, 2, length).reshape({groups, batch * length, dim}));
+  // Tied projection: h . E_layer^T + b_layer.
+  auto logits = BatchedMatmul(hidden, w_["style_embedding"].select(1, layer), /*transpose_b=*/true) +
+                w_["output_bias"].select(1, layer).unsqueeze(1);
+  return logits.view({groups, batch, length, -1});
+}
+
+}  // namespace persona::model::nn

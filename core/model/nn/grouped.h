@@ -1,0 +1,77 @@
+// Inference-only "grouped" execution of the per-part transformers: the four
+// Content Masked Transformers (and the three Style Residual Transformers)
+// have identical shapes, so their weights are stacked once and each layer
+// runs as one batched product over the parts instead of one call per part.
+// Decoding issues thousands of small operations per window; grouping divides
+// their number by the part count (docs/performance.md). The math is that of
+// ContentMaskedTransformer / StyleResidualTransformer in eval mode
+// (generation_test checks they agree).
+//
+// Snapshots the weights at construction: rebuild after the weights change.
+// Not thread-safe (one owner, like the model).
+#ifndef PERSONA_CORE_MODEL_NN_GROUPED_H_
+#define PERSONA_CORE_MODEL_NN_GROUPED_H_
+
+#include <torch/torch.h>
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/model/nn/generators.h"
+
+namespace persona::model::nn {
+
+// Parameters of P identically shaped modules stacked on a new first
+// dimension, by parameter name.
+class StackedParameters {
+ public:
+  explicit StackedParameters(const std::vector<std::shared_ptr<torch::nn::Module>>& modules);
+  const torch::Tensor& operator[](const std::string& name) const;
+  int64_t groups() const { return groups_; }
+
+ private:
+  int64_t groups_;
+  std::map<std::string, torch::Tensor> stacked_;
+};
+
+class GroupedContentTransformer {
+ public:
+  GroupedContentTransformer(const std::vector<ContentMaskedTransformer>& parts, const TransformerConfig& config);
+
+  // tokens (P, B, T) long; speech (B, T, speech_dim); speaker (B) long;
+  // use_condition (B) bool. Returns logits (P, B, T, codes).
+  torch::Tensor forward(const torch::Tensor& tokens, const torch::Tensor& speech, const torch::Tensor& speaker,
+                        const torch::Tensor& use_condition) const;
+  int64_t mask_id() const { return mask_id_; }
+
+ private:
+  StackedParameters w_;
+  TransformerConfig config_;
+  int64_t mask_id_;
+  torch::Tensor positions_;
+};
+
+class GroupedStyleTransformer {
+ public:
+  GroupedStyleTransformer(const std::vector<StyleResidualTransformer>& parts, const TransformerConfig& config);
+
+  // content (P, B, T) long -> the embedding sum (P, B, T, d) before any style layer.
+  torch::Tensor InputEmbedding(const torch::Tensor& content) const;
+  // Adds style layer `layer`'s embedding of ids (P, B, T).
+  torch::Tensor AddLayer(const torch::Tensor& history, const torch::Tensor& ids, int64_t layer) const;
+  // Logits (P, B, T, codes) for style layer `layer`; global_style (B, P, d).
+  torch::Tensor forward(const torch::Tensor& history, int64_t layer, const torch::Tensor& global_style,
+                        const torch::Tensor& use_condition) const;
+  int64_t num_style_layers() const { return num_style_layers_; }
+
+ private:
+  StackedParameters w_;
+  TransformerConfig config_;
+  int64_t num_style_layers_;
+  torch::Tensor positions_;
+};
+
+}  // namespace persona::model::nn
+
+#endif  // PERSONA_CORE_MODEL_NN_GROUPED_H_
