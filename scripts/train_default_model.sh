@@ -3,8 +3,9 @@
 # BEAT2 clip 2_scott_0_1_1 (first 80 %), evaluated on its held-out last 20 %
 # against the mean-pose and training-replay baselines (docs/training.md).
 #
-#   scripts/train_default_model.sh            # build, train, evaluate, install
-#   scripts/train_default_model.sh --resume   # continue an interrupted run
+#   scripts/train_default_model.sh                  # build, train, evaluate, install
+#   scripts/train_default_model.sh --resume         # continue an interrupted run
+#   scripts/train_default_model.sh --skip_training  # re-evaluate the finished run
 #
 # Seeded and deterministic on a given machine and thread count. Builds go
 # through the shared build lock; training runs at nice 10 so other builds
@@ -18,22 +19,30 @@ fixtures="${PERSONA_FIXTURES:-$root/../shared/fixtures/beat2}"
 build_dir="${PERSONA_BUILD_DIR:-$root/build}"
 run_dir="${PERSONA_DEFAULT_RUN_DIR:-$build_dir/default_model_run}"
 out_dir="$root/models/default"
-threads="${PERSONA_TRAIN_THREADS:-2}"
+# One intra-op thread: on this shared 2-core machine it is as fast as two
+# when the machine is idle and about 5x faster while others build (two
+# threads' barriers stall whenever either core is taken). The thread count
+# is part of what makes a run reproducible bit for bit.
+threads="${PERSONA_TRAIN_THREADS:-1}"
 lock="${PERSONA_BUILD_LOCK:-/tmp/persona-build.lock}"
 
-# The recipe (docs/training.md explains each choice).
+# The recipe (docs/training.md, "The default model", explains each choice):
+# the paper's losses, optimizer and learning rates except the CMT's, which
+# at 2e-4 stays near the token unigram (9 % accuracy) in a CPU-sized run.
 stage1_steps=1500
-stage2_steps=2500
+stage2_steps=2000
 batch=32
+cmt_lr=1e-3
 seed=1
 
 resume=()
-if [[ "${1:-}" == "--resume" ]]; then
-  resume=(--resume)
-elif [[ $# -gt 0 ]]; then
-  echo "usage: $0 [--resume]" >&2
-  exit 2
-fi
+train=1
+case "${1:-}" in
+  "") ;;
+  --resume) resume=(--resume) ;;
+  --skip_training) train=0 ;;
+  *) echo "usage: $0 [--resume | --skip_training]" >&2; exit 2 ;;
+esac
 
 clip="$fixtures/2_scott_0_1_1"
 for file in "$clip.npz" "$clip.wav" "$fixtures/beatx_2_330_mean.npy" "$fixtures/mean_vel_smplxflame_30.npy"; do
@@ -46,14 +55,16 @@ if [[ ! -f "$build_dir/build.ninja" ]]; then
 fi
 flock "$lock" cmake --build "$build_dir" --target persona-train persona-eval -j2
 
-if [[ ${#resume[@]} -eq 0 ]]; then
-  rm -rf "$run_dir"
+if (( train )); then
+  if [[ ${#resume[@]} -eq 0 ]]; then
+    rm -rf "$run_dir"
+  fi
+  nice -n 10 "$build_dir/bin/persona-train" \
+    --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 --stats="$fixtures" \
+    --preset=small --name=persona-small-scott \
+    --stage1_steps=$stage1_steps --stage2_steps=$stage2_steps --batch=$batch --cmt_lr=$cmt_lr --seed=$seed \
+    --threads="$threads" --checkpoint_every=250 --out="$run_dir" "${resume[@]}"
 fi
-nice -n 10 "$build_dir/bin/persona-train" \
-  --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 --stats="$fixtures" \
-  --preset=small --name=persona-small-scott \
-  --stage1_steps=$stage1_steps --stage2_steps=$stage2_steps --batch=$batch --seed=$seed \
-  --threads="$threads" --checkpoint_every=250 --out="$run_dir" "${resume[@]}"
 
 nice -n 10 "$build_dir/bin/persona-eval" \
   --model="$run_dir/model" --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 \

@@ -18,6 +18,8 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 
 namespace persona::server {
 
@@ -56,13 +58,15 @@ class BidiStreamCore {
     if (finish) reactor_->Finish(*finish);
   }
 
-  // Starts a read into `*request` unless one is in flight or the stream is
-  // finishing. Returns whether it started.
+  // Starts a read into `*request` unless one is in flight (or its message
+  // is still being handled), the client has closed its side, or the stream
+  // is finishing. Returns whether it started.
   bool StartRead(Request* request) {
     {
       absl::MutexLock lock(&mu_);
-      if (finish_requested_ || read_in_flight_) return false;
+      if (finish_requested_ || read_in_flight_ || reads_closed_) return false;
       read_in_flight_ = true;
+      read_started_ = absl::Now();
       ++starting_;
     }
     reactor_->StartRead(request);
@@ -70,10 +74,21 @@ class BidiStreamCore {
     return true;
   }
 
-  // Forwarded from the reactor's OnReadDone, before handling the message.
-  void OnReadDone() {
+  // Called once the message of the completed read has been handled, so that
+  // no other thread starts the next read meanwhile (messages stay in order).
+  // `more` false: the client half-closed; no read starts again.
+  void ReadHandled(bool more) {
     absl::MutexLock lock(&mu_);
     read_in_flight_ = false;
+    if (!more) reads_closed_ = true;
+  }
+
+  // When the read in flight started; nullopt when none is (the server is not
+  // waiting for the client).
+  std::optional<absl::Time> ReadingSince() const {
+    absl::MutexLock lock(&mu_);
+    if (!read_in_flight_ || finish_requested_) return std::nullopt;
+    return read_started_;
   }
 
   // Forwarded from the reactor's OnWriteDone. `ok` false: the client is gone.
@@ -85,7 +100,9 @@ class BidiStreamCore {
       write_in_flight_ = false;
       if (!ok) {
         queue_.clear();
-        if (!finish_requested_) {
+        // Also when an OK finish was waiting to drain: the client never got
+        // what remained, so the RPC did not succeed.
+        if (!finish_called_) {
           finish_requested_ = true;
           finish_status_ = grpc::Status(grpc::StatusCode::CANCELLED, "client stopped reading");
           drain_ = false;
@@ -102,10 +119,6 @@ class BidiStreamCore {
   size_t pending() const {
     absl::MutexLock lock(&mu_);
     return queue_.size() + (write_in_flight_ ? 1 : 0);
-  }
-  bool finish_requested() const {
-    absl::MutexLock lock(&mu_);
-    return finish_requested_;
   }
   // The status the stream finished (or will finish) with.
   grpc::Status finish_status() const {
@@ -153,6 +166,8 @@ class BidiStreamCore {
   Response in_flight_ ABSL_GUARDED_BY(mu_);  // Alive until its OnWriteDone.
   bool write_in_flight_ ABSL_GUARDED_BY(mu_) = false;
   bool read_in_flight_ ABSL_GUARDED_BY(mu_) = false;
+  bool reads_closed_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Time read_started_ ABSL_GUARDED_BY(mu_);
   int starting_ ABSL_GUARDED_BY(mu_) = 0;
   bool finish_requested_ ABSL_GUARDED_BY(mu_) = false;
   bool finish_called_ ABSL_GUARDED_BY(mu_) = false;

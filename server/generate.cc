@@ -1,16 +1,15 @@
 #include "server/generate.h"
 
-#include <thread>
-
 #include "absl/strings/str_cat.h"
 #include "core/audio/audio_file.h"
+#include "core/audio/resampler.h"
 #include "core/motion/motion_clip.h"
 
 namespace persona::server {
 namespace {
 
 constexpr size_t kNpzChunkBytes = 1 << 20;
-constexpr size_t kFeedSamples = 16000;  // One second per push.
+constexpr int64_t kFeedSeconds = 1;  // Decode and push one second at a time.
 
 }  // namespace
 
@@ -31,7 +30,7 @@ absl::Status GenerateStream::HandleRequest(const persona::v1::GenerateRequest& r
     case Request::kConfig: {
       if (configured) return absl::FailedPreconditionError("GenerateConfig sent twice");
       engine::SessionOptions options;
-      // The decoded file arrives as 16 kHz mono floats.
+      // The job pushes mono float samples at 16 kHz (resampling files itself).
       options.audio = engine::AudioFormat{16000, audio::PcmEncoding::kF32le, 1};
       if (absl::Status status =
               ApplyGenerationOptions(request.config().options(), *context_->engine, context_->options, &options);
@@ -43,7 +42,7 @@ absl::Status GenerateStream::HandleRequest(const persona::v1::GenerateRequest& r
         configured_ = true;
         wants_npz_ = request.config().result_format() == persona::v1::RESULT_FORMAT_BEAT2_NPZ;
         file_name_ = request.config().file_name().empty() ? "upload" : request.config().file_name();
-        speaker_index_ = options.speaker_index;
+        betas_ = context_->engine->speaker_betas(options.speaker_index);
       }
       return OpenSession(std::move(options), request.config().options().output());
     }
@@ -87,54 +86,108 @@ void GenerateStream::OnHalfClose() {
   }
   // Decoding a long file takes real CPU time: never on a gRPC thread.
   auto self = std::static_pointer_cast<GenerateStream>(shared_from_this());
-  std::thread([self] { self->RunJob(); }).detach();
+  context_->jobs->Start([self] { self->RunJob(); });
 }
 
-void GenerateStream::OnAudioCapacity() {
-  {
-    absl::MutexLock lock(&mu_);
-    capacity_ = true;
+bool GenerateStream::WaitForOutputRoom() {
+  // The client reads at its own pace; the engine must not run ahead of it.
+  while (pending_responses() > static_cast<size_t>(context_->options.max_pending_responses)) {
+    if (session() == nullptr) return false;
+    absl::SleepFor(absl::Milliseconds(10));
   }
-  SessionStream::OnAudioCapacity();
+  return session() != nullptr;
 }
 
-void GenerateStream::RunJob() {
+absl::Status GenerateStream::FeedSession() {
   std::string bytes, name;
+  bool npz;
   {
     absl::MutexLock lock(&mu_);
     bytes.swap(upload_);
     name = file_name_;
+    npz = wants_npz_;
   }
-  auto samples = audio::LoadMono16kBytes(bytes, name);
-  bytes.clear();
-  bytes.shrink_to_fit();
-  if (!samples.ok()) {
-    Fail(absl::InvalidArgumentError(samples.status().message()));
+  auto reader = audio::AudioBytesReader::Open(bytes, name);
+  if (!reader.ok()) return absl::InvalidArgumentError(reader.status().message());
+  // Known from the header, before any decoding.
+  const double seconds = (*reader)->duration_seconds();
+  if (seconds > context_->options.max_stream_audio_seconds) {
+    return absl::OutOfRangeError(absl::StrCat(name, " is ", seconds, " s long; max_stream_audio_seconds is ",
+                                              context_->options.max_stream_audio_seconds));
+  }
+  if (npz && seconds > kMaxNpzAudioSeconds) {
+    return absl::OutOfRangeError(absl::StrCat(name, " is ", seconds, " s long; npz results are limited to ",
+                                              kMaxNpzAudioSeconds, " s, use RESULT_FORMAT_FRAMES"));
+  }
+  auto resampler = audio::StreamingResampler::Create((*reader)->sample_rate_hz(), audio::kSampleRateHz);
+  if (!resampler.ok()) return resampler.status();
+  const int64_t piece = (*reader)->sample_rate_hz() * kFeedSeconds;
+  std::vector<float> mono, resampled;
+  bool end = false;
+  while (!end) {
+    if (absl::Status read = (*reader)->ReadMono(piece, &mono); !read.ok()) {
+      return absl::InvalidArgumentError(read.message());
+    }
+    resampled.clear();
+    if (mono.empty()) {
+      end = true;
+      if (absl::Status flushed = (*resampler)->Flush(&resampled); !flushed.ok()) return flushed;
+    } else if (absl::Status processed = (*resampler)->Process(mono, &resampled); !processed.ok()) {
+      return processed;
+    }
+    if (!WaitForOutputRoom()) return absl::OkStatus();  // Cancelled: nothing to report.
+    bool pause = false;
+    const uint64_t signals = capacity_signals();
+    auto live = session();
+    if (live == nullptr) return absl::OkStatus();
+    if (absl::Status pushed = live->PushSamples(resampled, &pause); !pushed.ok()) return pushed;
+    // Wait for the engine's capacity signal (or the end of the session).
+    while (pause && capacity_signals() == signals && session() != nullptr) absl::SleepFor(absl::Milliseconds(10));
+  }
+  if (auto live = session()) return live->EndOfAudio();
+  return absl::OkStatus();
+}
+
+void GenerateStream::RunJob() {
+  if (absl::Status status = FeedSession(); !status.ok()) {
+    Fail(status);
     return;
   }
-  for (size_t offset = 0; offset < samples->size(); offset += kFeedSamples) {
-    auto live = session();
-    if (live == nullptr) return;  // Cancelled or failed meanwhile.
-    const size_t count = std::min(kFeedSamples, samples->size() - offset);
-    bool pause = false;
-    if (absl::Status status = live->PushSamples(absl::MakeConstSpan(samples->data() + offset, count), &pause);
-        !status.ok()) {
-      Fail(status);
-      return;
-    }
-    if (pause) {
-      absl::MutexLock lock(&mu_);
-      capacity_ = false;
-      // Wakes on OnAudioCapacity; the timeout re-checks for cancellation.
-      while (!capacity_) {
-        mu_.AwaitWithTimeout(absl::Condition(&capacity_), absl::Milliseconds(200));
-        if (!capacity_ && !session_open_locked()) return;
-      }
-    }
+  bool npz;
+  {
+    absl::MutexLock lock(&mu_);
+    npz = wants_npz_;
   }
-  if (auto live = session()) {
-    if (absl::Status status = live->EndOfAudio(); !status.ok()) Fail(status);
+  if (npz) SendNpz();
+}
+
+void GenerateStream::SendNpz() {
+  std::vector<engine::OutputFrame> frames;
+  std::vector<float> betas;
+  engine::SessionSummary summary;
+  {
+    absl::MutexLock lock(&mu_);
+    // Until the engine has delivered everything (or the session is gone).
+    while (!finished_ && session_open_locked()) mu_.AwaitWithTimeout(absl::Condition(&finished_), absl::Milliseconds(100));
+    if (!finished_) return;
+    frames.swap(npz_frames_);
+    betas = betas_;
+    summary = summary_;
   }
+  auto bytes = motion::WriteBeat2NpzBytes(FramesToClip(frames, betas));
+  frames.clear();
+  frames.shrink_to_fit();
+  if (!bytes.ok()) {
+    Fail(bytes.status());
+    return;
+  }
+  for (size_t offset = 0; offset < bytes->size(); offset += kNpzChunkBytes) {
+    if (!WaitForOutputRoom()) return;
+    persona::v1::GenerateResponse response;
+    response.set_npz_chunk(bytes->substr(offset, kNpzChunkBytes));
+    Send(std::move(response));
+  }
+  SessionStream::OnSessionFinished(summary);
 }
 
 void GenerateStream::OnFrameBatch(const std::vector<engine::OutputFrame>& frames) {
@@ -149,25 +202,13 @@ void GenerateStream::OnFrameBatch(const std::vector<engine::OutputFrame>& frames
 }
 
 void GenerateStream::OnSessionFinished(const engine::SessionSummary& summary) {
-  std::vector<engine::OutputFrame> frames;
-  int speaker = 0;
-  bool npz = false;
   {
     absl::MutexLock lock(&mu_);
-    npz = wants_npz_;
-    frames.swap(npz_frames_);
-    speaker = speaker_index_;
-  }
-  if (npz) {
-    auto bytes = motion::WriteBeat2NpzBytes(FramesToClip(frames, context_->engine->speaker_betas(speaker)));
-    if (!bytes.ok()) {
-      Fail(bytes.status());
+    if (wants_npz_) {
+      // The job thread builds and sends the npz; the worker moves on.
+      summary_ = summary;
+      finished_ = true;
       return;
-    }
-    for (size_t offset = 0; offset < bytes->size(); offset += kNpzChunkBytes) {
-      persona::v1::GenerateResponse response;
-      response.set_npz_chunk(bytes->substr(offset, kNpzChunkBytes));
-      Send(std::move(response));
     }
   }
   SessionStream::OnSessionFinished(summary);

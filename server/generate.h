@@ -1,7 +1,9 @@
-// The Generate RPC: a batch job over one uploaded audio file. The file is
-// buffered (up to max_upload_bytes), decoded off the gRPC threads, and fed to
-// an engine session as fast as the engine takes it; the result streams back
-// as MotionFrames or as the chunked bytes of a BEAT2 npz.
+// The Generate RPC: a batch job over one uploaded audio file. The upload is
+// buffered (up to max_upload_bytes); a job thread checks the file's length
+// from its header, then decodes it piece by piece and feeds the engine
+// session as fast as the engine and the client's reading allow. The result
+// streams back as MotionFrames or as the chunked bytes of a BEAT2 npz (built
+// on the job thread, not the inference worker).
 #ifndef PERSONA_SERVER_GENERATE_H_
 #define PERSONA_SERVER_GENERATE_H_
 
@@ -13,13 +15,15 @@
 
 namespace persona::server {
 
+// Longest audio a Generate call may ask to receive as one npz (the result is
+// assembled in memory); longer files must use RESULT_FORMAT_FRAMES.
+inline constexpr double kMaxNpzAudioSeconds = 3600;
+
 class GenerateStream : public SessionStream<persona::v1::GenerateRequest, persona::v1::GenerateResponse> {
  public:
   GenerateStream(grpc::ServerBidiReactor<persona::v1::GenerateRequest, persona::v1::GenerateResponse>* reactor,
                  ServiceContext* context)
       : SessionStream(reactor, context, "Generate") {}
-
-  void OnAudioCapacity() override;
 
  protected:
   absl::Status HandleRequest(const persona::v1::GenerateRequest& request) override;
@@ -29,17 +33,23 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
   void OnSessionFinished(const engine::SessionSummary& summary) override;
 
  private:
-  // Decodes the upload and feeds the session; runs on its own thread.
+  // Decodes the upload, feeds the session, and for npz results sends them.
   void RunJob();
+  absl::Status FeedSession();
+  // Waits until the client has read enough of the output; false if the
+  // session ended meanwhile.
+  bool WaitForOutputRoom();
+  void SendNpz();
 
   bool configured_ ABSL_GUARDED_BY(mu_) = false;
   bool uploaded_ ABSL_GUARDED_BY(mu_) = false;
   bool wants_npz_ ABSL_GUARDED_BY(mu_) = false;
-  bool capacity_ ABSL_GUARDED_BY(mu_) = true;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;  // npz: the engine is done.
   std::string file_name_ ABSL_GUARDED_BY(mu_);
   std::string upload_ ABSL_GUARDED_BY(mu_);
   std::vector<engine::OutputFrame> npz_frames_ ABSL_GUARDED_BY(mu_);
-  int speaker_index_ ABSL_GUARDED_BY(mu_) = 0;
+  engine::SessionSummary summary_ ABSL_GUARDED_BY(mu_);
+  std::vector<float> betas_ ABSL_GUARDED_BY(mu_);  // Copied at config: the engine may go first.
 };
 
 }  // namespace persona::server

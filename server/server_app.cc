@@ -93,6 +93,7 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   app->context_.options = options;
   app->context_.metrics = app->metrics_.get();
   app->context_.registry = &app->streams_;
+  app->context_.jobs = &app->jobs_;
   app->service_ = std::make_unique<GestureService>(&app->context_);
 
   PERSONA_ASSIGN_OR_RETURN(auto credentials, Credentials(options));
@@ -166,6 +167,8 @@ void ServerApp::DrainAndStop() {
   // then cancels what is left.
   server_->Shutdown(absl::ToChronoTime(absl::Now() + absl::Seconds(options_.drain_deadline_seconds)));
   server_->Wait();
+  // Every RPC is over, so every job's session is cancelled or done.
+  jobs_.JoinAll();
   stop_housekeeping_.Notify();
   if (housekeeping_.joinable()) housekeeping_.join();
   server_.reset();

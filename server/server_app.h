@@ -66,6 +66,7 @@ class ServerApp {
   std::unique_ptr<MetricsHttpServer> metrics_server_;
   std::unique_ptr<engine::Engine> engine_;
   StreamRegistry streams_;
+  JobThreads jobs_;
   ServiceContext context_;
   std::unique_ptr<GestureService> service_;
   std::unique_ptr<grpc::Server> server_;

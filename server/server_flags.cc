@@ -76,7 +76,9 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   if (options.max_batch_size < 1) return fail("max_batch_size", "must be >= 1");
   if (options.max_queue_delay_ms < 0) return fail("max_queue_delay_ms", "must be >= 0");
   if (options.max_queued_windows < 1) return fail("max_queued_windows", "must be >= 1");
-  if (options.max_buffered_audio_seconds < 5) return fail("max_buffered_audio_seconds", "must be >= 5");
+  // Above two windows of audio (2 x 4.27 s), so a paused session always has
+  // a window it can run.
+  if (options.max_buffered_audio_seconds < 10) return fail("max_buffered_audio_seconds", "must be >= 10");
   if (options.max_chunk_bytes < 1024) return fail("max_chunk_bytes", "must be >= 1024");
   if (options.idle_timeout_seconds <= 0) return fail("idle_timeout_seconds", "must be > 0");
   if (options.max_stream_audio_seconds <= 0) return fail("max_stream_audio_seconds", "must be > 0");

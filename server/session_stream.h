@@ -11,9 +11,12 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
+#include <functional>
 #include <memory>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -67,12 +70,59 @@ class StreamRegistry {
   std::set<std::shared_ptr<IdleCheckable>> streams_ ABSL_GUARDED_BY(mu_);
 };
 
+// Threads for batch jobs (Generate's decoding and feeding), owned by the
+// server so that it can join them before the engine goes away. A job must
+// end soon after its stream's session is cancelled. Thread-safe.
+class JobThreads {
+ public:
+  ~JobThreads() { JoinAll(); }
+  void Start(std::function<void()> job) {
+    absl::MutexLock lock(&mu_);
+    ReapLocked();
+    auto done = std::make_shared<std::atomic<bool>>(false);
+    threads_.push_back({std::thread([job = std::move(job), done] {
+                          job();
+                          done->store(true);
+                        }),
+                        done});
+  }
+  // Waits for every job. Call after the gRPC server has stopped.
+  void JoinAll() {
+    std::vector<Entry> all;
+    {
+      absl::MutexLock lock(&mu_);
+      all.swap(threads_);
+    }
+    for (Entry& entry : all) entry.thread.join();
+  }
+
+ private:
+  struct Entry {
+    std::thread thread;
+    std::shared_ptr<std::atomic<bool>> done;
+  };
+  // Joins finished jobs so the list stays as long as the running ones.
+  void ReapLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    for (auto it = threads_.begin(); it != threads_.end();) {
+      if (it->done->load()) {
+        it->thread.join();
+        it = threads_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+  absl::Mutex mu_;
+  std::vector<Entry> threads_ ABSL_GUARDED_BY(mu_);
+};
+
 // What every stream needs from the server. Outlives all streams.
 struct ServiceContext {
   engine::Engine* engine = nullptr;
   ServerOptions options;
   ServerMetrics* metrics = nullptr;
   StreamRegistry* registry = nullptr;
+  JobThreads* jobs = nullptr;
 };
 
 // A random session id ("s-" + 16 hex digits); unguessable, unique in practice.
@@ -87,7 +137,7 @@ class SessionStream : public engine::FrameSink,
   using ResponseType = Response;
 
   SessionStream(grpc::ServerBidiReactor<Request, Response>* reactor, ServiceContext* context, std::string rpc_name)
-      : context_(context), rpc_name_(std::move(rpc_name)), core_(reactor), last_message_(absl::Now()) {}
+      : context_(context), rpc_name_(std::move(rpc_name)), core_(reactor) {}
 
   // Registers for idle checks and starts reading. Call once, right after
   // construction (needs shared_from_this).
@@ -98,21 +148,19 @@ class SessionStream : public engine::FrameSink,
 
   // Reactor hooks.
   void OnReadDone(bool ok) {
-    // Move the message out before the read counts as done: another thread
-    // may start the next read into the buffer right after.
+    // The read slot stays taken until the message is handled: no other
+    // thread can start the next read, so messages are handled one at a time
+    // and in order.
     Request request = std::move(request_);
     request_.Clear();
-    core_.OnReadDone();
     if (!ok) {
-      SetReadsClosed();
+      core_.ReadHandled(/*more=*/false);
       OnHalfClose();
       return;
     }
-    {
-      absl::MutexLock lock(&mu_);
-      last_message_ = absl::Now();
-    }
-    if (absl::Status status = HandleRequest(request); !status.ok()) {
+    const absl::Status status = HandleRequest(request);
+    core_.ReadHandled(/*more=*/true);
+    if (!status.ok()) {
       Fail(status);
       return;
     }
@@ -165,19 +213,22 @@ class SessionStream : public engine::FrameSink,
     {
       absl::MutexLock lock(&mu_);
       engine_paused_ = false;
+      ++capacity_signals_;
     }
     ResumeReading();
   }
 
-  // IdleCheckable.
+  // IdleCheckable. Only while the server waits on a read it started: a
+  // client the server itself stopped reading (engine or output backlog) is
+  // never idle.
   void CheckIdle(absl::Time now) override {
-    double idle = 0;
     {
       absl::MutexLock lock(&mu_);
-      if (!WaitingForClientLocked() || engine_paused_) return;
-      idle = absl::ToDoubleSeconds(now - last_message_);
+      if (!WaitingForClientLocked()) return;
     }
-    if (idle > context_->options.idle_timeout_seconds) {
+    const std::optional<absl::Time> since = core_.ReadingSince();
+    if (!since) return;
+    if (absl::ToDoubleSeconds(now - *since) > context_->options.idle_timeout_seconds) {
       Fail(absl::DeadlineExceededError(absl::StrCat("no message for ", context_->options.idle_timeout_seconds,
                                                     " s (idle_timeout_seconds)")));
     }
@@ -250,14 +301,18 @@ class SessionStream : public engine::FrameSink,
     CancelSession();
     core_.Finish(ToGrpcStatus(status), /*drain=*/false);
   }
-  void SetEnginePaused(bool paused) {
+  // Capacity signals so far; take it before a push that may pause.
+  uint64_t capacity_signals() const {
     absl::MutexLock lock(&mu_);
-    engine_paused_ = paused;
+    return capacity_signals_;
   }
-  void SetReadsClosed() {
+  // The engine asked to pause: stop reading, unless its capacity signal
+  // already came after `signals_before` (then pausing would stall for good).
+  void PauseReadingUnlessSignalledSince(uint64_t signals_before) {
     absl::MutexLock lock(&mu_);
-    reads_closed_ = true;
+    if (capacity_signals_ == signals_before) engine_paused_ = true;
   }
+  size_t pending_responses() const { return core_.pending(); }
   void CancelSession() {
     std::shared_ptr<engine::Session> session;
     {
@@ -276,7 +331,7 @@ class SessionStream : public engine::FrameSink,
   void ResumeReading() {
     {
       absl::MutexLock lock(&mu_);
-      if (reads_closed_ || engine_paused_) return;
+      if (engine_paused_) return;
     }
     if (core_.pending() > static_cast<size_t>(context_->options.max_pending_responses)) return;
     core_.StartRead(&request_);
@@ -287,9 +342,8 @@ class SessionStream : public engine::FrameSink,
   std::shared_ptr<engine::Session> session_ ABSL_GUARDED_BY(mu_);
   std::string session_id_ ABSL_GUARDED_BY(mu_);
   persona::v1::OutputOptions output_ ABSL_GUARDED_BY(mu_);
-  absl::Time last_message_ ABSL_GUARDED_BY(mu_);
   bool engine_paused_ ABSL_GUARDED_BY(mu_) = false;
-  bool reads_closed_ ABSL_GUARDED_BY(mu_) = false;
+  uint64_t capacity_signals_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 // The gRPC reactor: forwards reactions to its SessionStream and deletes

@@ -41,8 +41,9 @@ absl::Status StreamGesturesStream::HandleRequest(const persona::v1::StreamGestur
       auto live = session();
       if (live == nullptr) return absl::CancelledError("session ended");
       bool pause = false;
+      const uint64_t signals = capacity_signals();
       if (absl::Status status = live->PushAudio(data, &pause); !status.ok()) return status;
-      if (pause) SetEnginePaused(true);
+      if (pause) PauseReadingUnlessSignalledSince(signals);
       return absl::OkStatus();
     }
     case Request::kWords: {

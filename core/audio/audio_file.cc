@@ -86,13 +86,29 @@ struct SndfileCloser {
 };
 using SndfilePtr = std::unique_ptr<SNDFILE, SndfileCloser>;
 
-absl::StatusOr<AudioBuffer> ReadOpened(SNDFILE* file, const SF_INFO& info, absl::string_view name) {
+absl::Status CheckFormat(const SF_INFO& info, absl::string_view name) {
   if (info.channels <= 0 || info.channels > kMaxChannels) {
     return absl::InvalidArgumentError(absl::StrCat(name, ": unsupported channel count ", info.channels));
   }
   if (info.samplerate <= 0 || info.samplerate > 1000000) {
     return absl::InvalidArgumentError(absl::StrCat(name, ": unsupported sample rate ", info.samplerate, " Hz"));
   }
+  return absl::OkStatus();
+}
+
+// NaN/Inf check of `count` interleaved samples starting at frame `first`.
+absl::Status CheckFinite(const float* samples, int64_t count, int channels, int64_t first, absl::string_view name) {
+  for (int64_t i = 0; i < count; ++i) {
+    if (!std::isfinite(samples[i])) {
+      return absl::InvalidArgumentError(absl::StrCat(name, ": sample ", first + i / channels, " of channel ",
+                                                     i % channels, " is ", samples[i]));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<AudioBuffer> ReadOpened(SNDFILE* file, const SF_INFO& info, absl::string_view name) {
+  if (absl::Status format = CheckFormat(info, name); !format.ok()) return format;
   AudioBuffer audio;
   audio.sample_rate_hz = info.samplerate;
   audio.num_channels = info.channels;
@@ -109,11 +125,10 @@ absl::StatusOr<AudioBuffer> ReadOpened(SNDFILE* file, const SF_INFO& info, absl:
     return absl::InvalidArgumentError(absl::StrCat(name, ": decoding failed: ", sf_strerror(file)));
   }
   if (audio.samples.empty()) return absl::InvalidArgumentError(absl::StrCat(name, ": contains no audio samples"));
-  for (size_t i = 0; i < audio.samples.size(); ++i) {
-    if (!std::isfinite(audio.samples[i])) {
-      return absl::InvalidArgumentError(absl::StrCat(name, ": sample ", i / info.channels, " of channel ",
-                                                     i % info.channels, " is ", audio.samples[i]));
-    }
+  if (absl::Status finite =
+          CheckFinite(audio.samples.data(), static_cast<int64_t>(audio.samples.size()), info.channels, 0, name);
+      !finite.ok()) {
+    return finite;
   }
   return audio;
 }
@@ -148,6 +163,58 @@ absl::StatusOr<AudioBuffer> ReadAudioBytes(absl::string_view bytes, absl::string
         absl::StrCat(name, ": not a readable audio file: ", sf_strerror(nullptr)));
   }
   return ReadOpened(file.get(), info, name);
+}
+
+struct AudioBytesReader::State {
+  MemoryFile memory;
+  SndfilePtr file;
+  std::string name;
+  std::vector<float> interleaved;
+};
+
+AudioBytesReader::AudioBytesReader(std::unique_ptr<State> state) : state_(std::move(state)) {}
+AudioBytesReader::~AudioBytesReader() = default;
+
+absl::StatusOr<std::unique_ptr<AudioBytesReader>> AudioBytesReader::Open(absl::string_view bytes,
+                                                                         absl::string_view name) {
+  if (bytes.empty()) return absl::InvalidArgumentError(absl::StrCat(name, ": empty file"));
+  auto state = std::make_unique<State>();
+  state->name = std::string(name);
+  state->memory.data = bytes.data();
+  state->memory.size = static_cast<sf_count_t>(bytes.size());
+  SF_VIRTUAL_IO io = MemoryIo();
+  SF_INFO info;
+  std::memset(&info, 0, sizeof(info));
+  state->file.reset(sf_open_virtual(&io, SFM_READ, &info, &state->memory));
+  if (state->file == nullptr) {
+    return absl::InvalidArgumentError(absl::StrCat(name, ": not a readable audio file: ", sf_strerror(nullptr)));
+  }
+  if (absl::Status format = CheckFormat(info, name); !format.ok()) return format;
+  if (info.frames <= 0) return absl::InvalidArgumentError(absl::StrCat(name, ": contains no audio samples"));
+  std::unique_ptr<AudioBytesReader> reader(new AudioBytesReader(std::move(state)));
+  reader->sample_rate_hz_ = info.samplerate;
+  reader->num_channels_ = info.channels;
+  reader->num_frames_ = info.frames;
+  return reader;
+}
+
+absl::Status AudioBytesReader::ReadMono(int64_t max_frames, std::vector<float>* mono) {
+  mono->clear();
+  state_->interleaved.resize(static_cast<size_t>(max_frames) * num_channels_);
+  const sf_count_t got = sf_readf_float(state_->file.get(), state_->interleaved.data(), max_frames);
+  if (got < 0 || sf_error(state_->file.get()) != SF_ERR_NO_ERROR) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(state_->name, ": decoding failed: ", sf_strerror(state_->file.get())));
+  }
+  if (absl::Status finite = CheckFinite(state_->interleaved.data(), got * num_channels_, num_channels_,
+                                        frames_read_, state_->name);
+      !finite.ok()) {
+    return finite;
+  }
+  mono->resize(static_cast<size_t>(got));
+  DownmixInterleaved(state_->interleaved.data(), got, num_channels_, mono->data());
+  frames_read_ += got;
+  return absl::OkStatus();
 }
 
 absl::StatusOr<AudioBuffer> ReadAudioFile(const std::string& path) {

@@ -6,6 +6,7 @@
 #define PERSONA_CORE_AUDIO_AUDIO_FILE_H_
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -31,6 +32,39 @@ struct AudioBuffer {
 // and NaN/Inf samples; NOT_FOUND for a missing file.
 absl::StatusOr<AudioBuffer> ReadAudioFile(const std::string& path);
 absl::StatusOr<AudioBuffer> ReadAudioBytes(absl::string_view bytes, absl::string_view name);
+
+// Decodes an in-memory audio file piece by piece, so that a long upload is
+// never held decoded as a whole (the server's Generate). The file's length
+// is known from its header before decoding. Not thread-safe; `bytes` must
+// outlive the reader.
+class AudioBytesReader {
+ public:
+  // INVALID_ARGUMENT, naming the file, when libsndfile cannot read it or its
+  // channel count or rate is unsupported.
+  static absl::StatusOr<std::unique_ptr<AudioBytesReader>> Open(absl::string_view bytes, absl::string_view name);
+  ~AudioBytesReader();
+
+  int sample_rate_hz() const { return sample_rate_hz_; }
+  int num_channels() const { return num_channels_; }
+  // From the header: exact for PCM/FLAC, libsndfile's count for Ogg.
+  int64_t num_frames() const { return num_frames_; }
+  double duration_seconds() const { return static_cast<double>(num_frames_) / sample_rate_hz_; }
+
+  // Decodes up to `max_frames` frames, downmixed to mono, into `mono`
+  // (replacing its contents); an empty result means the end of the file.
+  // INVALID_ARGUMENT for decoding errors and NaN/Inf samples.
+  absl::Status ReadMono(int64_t max_frames, std::vector<float>* mono);
+
+ private:
+  struct State;
+  explicit AudioBytesReader(std::unique_ptr<State> state);
+
+  std::unique_ptr<State> state_;
+  int sample_rate_hz_ = 0;
+  int num_channels_ = 0;
+  int64_t num_frames_ = 0;
+  int64_t frames_read_ = 0;
+};
 
 // The per-frame mean of the channels (a copy for mono).
 std::vector<float> Downmix(const AudioBuffer& audio);

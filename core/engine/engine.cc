@@ -33,6 +33,9 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::Create(std::unique_ptr<model::Ge
   if (options.max_sessions < 1 || options.worker.max_batch_size < 1 || options.worker.max_queued_jobs < 1) {
     return absl::InvalidArgumentError("max_sessions, max_batch_size and max_queued_jobs must be >= 1");
   }
+  for (const StreamProfile& profile : BuiltInProfiles(model->config())) {
+    PERSONA_RETURN_IF_ERROR(Annotate(profile.plan.Validate(), absl::StrCat("profile ", profile.name)));
+  }
   // Silence: the features of digital zeros, for pre-roll and end padding.
   PERSONA_ASSIGN_OR_RETURN(audio::FrameFeatures silence, audio::ComputeFeatures(std::vector<float>(16000, 0.0f)));
   std::vector<float> silence_row(silence.Frame(15), silence.Frame(15) + audio::kFrameFeatureDims);
@@ -63,17 +66,13 @@ Engine::~Engine() {
 }
 
 absl::StatusOr<StreamProfile> Engine::Profile(const std::string& name) const {
-  for (const StreamProfile& profile : profiles_) {
-    if (profile.name == name) return profile;
-  }
-  return absl::InvalidArgumentError(absl::StrCat("unknown profile '", name, "' (quality or low_latency)"));
+  return ProfileByName(worker_->model_config(), name);
 }
 
 absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions options,
                                                               std::shared_ptr<FrameSink> sink) {
   PERSONA_RETURN_IF_ERROR(ValidateSessionOptions(options, model_config()));
   uint64_t id = 0;
-  int active = 0;
   {
     absl::MutexLock lock(&registry_->mu);
     if (!registry_->accepting) return absl::UnavailableError("server is draining; no new sessions");
@@ -82,20 +81,18 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
           absl::StrCat("session limit reached (", options_.max_sessions, " active)"));
     }
     id = registry_->next_id++;
-    active = ++registry_->active;
+    const int active = ++registry_->active;
+    // Under the lock, so the gauge never shows an older count.
+    if (observer_ != nullptr) observer_->OnActiveSessions(active);
   }
-  if (observer_ != nullptr) observer_->OnActiveSessions(active);
   std::weak_ptr<Registry> registry = registry_;
   EngineObserver* observer = observer_;
   auto on_closed = [registry, observer](uint64_t closed_id) {
     auto shared = registry.lock();
     if (shared == nullptr) return;
-    int remaining = 0;
-    {
-      absl::MutexLock lock(&shared->mu);
-      remaining = --shared->active;
-      shared->open.erase(closed_id);
-    }
+    absl::MutexLock lock(&shared->mu);
+    const int remaining = --shared->active;
+    shared->open.erase(closed_id);
     if (observer != nullptr) observer->OnActiveSessions(remaining);
   };
   auto session = std::make_shared<Session>(id, std::move(options), options_.session, worker_.get(),

@@ -30,7 +30,8 @@ struct SessionSummary {
 // Receives a session's output. Calls come from the engine's threads, one at
 // a time per session and in order: OnFrames (any number of times), then
 // exactly one of OnFinished or OnError. Implementations must not block
-// (queue and return) and must not call back into the session.
+// (queue and return). They may call Session::Cancel (deliveries are made
+// without the session's locks) but should not push audio from inside a call.
 class FrameSink {
  public:
   virtual ~FrameSink() = default;

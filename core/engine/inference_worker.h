@@ -6,7 +6,8 @@
 //
 // The job queue is bounded: a submit beyond max_queued_jobs returns
 // RESOURCE_EXHAUSTED instead of growing. Callbacks run on the worker thread
-// after the model call, outside the worker's lock.
+// after the model call, outside the worker's lock (except those of jobs still
+// queued at destruction, which get UNAVAILABLE on the destroying thread).
 //
 // Thread-safe: Submit*, CancelOwner and the getters may be called from any
 // thread; the model is touched only by the worker thread.
@@ -69,7 +70,8 @@ class InferenceWorker {
   std::string device() const { return device_; }
   std::string precision() const { return precision_; }
   bool needs_mel() const { return needs_mel_; }
-  const std::vector<float>& speaker_betas(int index) const { return speaker_betas_.at(index); }
+  // `index` must be a valid speaker index (sessions are validated first).
+  const std::vector<float>& speaker_betas(int index) const { return speaker_betas_[index]; }
 
  private:
   struct Job {

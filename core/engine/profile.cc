@@ -5,8 +5,16 @@
 namespace persona::engine {
 namespace {
 
-WindowPlan Sized(WindowPlan plan, const model::ModelConfig& config) {
-  plan.window_frames = config.window_frames;
+// The built-in plans are for 128-frame windows; other window sizes keep
+// their proportions (quality: hop 3/4, overlap 1/4; low latency: hop 1/8,
+// crossfade 1/32, pre-roll = W - hop). Engine::Create validates the result.
+WindowPlan Sized(const WindowPlan& base, const model::ModelConfig& config) {
+  WindowPlan plan = base;
+  const int w = config.window_frames;
+  plan.window_frames = w;
+  plan.hop_frames = base.hop_frames * w / base.window_frames;
+  plan.crossfade_frames = base.crossfade_frames * w / base.window_frames;
+  plan.preroll_frames = base.preroll_frames * w / base.window_frames;
   plan.downsample = config.downsample_factor();
   return plan;
 }

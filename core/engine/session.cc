@@ -25,9 +25,9 @@ uint64_t WindowSeed(uint64_t session_seed, int64_t window) {
 
 }  // namespace
 
-Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limits,
-                 InferenceWorker* worker, std::shared_ptr<FrameSink> sink, EngineObserver* observer,
-                 std::vector<float> silence_features, std::function<void(uint64_t)> on_closed)
+Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limits, InferenceWorker* worker,
+                 std::shared_ptr<FrameSink> sink, EngineObserver* observer, std::vector<float> silence_features,
+                 std::function<void(uint64_t)> on_closed)
     : id_(id),
       options_(std::move(options)),
       limits_(limits),
@@ -35,6 +35,8 @@ Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limit
       sink_(std::move(sink)),
       observer_(observer),
       silence_features_(std::move(silence_features)),
+      // The 30 fps log-mel of silence is the mean of identical 100 Hz rows.
+      silence_log_mel_(silence_features_[0]),
       text_buckets_(worker_->model_config().text_buckets),
       on_closed_(std::move(on_closed)),
       decoder_(options_.audio.encoding, options_.audio.num_channels),
@@ -48,10 +50,13 @@ Session::~Session() {
 }
 
 absl::Status Session::Start(std::weak_ptr<Session> self) {
+  {
+    absl::MutexLock lock(&input_mu_);
+    PERSONA_ASSIGN_OR_RETURN(
+        resampler_, audio::StreamingResampler::Create(options_.audio.sample_rate_hz, audio::kSampleRateHz));
+  }
   absl::MutexLock lock(&mu_);
   self_ = std::move(self);
-  PERSONA_ASSIGN_OR_RETURN(resampler_,
-                           audio::StreamingResampler::Create(options_.audio.sample_rate_hz, audio::kSampleRateHz));
   if (options_.style_clip.has_value()) {
     style_ready_ = false;
     std::weak_ptr<Session> weak = self_;
@@ -62,16 +67,26 @@ absl::Status Session::Start(std::weak_ptr<Session> self) {
   return absl::OkStatus();
 }
 
+absl::Status Session::CheckAcceptsAudio() {
+  absl::MutexLock lock(&mu_);
+  if (closed_) return absl::FailedPreconditionError("session is closed");
+  if (ended_) return absl::FailedPreconditionError("audio after end of audio");
+  return absl::OkStatus();
+}
+
 absl::Status Session::PushAudio(absl::string_view pcm, bool* pause) {
   absl::Status status;
   {
-    absl::MutexLock lock(&mu_);
-    if (closed_) return absl::FailedPreconditionError("session is closed");
-    if (ended_) return absl::FailedPreconditionError("audio after end of audio");
+    absl::MutexLock input(&input_mu_);
+    status = CheckAcceptsAudio();
+    if (!status.ok()) return status;
     std::vector<float> mono;
     status = decoder_.Decode(pcm, &mono);
-    if (status.ok()) status = PushMonoLocked(mono, pause);
-    if (!status.ok()) FailLocked(status, /*notify_sink=*/false);
+    if (status.ok()) status = PushMono(mono, pause);
+  }
+  if (!status.ok()) {
+    absl::MutexLock lock(&mu_);
+    FailLocked(status, /*notify_sink=*/false);
   }
   Deliver();
   return status;
@@ -80,17 +95,20 @@ absl::Status Session::PushAudio(absl::string_view pcm, bool* pause) {
 absl::Status Session::PushSamples(absl::Span<const float> mono, bool* pause) {
   absl::Status status;
   {
+    absl::MutexLock input(&input_mu_);
+    status = CheckAcceptsAudio();
+    if (!status.ok()) return status;
+    status = PushMono(mono, pause);
+  }
+  if (!status.ok()) {
     absl::MutexLock lock(&mu_);
-    if (closed_) return absl::FailedPreconditionError("session is closed");
-    if (ended_) return absl::FailedPreconditionError("audio after end of audio");
-    status = PushMonoLocked(mono, pause);
-    if (!status.ok()) FailLocked(status, /*notify_sink=*/false);
+    FailLocked(status, /*notify_sink=*/false);
   }
   Deliver();
   return status;
 }
 
-absl::Status Session::PushMonoLocked(absl::Span<const float> mono, bool* pause) {
+absl::Status Session::PushMono(absl::Span<const float> mono, bool* pause) {
   for (float sample : mono) {
     if (!std::isfinite(sample)) return absl::InvalidArgumentError("audio holds NaN or Inf samples");
   }
@@ -99,18 +117,21 @@ absl::Status Session::PushMonoLocked(absl::Span<const float> mono, bool* pause) 
       options_.audio.sample_rate_hz;
   if (seconds_after > limits_.max_stream_audio_seconds) {
     return absl::OutOfRangeError(absl::StrCat("stream exceeds the maximum of ", limits_.max_stream_audio_seconds,
-                                              " s of audio"));
+                                              " s of audio (max_stream_audio_seconds)"));
   }
+  // Resampling is the costly part of a push; it runs outside mu_.
   std::vector<float> resampled;
   PERSONA_RETURN_IF_ERROR(resampler_->Process(mono, &resampled));
+  absl::MutexLock lock(&mu_);
+  if (closed_) return absl::FailedPreconditionError("session is closed");
   const absl::Time now = absl::Now();
   if (first_audio_time_ == absl::InfinitePast() && !mono.empty()) first_audio_time_ = now;
   FeedExtractorLocked(resampled);
   arrivals_.emplace_back(features_.total_samples(), now);
   if (observer_ != nullptr) observer_->OnAudioReceived(SamplesToSeconds(static_cast<int64_t>(resampled.size())));
-  MaybeSubmitLocked();
-  if (closed_) return absl::ResourceExhaustedError("inference queue full; server overloaded");
-  if (BufferedAudioSecondsLocked() > limits_.max_buffered_audio_seconds) paused_ = true;
+  PERSONA_RETURN_IF_ERROR(MaybeSubmitLocked());
+  // Pause only while a window is in the model: its completion lifts it.
+  if (in_flight_ && BufferedAudioSecondsLocked() > limits_.max_buffered_audio_seconds) paused_ = true;
   if (pause != nullptr) *pause = paused_;
   return absl::OkStatus();
 }
@@ -144,15 +165,17 @@ absl::Status Session::AddWords(absl::Span<const WordTiming> words) {
 absl::Status Session::EndOfAudio() {
   absl::Status status;
   {
-    absl::MutexLock lock(&mu_);
-    if (closed_) return absl::FailedPreconditionError("session is closed");
-    if (ended_) return absl::FailedPreconditionError("end of audio sent twice");
+    absl::MutexLock input(&input_mu_);
+    {
+      absl::MutexLock lock(&mu_);
+      if (closed_) return absl::FailedPreconditionError("session is closed");
+      if (ended_) return absl::FailedPreconditionError("end of audio sent twice");
+    }
     status = decoder_.Finish();
     std::vector<float> tail;
     if (status.ok()) status = resampler_->Flush(&tail);
-    if (!status.ok()) {
-      FailLocked(status, /*notify_sink=*/false);
-    } else {
+    absl::MutexLock lock(&mu_);
+    if (status.ok() && !closed_) {
       FeedExtractorLocked(tail);
       features_.Finish();
       FeedExtractorLocked({});
@@ -160,14 +183,13 @@ absl::Status Session::EndOfAudio() {
       end_of_audio_time_ = absl::Now();
       total_frames_ = features_.num_frames_ready();
       window_count_ = total_frames_ == 0 ? 0 : options_.profile.plan.WindowCount(total_frames_);
-      if (total_frames_ == 0) {
-        EmitFinalLocked();
-      } else if (!in_flight_ && next_window_ >= window_count_) {
-        EmitFinalLocked();
+      if (!in_flight_ && next_window_ >= window_count_) {
+        EmitFinalLocked();  // Nothing (more) to generate.
       } else {
-        MaybeSubmitLocked();
+        status = MaybeSubmitLocked();
       }
     }
+    if (!status.ok()) FailLocked(status, /*notify_sink=*/false);
   }
   Deliver();
   return status;
@@ -196,10 +218,10 @@ size_t Session::RetainedBytes() const {
   return features_.frame_features().capacity() * sizeof(float) + features_.mel_frames().capacity() * sizeof(float) +
          overlap_add_.retained_frames() * motion::kFrameFeatureDims * sizeof(double) +
          rms_.size() * sizeof(float) + arrivals_.size() * sizeof(arrivals_.front()) +
-         words_.capacity() * sizeof(WordTiming) + decoder_.bytes_pending();
+         words_.capacity() * sizeof(WordTiming);
 }
 
-model::WindowRequest Session::BuildRequestLocked(int64_t k) {
+absl::StatusOr<model::WindowRequest> Session::BuildRequestLocked(int64_t k) {
   const WindowPlan& plan = options_.profile.plan;
   const int64_t start = plan.WindowStart(k), frames = plan.window_frames;
   model::WindowRequest request;
@@ -211,21 +233,31 @@ model::WindowRequest Session::BuildRequestLocked(int64_t k) {
   request.audio_features.resize(static_cast<size_t>(frames) * audio::kFrameFeatureDims);
   for (int64_t i = 0; i < frames; ++i) {
     const int64_t t = start + i;
-    // Pre-roll and the padding past the end of the audio are silence.
-    const float* row = (t < 0 || (total_frames_ >= 0 && t >= total_frames_)) ? nullptr : features_.Frame(t);
-    std::copy_n(row != nullptr ? row : silence_features_.data(), audio::kFrameFeatureDims,
-                request.audio_features.begin() + i * audio::kFrameFeatureDims);
+    const float* row = silence_features_.data();  // Pre-roll and padding past the end.
+    if (t >= 0 && (total_frames_ < 0 || t < total_frames_)) {
+      row = features_.Frame(t);
+      if (row == nullptr) {
+        return absl::InternalError(absl::StrCat("window ", k, " needs features of frame ", t,
+                                                " that were already discarded"));
+      }
+    }
+    std::copy_n(row, audio::kFrameFeatureDims, request.audio_features.begin() + i * audio::kFrameFeatureDims);
   }
   if (worker_->needs_mel()) {
-    const int64_t first_mel = (audio::MotionFrameStartSample(std::max<int64_t>(start, 0)) + audio::kHopSamples - 1) /
-                              audio::kHopSamples;
+    // The 100 Hz rows whose centres fall in the window's samples; the
+    // pre-roll part of a window is silence.
     const int64_t mel_rows = frames * audio::kMelFrameRateHz / audio::kMotionFrameRateHz;
-    const int64_t offset = start < 0 ? -start * audio::kMelFrameRateHz / audio::kMotionFrameRateHz : 0;
-    request.mel_frames.assign(static_cast<size_t>(mel_rows) * kMelBins, silence_features_[0]);
-    for (int64_t n = 0; n + offset < mel_rows; ++n) {
+    const int64_t preroll_rows =
+        start < 0 ? -start * audio::kMelFrameRateHz / audio::kMotionFrameRateHz : 0;
+    const int64_t first_mel = audio::FirstMelFrameOf(std::max<int64_t>(start, 0));
+    request.mel_frames.assign(static_cast<size_t>(mel_rows) * kMelBins, silence_log_mel_);
+    for (int64_t n = 0; n + preroll_rows < mel_rows && first_mel + n < features_.num_mel_frames_ready(); ++n) {
       const float* row = features_.MelFrame(first_mel + n);
-      if (row == nullptr) continue;
-      std::copy_n(row, kMelBins, request.mel_frames.begin() + (n + offset) * kMelBins);
+      if (row == nullptr) {
+        return absl::InternalError(absl::StrCat("window ", k, " needs mel row ", first_mel + n,
+                                                " that was already discarded"));
+      }
+      std::copy_n(row, kMelBins, request.mel_frames.begin() + (n + preroll_rows) * kMelBins);
     }
   }
   if (!words_.empty()) {
@@ -250,33 +282,44 @@ model::WindowRequest Session::BuildRequestLocked(int64_t k) {
   return request;
 }
 
-void Session::MaybeSubmitLocked() {
-  if (closed_ || in_flight_ || !style_ready_) return;
+absl::Status Session::MaybeSubmitLocked() {
+  if (closed_ || in_flight_ || !style_ready_) return absl::OkStatus();
   const WindowPlan& plan = options_.profile.plan;
   const int64_t k = next_window_;
-  if (window_count_ >= 0 && k >= window_count_) return;
-  if (!ended_ && features_.num_frames_ready() < plan.WindowEnd(k)) return;
+  if (window_count_ >= 0 && k >= window_count_) return absl::OkStatus();
+  if (!ended_ && features_.num_frames_ready() < plan.WindowEnd(k)) return absl::OkStatus();
 
-  model::WindowRequest request = BuildRequestLocked(k);
-  in_flight_ = true;
-  std::weak_ptr<Session> weak = self_;
-  const absl::Status submitted = worker_->SubmitWindow(
-      id_, std::move(request), [weak, k](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
-        if (auto session = weak.lock()) session->OnWindowDone(k, std::move(result), stats);
-      });
-  if (!submitted.ok()) {
-    in_flight_ = false;
-    FailLocked(submitted, /*notify_sink=*/true);
-    return;
+  absl::StatusOr<model::WindowRequest> request = BuildRequestLocked(k);
+  absl::Status submitted = request.status();
+  if (submitted.ok()) {
+    std::weak_ptr<Session> weak = self_;
+    submitted = worker_->SubmitWindow(
+        id_, *std::move(request), [weak, k](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
+          if (auto session = weak.lock()) session->OnWindowDone(k, std::move(result), stats);
+        });
   }
+  if (!submitted.ok()) {
+    FailLocked(submitted, /*notify_sink=*/false);
+    return submitted;
+  }
+  in_flight_ = true;
   // Window k + 1 starts at WindowStart(k + 1): older features are done with.
   const int64_t keep_from = std::max<int64_t>(0, plan.WindowStart(k + 1));
   features_.DiscardFramesBefore(keep_from);
-  features_.DiscardMelFramesBefore(audio::MotionFrameStartSample(keep_from) / audio::kHopSamples);
+  features_.DiscardMelFramesBefore(audio::FirstMelFrameOf(keep_from));
   const double keep_seconds = static_cast<double>(keep_from) / audio::kMotionFrameRateHz;
   words_.erase(std::remove_if(words_.begin(), words_.end(),
                               [&](const WordTiming& w) { return w.end_seconds < keep_seconds; }),
                words_.end());
+  return absl::OkStatus();
+}
+
+void Session::MaybeLiftPauseLocked() {
+  if (!paused_ || closed_) return;
+  if (!in_flight_ || BufferedAudioSecondsLocked() < limits_.max_buffered_audio_seconds / 2) {
+    paused_ = false;
+    outbox_.push_back(Outgoing(Outgoing::kCapacity));
+  }
 }
 
 void Session::OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style) {
@@ -289,7 +332,9 @@ void Session::OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCo
     } else {
       style_ = *std::move(style);
       style_ready_ = true;
-      MaybeSubmitLocked();
+      if (absl::Status submitted = MaybeSubmitLocked(); !submitted.ok()) {
+        FailLocked(submitted, /*notify_sink=*/true);
+      }
     }
   }
   Deliver();
@@ -309,10 +354,13 @@ void Session::OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result
       ++next_window_;
       EmitFinalLocked();
       if (!closed_) {
-        MaybeSubmitLocked();
-        if (paused_ && BufferedAudioSecondsLocked() < limits_.max_buffered_audio_seconds / 2) {
-          paused_ = false;
-          outbox_.push_back(Outgoing(Outgoing::kCapacity));
+        if (absl::Status submitted = MaybeSubmitLocked(); !submitted.ok()) {
+          // FailLocked already closed the session; the sink must hear of it.
+          Outgoing error(Outgoing::kError);
+          error.status = submitted;
+          outbox_.push_back(std::move(error));
+        } else {
+          MaybeLiftPauseLocked();
         }
       }
     }

@@ -9,7 +9,9 @@
 //
 // Thread-safe: the RPC layer calls PushAudio/AddWords/EndOfAudio/Cancel
 // from its threads while the worker delivers results on its own. Sink calls
-// are made without the session's lock held, one at a time and in order.
+// are made without the session's locks held, one at a time and in order.
+// Decoding and resampling run under a separate input lock, so a large chunk
+// never holds up the worker, which only needs the state lock.
 #ifndef PERSONA_CORE_ENGINE_SESSION_H_
 #define PERSONA_CORE_ENGINE_SESSION_H_
 
@@ -83,27 +85,31 @@ class Session {
   // Submits the style reference, if any. Call once after construction.
   absl::Status Start(std::weak_ptr<Session> self);
 
-  // Raw PCM bytes in the session's encoding, any split. Errors close the
-  // session (the caller reports them; the sink is not told): INVALID_ARGUMENT
-  // for NaN/Inf samples, FAILED_PRECONDITION after EndOfAudio or once closed,
-  // OUT_OF_RANGE past max_stream_audio_seconds, RESOURCE_EXHAUSTED when the
-  // inference queue is full. `*pause` becomes true when the caller should stop
-  // sending until FrameSink::OnAudioCapacity().
-  absl::Status PushAudio(absl::string_view pcm, bool* pause);
+  // Raw PCM bytes in the session's encoding, any split. An error closes the
+  // session and is returned to the caller only (the sink is not told):
+  // INVALID_ARGUMENT for NaN/Inf samples, FAILED_PRECONDITION after
+  // EndOfAudio or once closed, OUT_OF_RANGE past max_stream_audio_seconds,
+  // RESOURCE_EXHAUSTED when the inference queue is full. `*pause` becomes
+  // true when the caller should stop sending until
+  // FrameSink::OnAudioCapacity(); it is only set while a window is in the
+  // model, whose completion will lift it.
+  absl::Status PushAudio(absl::string_view pcm, bool* pause) ABSL_LOCKS_EXCLUDED(input_mu_, mu_);
   // The same for mono float samples at the session's sample rate.
-  absl::Status PushSamples(absl::Span<const float> mono, bool* pause);
+  absl::Status PushSamples(absl::Span<const float> mono, bool* pause) ABSL_LOCKS_EXCLUDED(input_mu_, mu_);
   // Transcript words for the semantic predictor (optional).
-  absl::Status AddWords(absl::Span<const WordTiming> words);
+  absl::Status AddWords(absl::Span<const WordTiming> words) ABSL_LOCKS_EXCLUDED(mu_);
   // No more audio. Every frame owed (round(30 D) for D seconds) follows, then
-  // OnFinished. INVALID_ARGUMENT for a partial trailing sample.
-  absl::Status EndOfAudio();
-  // Frees everything now; no sink call follows.
-  void Cancel();
+  // OnFinished. INVALID_ARGUMENT for a partial trailing sample; errors are
+  // returned only, like PushAudio's.
+  absl::Status EndOfAudio() ABSL_LOCKS_EXCLUDED(input_mu_, mu_);
+  // Frees the stream's buffers now. No sink call is made after Cancel
+  // returns, except one a delivery already under way is making.
+  void Cancel() ABSL_LOCKS_EXCLUDED(mu_);
 
   uint64_t id() const { return id_; }
   // Bytes this session holds for audio, features, windows and frames.
-  size_t RetainedBytes() const;
-  double received_audio_seconds() const;
+  size_t RetainedBytes() const ABSL_LOCKS_EXCLUDED(mu_);
+  double received_audio_seconds() const ABSL_LOCKS_EXCLUDED(mu_);
 
  private:
   struct Outgoing {
@@ -116,10 +122,18 @@ class Session {
     absl::Status status;
   };
 
-  absl::Status PushMonoLocked(absl::Span<const float> mono, bool* pause) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Resamples (under input_mu_, outside mu_) and feeds the extractor.
+  absl::Status PushMono(absl::Span<const float> mono, bool* pause) ABSL_EXCLUSIVE_LOCKS_REQUIRED(input_mu_);
+  absl::Status CheckAcceptsAudio() ABSL_LOCKS_EXCLUDED(mu_);
   void FeedExtractorLocked(absl::Span<const float> samples_16k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  void MaybeSubmitLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  model::WindowRequest BuildRequestLocked(int64_t k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Submits the next window if its audio is complete and none is in flight.
+  // A failure (queue full, worker stopping) closes the session and is
+  // returned; the caller decides whether the sink hears of it.
+  absl::Status MaybeSubmitLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::StatusOr<model::WindowRequest> BuildRequestLocked(int64_t k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // After a window or end of audio: lift a pause the engine can no longer
+  // lift itself, or once the backlog has halved.
+  void MaybeLiftPauseLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result, const JobStats& stats);
   void OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style);
   // Blends nothing new; moves final frames to the outbox (all remaining ones
@@ -141,13 +155,17 @@ class Session {
   const std::shared_ptr<FrameSink> sink_;
   EngineObserver* const observer_;  // Must outlive the session (the Engine's owner's).
   const std::vector<float> silence_features_;  // Features of digital silence.
+  const float silence_log_mel_;                 // A log-mel value of digital silence.
   const int text_buckets_;
   std::function<void(uint64_t)> on_closed_;
   std::weak_ptr<Session> self_;
 
-  mutable absl::Mutex mu_;
-  audio::PcmDecoder decoder_ ABSL_GUARDED_BY(mu_);
-  std::unique_ptr<audio::StreamingResampler> resampler_ ABSL_GUARDED_BY(mu_);
+  // Lock order: input_mu_, then mu_.
+  absl::Mutex input_mu_;  // The producer side: one push at a time.
+  audio::PcmDecoder decoder_ ABSL_GUARDED_BY(input_mu_);
+  std::unique_ptr<audio::StreamingResampler> resampler_ ABSL_GUARDED_BY(input_mu_);
+
+  mutable absl::Mutex mu_;  // Everything the worker touches.
   audio::StreamingFeatureExtractor features_ ABSL_GUARDED_BY(mu_);
   OverlapAdd overlap_add_ ABSL_GUARDED_BY(mu_);
   FrameAssembler assembler_ ABSL_GUARDED_BY(mu_);

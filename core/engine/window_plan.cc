@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "core/motion/smplx_layout.h"
 
 namespace persona::engine {
 
@@ -52,7 +53,7 @@ double WindowPlan::AlgorithmicLatencySeconds() const {
     const int64_t oldest = FinalAfterWindow(k - 1);  // First frame not final before window k.
     worst = std::max(worst, WindowEnd(k) - oldest);
   }
-  return static_cast<double>(worst) / 30.0;
+  return static_cast<double>(worst) / motion::kFrameRateHz;
 }
 
 WindowPlan QualityPlan() { return WindowPlan{128, 96, 32, 0, 4}; }

@@ -2,9 +2,9 @@
 // Appendix B.3), with no state, threads or model.
 //
 // Window k spans frames [start(k), start(k) + W) with start(k) = k S - P.
-// It contributes to the output over [contribution_begin(k), start(k) + W):
-// the whole window for k = 0, else the last S + X frames, where X is the
-// crossfade with the previous window. Contributions are blended with a
+// It contributes to the output over [ContributionBegin(k), start(k) + W):
+// for k = 0 the whole window from frame 0 (after any pre-roll), else the
+// last S + X frames, where X is the crossfade with the previous window. Contributions are blended with a
 // shifted Hann envelope over the contribution span, normalised by the sum of
 // envelopes. A frame is final once the next window's contribution begins
 // after it.
@@ -13,7 +13,7 @@
 // P = 0 (so every window contributes fully, K = ceil((T - W) / S) + 1).
 // The low-latency profile puts the new frames at the end of the window: a
 // pre-roll P = W - S of silence before the audio, a long locked prefix of
-// (W - S) / 4 tokens, a short hop and crossfade.
+// (W - S) / downsample tokens, a short hop and crossfade.
 //
 // Value type; thread-safe.
 #ifndef PERSONA_CORE_ENGINE_WINDOW_PLAN_H_

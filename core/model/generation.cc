@@ -49,50 +49,6 @@ torch::Tensor ChooseMask(const torch::Tensor& scores, const torch::Tensor& count
   return rank.lt(counts.unsqueeze(1)).logical_and(candidates);
 }
 
-}  // namespace
-
-torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
-                          double scale) {
-  return unconditional + scale * (conditional - unconditional);
-}
-
-torch::Tensor GuidedContentLogits(nn::ContentMaskedTransformer& cmt, const torch::Tensor& ids,
-                                  const torch::Tensor& speech, const torch::Tensor& speaker,
-                                  double scale) {
-  const int64_t batch = ids.size(0);
-  if (scale == 1.0) {
-    return cmt(ids, speech, speaker, torch::ones({batch}, ids.options().dtype(torch::kBool))).to(torch::kFloat32);
-  }
-  auto use_condition = torch::cat({torch::ones({batch}, ids.options().dtype(torch::kBool)),
-                                   torch::zeros({batch}, ids.options().dtype(torch::kBool))});
-  auto logits = cmt(torch::cat({ids, ids}), torch::cat({speech, speech}), torch::cat({speaker, speaker}),
-                    use_condition)
-                    .to(torch::kFloat32);
-  return GuidanceMix(logits.narrow(0, 0, batch), logits.narrow(0, batch, batch), scale);
-}
-
-int64_t MaskedCount(int step, int steps, int64_t free_tokens) {
-  if (free_tokens <= 0) return 0;
-  const double t = steps <= 1 ? 1.0 : static_cast<double>(step) / (steps - 1);
-  const int64_t count = std::llround(std::cos(M_PI / 2 * t) * static_cast<double>(free_tokens));
-  return std::max<int64_t>(1, std::min(count, free_tokens));
-}
-
-torch::Tensor TopKFilter(const torch::Tensor& logits, double filter) {
-  const int64_t vocabulary = logits.size(-1);
-  const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
-  auto kth = std::get<0>(logits.topk(k, -1)).narrow(-1, k - 1, 1);
-  return logits.masked_fill(logits.lt(kth), -INFINITY);
-}
-
-torch::Tensor SemanticScore(const torch::Tensor& semantic_logits) {
-  const double classes = static_cast<double>(semantic_logits.size(-1));
-  auto top = std::get<0>(torch::softmax(semantic_logits.to(torch::kFloat32), -1).max(-1));
-  return ((top - 1.0 / classes) / (1.0 - 1.0 / classes)).clamp(0.0, 1.0);
-}
-
-namespace {
-
 // Per-sample noise for every part: (P, B, shape...), each sample's values
 // from its own generator so batching does not change them.
 torch::Tensor PerSampleUniformParts(const std::vector<at::Generator>& generators, int64_t parts,
@@ -102,8 +58,39 @@ torch::Tensor PerSampleUniformParts(const std::vector<at::Generator>& generators
   return PerSampleUniform(generators, full, device).transpose(0, 1);
 }
 
-// Gumbel-max over the top-k of logits (P, B, T, V) with per-sample noise.
-torch::Tensor SampleTopKParts(const torch::Tensor& logits, double filter, double temperature,
+}  // namespace
+
+torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
+                          double scale) {
+  return unconditional + scale * (conditional - unconditional);
+}
+
+torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
+                                  const torch::Tensor& speech, const torch::Tensor& speaker, double scale) {
+  const int64_t samples = ids.size(1);
+  const auto flags = torch::TensorOptions().dtype(torch::kBool).device(ids.device());
+  if (scale == 1.0) return cmt.forward(ids, speech, speaker, torch::ones({samples}, flags)).to(torch::kFloat32);
+  auto use_condition = torch::cat({torch::ones({samples}, flags), torch::zeros({samples}, flags)});
+  auto logits = cmt.forward(torch::cat({ids, ids}, 1), torch::cat({speech, speech}), torch::cat({speaker, speaker}),
+                            use_condition)
+                    .to(torch::kFloat32);
+  return GuidanceMix(logits.narrow(1, 0, samples), logits.narrow(1, samples, samples), scale);
+}
+
+int64_t MaskedCount(int step, int steps, int64_t free_tokens) {
+  if (free_tokens <= 0) return 0;
+  const double t = steps <= 1 ? 1.0 : static_cast<double>(step) / (steps - 1);
+  const int64_t count = std::llround(std::cos(M_PI / 2 * t) * static_cast<double>(free_tokens));
+  return std::max<int64_t>(1, std::min(count, free_tokens));
+}
+
+torch::Tensor SemanticScore(const torch::Tensor& semantic_logits) {
+  const double classes = static_cast<double>(semantic_logits.size(-1));
+  auto top = std::get<0>(torch::softmax(semantic_logits.to(torch::kFloat32), -1).max(-1));
+  return ((top - 1.0 / classes) / (1.0 - 1.0 / classes)).clamp(0.0, 1.0);
+}
+
+torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
                               const std::vector<at::Generator>& generators) {
   const int64_t vocabulary = logits.size(-1);
   const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
@@ -113,6 +100,9 @@ torch::Tensor SampleTopKParts(const torch::Tensor& logits, double filter, double
   auto choice = (values / std::max(temperature, 1e-10) + noise).argmax(-1, /*keepdim=*/true);
   return indices.gather(-1, choice).squeeze(-1);
 }
+
+
+namespace {
 
 // Iterative masked decoding of every part's content tokens at once (section
 // 3.2.1; MoMask's generate() with locked tokens as in its edit()).
@@ -130,10 +120,6 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
   // Every part locks the same tokens of a sample, so counts are per sample.
   auto free_tensor = locked[0].logical_not().sum(1).cpu();
   std::vector<int64_t> free_counts(free_tensor.data_ptr<int64_t>(), free_tensor.data_ptr<int64_t>() + samples);
-  auto both = torch::cat({torch::ones({samples}, torch::TensorOptions().dtype(torch::kBool).device(device)),
-                          torch::zeros({samples}, torch::TensorOptions().dtype(torch::kBool).device(device))});
-  auto speech2 = torch::cat({speech, speech});
-  auto speaker2 = torch::cat({batch.speaker, batch.speaker});
   auto semantic_rows = semantic.unsqueeze(0);  // (1, B, T), shared by the parts
 
   for (int step = 0; step < params.steps; ++step) {
@@ -149,11 +135,8 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
     if (observer) {
       for (int64_t part = 0; part < parts; ++part) observer(static_cast<int>(part), step, ids[part], is_mask[part]);
     }
-    // Conditional and unconditional rows in one batched forward.
-    auto both_logits = cmt.forward(torch::cat({ids, ids}, 1), speech2, speaker2, both).to(torch::kFloat32);
-    auto logits = GuidanceMix(both_logits.narrow(1, 0, samples), both_logits.narrow(1, samples, samples),
-                              params.cmt_cfg_scale);
-    auto predicted = SampleTopKParts(logits, params.topk_filter, params.temperature, batch.generators);
+    auto logits = GuidedContentLogits(cmt, ids, speech, batch.speaker, params.cmt_cfg_scale);
+    auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, batch.generators);
     ids = torch::where(is_mask, predicted, ids);
     // Confidence from the unfiltered guided distribution (as MoMask):
     // exp(logit - logsumexp) without materialising the softmax.
@@ -179,7 +162,7 @@ torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const Generati
     auto both_logits = srt.forward(torch::cat({history, history}, 1), layer, global2, both).to(torch::kFloat32);
     auto logits = GuidanceMix(both_logits.narrow(1, 0, samples), both_logits.narrow(1, samples, samples),
                               params.srt_cfg_scale);
-    auto predicted = SampleTopKParts(logits, params.topk_filter, params.temperature, batch.generators);
+    auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, batch.generators);
     layers.push_back(predicted);
     history = srt.AddLayer(history, predicted, layer);
   }

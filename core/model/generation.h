@@ -62,7 +62,8 @@ class GroupedStyleTransformer;
 // Generates windows with a PersonaNet's weights stacked for grouped
 // execution of the per-part transformers (nn/grouped.h). Build once per
 // net and reuse: the stacking copies the transformer weights. Rebuild after
-// the net's weights change. Not thread-safe.
+// the net's weights change. Generate only reads the weights, so concurrent
+// calls (on disjoint batches, as TorchGestureModel makes on CPU) are safe.
 class WindowGenerator {
  public:
   explicit WindowGenerator(nn::PersonaNet net);
@@ -86,19 +87,21 @@ GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch,
 torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
                           double scale);
 
-// CMT logits with classifier-free guidance: conditional and unconditional
-// rows in one batched forward.
-torch::Tensor GuidedContentLogits(nn::ContentMaskedTransformer& cmt, const torch::Tensor& ids,
-                                  const torch::Tensor& speech, const torch::Tensor& speaker,
-                                  double scale);
+// CMT logits (P, B, T, V) with classifier-free guidance: conditional and
+// unconditional rows in one batched forward (a single conditional pass at
+// scale 1).
+torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
+                                  const torch::Tensor& speech, const torch::Tensor& speaker, double scale);
 
 // Number of tokens re-masked at `step` of `steps` for `free_tokens`
 // unlocked tokens: round(cos(pi/2 * t) * free), at least 1, t = step/(steps-1).
 int64_t MaskedCount(int step, int steps, int64_t free_tokens);
 
-// Keeps the top ceil((1 - filter) * V) logits of the last dimension, the
-// rest become -inf.
-torch::Tensor TopKFilter(const torch::Tensor& logits, double filter);
+// Draws one token per row of logits (P, B, T, V) from the top
+// ceil((1 - filter) V) logits at `temperature` (Gumbel-max), each sample's
+// noise from its own generator (B generators).
+torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
+                             const std::vector<at::Generator>& generators);
 
 // Normalised semantic score in [0, 1] from psi's logits (B, T', K):
 // (max softmax - 1/K) / (1 - 1/K). Low = semantically ambiguous.

@@ -66,7 +66,9 @@ class TorchGestureModel : public GestureModel {
   std::string device() const override { return device_name_; }
   std::string precision() const override { return precision_; }
   bool needs_mel() const override { return config().speech.kind == "whisper_base"; }
-  std::vector<float> SpeakerBetas(int index) const override { return betas_.at(index); }
+  std::vector<float> SpeakerBetas(int index) const override {
+    return index >= 0 && index < static_cast<int>(betas_.size()) ? betas_[index] : std::vector<float>();
+  }
 
   absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(
       const motion::MotionClip& clip) override {

@@ -88,6 +88,16 @@ std::pair<double, double> MeanStd(const std::vector<double>& values) {
   return {mean, values.size() > 1 ? std::sqrt(var / (values.size() - 1)) : 0.0};
 }
 
+// Columns [first, first + count) of rows of `dims` values.
+std::vector<float> Columns(const std::vector<float>& rows, int dims, int first, int count) {
+  std::vector<float> out;
+  out.reserve(rows.size() / dims * count);
+  for (size_t r = 0; r + dims <= rows.size(); r += dims) {
+    out.insert(out.end(), rows.begin() + r + first, rows.begin() + r + first + count);
+  }
+  return out;
+}
+
 torch::Tensor FromFloats(const float* data, std::vector<int64_t> shape) {
   return torch::from_blob(const_cast<float*>(data), shape, torch::kFloat32).clone();
 }
@@ -129,6 +139,7 @@ class Evaluator {
     truth.metrics["jrmse"] = truth.metrics["jrmse_upper"] = truth.metrics["jrmse_hands"] =
         truth.metrics["jrmse_lower"] = truth.metrics["jrmse_face"] = Value(0);
     truth.metrics["fgd"] = Value(0);
+    for (const std::string& name : PartFgdNames()) truth.metrics[name] = Value(0);
     truth.metrics["bc"] = truth_bc ? Value(*truth_bc) : Missing("no audio onsets");
     truth.metrics["nbc"] = truth_bc ? Value(1) : Missing("no BC");
     truth.metrics["l1div"] = Value(truth_diversity.Value());
@@ -479,10 +490,17 @@ class Evaluator {
       row.metrics[jrmse_names[p]] = Value(mean, std);
     }
     std::vector<double> fgd, bc, nbc, div;
-    const int dims = 4 * net_->config().rvq.code_dim;
+    std::vector<std::vector<double>> part_fgd(model::nn::kNumParts);
+    const int code_dim = net_->config().rvq.code_dim, dims = model::nn::kNumParts * code_dim;
     for (const SystemMetrics* run : runs) {
       PERSONA_ASSIGN_OR_RETURN(double distance, FrechetDistance(truth_latents, run->latents, dims));
       fgd.push_back(distance);
+      for (int part = 0; part < model::nn::kNumParts; ++part) {
+        PERSONA_ASSIGN_OR_RETURN(double part_distance,
+                                 FrechetDistance(Columns(truth_latents, dims, part * code_dim, code_dim),
+                                                 Columns(run->latents, dims, part * code_dim, code_dim), code_dim));
+        part_fgd[part].push_back(part_distance);
+      }
       if (run->bc_weight > 0) {
         bc.push_back(run->bc_weighted_sum / run->bc_weight);
         if (truth_bc && *truth_bc > 0) nbc.push_back(bc.back() / *truth_bc);
@@ -498,6 +516,7 @@ class Evaluator {
       }
     };
     put("fgd", fgd, "");
+    for (int part = 0; part < model::nn::kNumParts; ++part) put(PartFgdNames()[part].c_str(), part_fgd[part], "");
     put("bc", bc, "no audio onsets");
     put("nbc", nbc, "no ground-truth BC");
     put("l1div", div, "");
@@ -725,6 +744,12 @@ const std::vector<std::string>& EvalMetricNames() {
   return *names;
 }
 
+const std::vector<std::string>& PartFgdNames() {
+  static const std::vector<std::string>* const names =
+      new std::vector<std::string>{"fgd_upper", "fgd_hands", "fgd_lower", "fgd_face"};
+  return *names;
+}
+
 bool HigherIsBetter(const std::string& metric) { return metric == "bc" || metric == "l1div"; }
 
 const EvalRow* EvalReport::Row(const std::string& name) const {
@@ -741,6 +766,16 @@ std::string EvalReport::Markdown() const {
   for (const EvalRow& row : rows) {
     absl::StrAppend(&md, "| ", row.name, " |");
     for (const std::string& metric : EvalMetricNames()) {
+      absl::StrAppend(&md, " ", Format(row.metrics.at(metric), true), " |");
+    }
+    absl::StrAppend(&md, "\n");
+  }
+  absl::StrAppend(&md, "\nFGD per part (each part's encoder latents alone):\n\n| system | ",
+                  absl::StrJoin(PartFgdNames(), " | "), " |\n|---|---|---|---|---|\n");
+  for (const EvalRow& row : rows) {
+    if (row.name == kGroundTruthRow) continue;
+    absl::StrAppend(&md, "| ", row.name, " |");
+    for (const std::string& metric : PartFgdNames()) {
       absl::StrAppend(&md, " ", Format(row.metrics.at(metric), true), " |");
     }
     absl::StrAppend(&md, "\n");
@@ -777,8 +812,10 @@ std::string EvalReport::Markdown() const {
 
 std::string EvalReport::Csv() const {
   std::string csv = "system,metric,available,mean,std\n";
+  std::vector<std::string> metrics = EvalMetricNames();
+  metrics.insert(metrics.end(), PartFgdNames().begin(), PartFgdNames().end());
   for (const EvalRow& row : rows) {
-    for (const std::string& metric : EvalMetricNames()) {
+    for (const std::string& metric : metrics) {
       const MetricValue& value = row.metrics.at(metric);
       absl::StrAppend(&csv, row.name, ",", metric, ",", value.available ? 1 : 0, ",",
                       absl::StrFormat("%.9g", value.mean), ",", absl::StrFormat("%.9g", value.std), "\n");

@@ -52,6 +52,9 @@ struct MetricValue {
 // The metric columns, in table order: jrmse_upper, jrmse_hands,
 // jrmse_lower, jrmse_face, jrmse, fgd, bc, nbc, l1div.
 const std::vector<std::string>& EvalMetricNames();
+// FGD of each part's latents alone: fgd_upper, fgd_hands, fgd_lower,
+// fgd_face (in the rows' metrics, CSV and JSON; a diagnostic table).
+const std::vector<std::string>& PartFgdNames();
 // Whether a larger value of the metric is better.
 bool HigherIsBetter(const std::string& metric);
 

@@ -614,15 +614,13 @@ class Trainer {
     cache_.speakers = torch::cat(speakers);
   }
 
-  std::vector<torch::Tensor> ModuleParameters(torch::nn::Module& module) { return module.parameters(); }
-
   absl::StatusOr<bool> RunStage2(const CheckpointReader* checkpoint) {
     BuildTokenCache();
     for (int part = 0; part < model::nn::kNumParts; ++part) {
-      cmt_parameters_.push_back(ModuleParameters(*net_->cmt(part)));
+      cmt_parameters_.push_back(net_->cmt(part)->parameters());
     }
     for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
-      srt_parameters_.push_back(ModuleParameters(*net_->srt(part)));
+      srt_parameters_.push_back(net_->srt(part)->parameters());
     }
     std::vector<torch::Tensor> all_cmt, all_srt;
     for (const auto& p : cmt_parameters_) all_cmt.insert(all_cmt.end(), p.begin(), p.end());
@@ -824,13 +822,20 @@ class Trainer {
                     absl::StrFormat("%.1f", train_frames_ / 30.0 / 60.0),
                     " minutes of motion: it reproduces that data's gesture vocabulary and will not generalise "
                     "to other speakers' styles.\n");
-    if (!result_.losses[3].on || !result_.losses[5].on) {
-      absl::StrAppend(&card, "- Without sem labels psi (the semantic predictor) is untrained: SMoC's routing and "
-                             "the semantic remasking score follow an untrained function of the speech, not gesture "
-                             "semantics. Without TextGrids there is no phoneme supervision and the text embedding "
-                             "is untrained.\n");
+    if (!semantic_on_ || !phoneme_on_) {
+      absl::StrAppend(&card, "- ");
+      if (!semantic_on_) {
+        absl::StrAppend(&card, "Without sem labels psi (the semantic predictor) is untrained: SMoC's routing and "
+                               "the semantic remasking score follow an untrained function of the speech, not gesture "
+                               "semantics.");
+      }
+      if (!semantic_on_ && !phoneme_on_) absl::StrAppend(&card, " ");
+      if (!phoneme_on_) {
+        absl::StrAppend(&card, "Without TextGrids there is no phoneme supervision and the text embedding is untrained.");
+      }
+      absl::StrAppend(&card, "\n");
     }
-    if (!result_.losses[4].on) {
+    if (!contrastive_on_) {
       absl::StrAppend(&card, "- With one speaker the contrastive loss cannot run, so content and style are not "
                              "pushed apart and the disentanglement probe is not applicable.\n");
     }

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <set>
 
 #include "core/audio/features.h"
 #include "core/model/checkpoint.h"
@@ -168,17 +169,26 @@ TEST_F(GenerationTest, RemaskedTokenCountFollowsTheCosineSchedule) {
 
 TEST_F(GenerationTest, GuidanceEqualsUncondPlusScaleTimesDifference) {
   torch::InferenceMode guard;
-  auto& cmt = net_->cmt(0);
   const ModelConfig& c = net_->config();
   const int64_t tokens = c.tokens_per_window();
-  auto ids = torch::randint(0, c.rvq.num_codes + 1, {3, tokens}, torch::kLong);
+  std::vector<nn::ContentMaskedTransformer> cmts;
+  for (int part = 0; part < nn::kNumParts; ++part) cmts.push_back(net_->cmt(part));
+  nn::GroupedContentTransformer grouped(cmts, c.cmt);
+  auto ids = torch::randint(0, c.rvq.num_codes + 1, {nn::kNumParts, 3, tokens}, torch::kLong);
   auto speech = torch::randn({3, tokens, c.rvq.code_dim});
   auto speaker = torch::tensor({0, 1, 0}, torch::kLong);
-  auto guided = GuidedContentLogits(cmt, ids, speech, speaker, 4.0);
-  auto conditional = cmt(ids, speech, speaker, torch::ones({3}, torch::kBool));
-  auto unconditional = cmt(ids, speech, speaker, torch::zeros({3}, torch::kBool));
-  EXPECT_TRUE(torch::allclose(guided, unconditional + 4.0 * (conditional - unconditional), 1e-4, 1e-5));
-  EXPECT_FALSE(torch::allclose(conditional, unconditional)) << "the condition must matter";
+  // The logits decoding uses: one batched forward of both halves, mixed.
+  auto guided = GuidedContentLogits(grouped, ids, speech, speaker, 4.0);
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    auto conditional = net_->cmt(part)(ids[part], speech, speaker, torch::ones({3}, torch::kBool));
+    auto unconditional = net_->cmt(part)(ids[part], speech, speaker, torch::zeros({3}, torch::kBool));
+    EXPECT_TRUE(torch::allclose(guided[part], unconditional + 4.0 * (conditional - unconditional), 1e-3, 1e-4))
+        << "part " << part;
+    EXPECT_FALSE(torch::allclose(conditional, unconditional)) << "the condition must matter";
+  }
+  auto plain = GuidedContentLogits(grouped, ids, speech, speaker, 1.0);
+  EXPECT_TRUE(torch::allclose(plain[1], net_->cmt(1)(ids[1], speech, speaker, torch::ones({3}, torch::kBool)),
+                              1e-4, 1e-5));
   EXPECT_TRUE(GuidanceMix(torch::full({2}, 3.0), torch::full({2}, 1.0), 4.0).equal(torch::full({2}, 9.0)));
 }
 
@@ -217,11 +227,28 @@ TEST_F(GenerationTest, GroupedTransformersMatchThePerPartModules) {
   }
 }
 
-TEST(TopKFilterTest, KeepsTheTopTenthOfTheVocabulary) {
-  auto logits = torch::arange(40, torch::kFloat32).view({1, 40});
-  auto filtered = TopKFilter(logits, 0.9);
-  EXPECT_EQ(torch::isfinite(filtered).sum().item<int64_t>(), 4);  // ceil(0.1 * 40)
-  EXPECT_TRUE(torch::isfinite(filtered.narrow(1, 36, 4)).all().item<bool>());
+TEST(SampleFromTopKTest, DrawsOnlyFromTheTopTenthAndFollowsTheSeed) {
+  torch::manual_seed(4);
+  auto logits = torch::randn({2, 3, 5, 40});
+  std::vector<at::Generator> generators = {at::make_generator<at::CPUGeneratorImpl>(1),
+                                           at::make_generator<at::CPUGeneratorImpl>(2),
+                                           at::make_generator<at::CPUGeneratorImpl>(3)};
+  auto kth = std::get<0>(logits.topk(4, -1)).narrow(-1, 3, 1).squeeze(-1);  // ceil(0.1 x 40) = 4
+  std::set<int64_t> seen;
+  for (int draw = 0; draw < 200; ++draw) {
+    auto tokens = SampleFromTopK(logits, 0.9, 1.0, generators);
+    auto chosen = logits.gather(-1, tokens.unsqueeze(-1)).squeeze(-1);
+    ASSERT_TRUE(chosen.ge(kth).all().item<bool>()) << "a token outside the top 4";
+    seen.insert(tokens[0][0][0].item<int64_t>());
+  }
+  EXPECT_GT(seen.size(), 1u) << "it samples, not argmax";
+  std::vector<at::Generator> again = {at::make_generator<at::CPUGeneratorImpl>(1),
+                                      at::make_generator<at::CPUGeneratorImpl>(2),
+                                      at::make_generator<at::CPUGeneratorImpl>(3)};
+  std::vector<at::Generator> fresh = {at::make_generator<at::CPUGeneratorImpl>(1),
+                                      at::make_generator<at::CPUGeneratorImpl>(2),
+                                      at::make_generator<at::CPUGeneratorImpl>(3)};
+  EXPECT_TRUE(SampleFromTopK(logits, 0.9, 1.0, again).equal(SampleFromTopK(logits, 0.9, 1.0, fresh)));
 }
 
 TEST(SemanticScoreTest, IsZeroForUniformAndOneForCertain) {
