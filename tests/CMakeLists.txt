@@ -33,7 +33,7 @@ persona_add_tests(util_tests
   LIBS persona::util)
 
 persona_add_tests(server_tests
-  SOURCES server/server_integration_test.cc server/tls_test.cc
+  SOURCES server/server_integration_test.cc server/tls_test.cc server/flow_control_test.cc
   LIBS persona::server persona_random_model persona_fake_model
   LABELS integration)
 

@@ -1,0 +1,150 @@
+// Flow control on the RPC edge: a slow reader and a small audio buffer slow
+// a stream down but never fail or hang it.
+#include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <thread>
+
+#include "absl/time/clock.h"
+#include "core/audio/audio_file.h"
+#include "proto/persona/v1/gesture_service.grpc.pb.h"
+#include "server/server_app.h"
+#include "tests/testing/fake_gesture_model.h"
+
+namespace persona::server {
+namespace {
+
+std::vector<float> Speech(double seconds, int rate) {
+  std::vector<float> samples(static_cast<size_t>(seconds * rate));
+  for (size_t i = 0; i < samples.size(); ++i) {
+    const double t = static_cast<double>(i) / rate;
+    samples[i] = static_cast<float>(0.2 * std::sin(2 * M_PI * 3 * t) * std::sin(2 * M_PI * 200 * t));
+  }
+  return samples;
+}
+
+std::unique_ptr<ServerApp> StartServer(const ServerOptions& overrides) {
+  ServerOptions options = overrides;
+  options.listen_address = "127.0.0.1";
+  options.port = 0;
+  options.metrics_port = -1;
+  auto app = ServerApp::Start(options, std::make_unique<testing::FakeGestureModel>());
+  EXPECT_TRUE(app.ok()) << app.status();
+  return app.ok() ? *std::move(app) : nullptr;
+}
+
+std::unique_ptr<persona::v1::GestureService::Stub> Stub(const ServerApp& app) {
+  return persona::v1::GestureService::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(app.grpc_port()), grpc::InsecureChannelCredentials()));
+}
+
+// A client that stops reading for longer than the idle timeout while the
+// server holds its output is slowed down (the server stops reading its
+// audio), not failed with DEADLINE_EXCEEDED.
+TEST(FlowControlTest, ASlowReaderIsNotIdle) {
+  ServerOptions options;
+  options.idle_timeout_seconds = 1;
+  options.max_pending_responses = 1;
+  auto app = StartServer(options);
+  ASSERT_NE(app, nullptr);
+  auto stub = Stub(*app);
+  grpc::ClientContext context;
+  auto stream = stub->StreamGestures(&context);
+  persona::v1::StreamGesturesRequest request;
+  request.mutable_config()->mutable_audio()->set_sample_rate_hz(16000);
+  request.mutable_config()->mutable_audio()->set_encoding(persona::v1::AUDIO_ENCODING_PCM_F32LE);
+  request.mutable_config()->mutable_options()->set_profile(persona::v1::PROFILE_LOW_LATENCY);
+  ASSERT_TRUE(stream->Write(request));
+  const std::vector<float> audio = Speech(20.0, 16000);
+  std::thread writer([&] {
+    for (size_t offset = 0; offset < audio.size(); offset += 1600) {
+      persona::v1::StreamGesturesRequest chunk;
+      chunk.mutable_audio()->set_data(std::string(reinterpret_cast<const char*>(audio.data() + offset),
+                                                  std::min<size_t>(1600, audio.size() - offset) * 4));
+      if (!stream->Write(chunk)) return;
+    }
+    persona::v1::StreamGesturesRequest end;
+    end.mutable_end_of_audio();
+    stream->Write(end);
+    stream->WritesDone();
+  });
+  absl::SleepFor(absl::Seconds(3));  // Not reading: the server's output backs up.
+  persona::v1::StreamGesturesResponse response;
+  uint64_t frames = 0;
+  while (stream->Read(&response)) frames += response.frames().frames_size();
+  writer.join();
+  const grpc::Status status = stream->Finish();
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(frames, 600u);
+}
+
+// With the smallest allowed audio buffer, a long Generate upload still
+// completes: a paused session always resumes.
+TEST(FlowControlTest, GenerateCompletesWithTheSmallestAudioBuffer) {
+  ServerOptions options;
+  options.max_buffered_audio_seconds = 10;
+  auto app = StartServer(options);
+  ASSERT_NE(app, nullptr);
+  auto stub = Stub(*app);
+  auto file = audio::EncodeAudio(audio::AudioBuffer{22050, 1, Speech(45.0, 22050)}, audio::AudioFileFormat::kFlac);
+  ASSERT_TRUE(file.ok());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(2));
+  auto stream = stub->Generate(&context);
+  persona::v1::GenerateRequest request;
+  request.mutable_config()->set_result_format(persona::v1::RESULT_FORMAT_FRAMES);
+  ASSERT_TRUE(stream->Write(request));
+  for (size_t offset = 0; offset < file->size(); offset += 100000) {
+    persona::v1::GenerateRequest chunk;
+    chunk.set_file_chunk(file->substr(offset, 100000));
+    ASSERT_TRUE(stream->Write(chunk));
+  }
+  stream->WritesDone();
+  persona::v1::GenerateResponse response;
+  uint64_t frames = 0, last = 0;
+  bool contiguous = true;
+  while (stream->Read(&response)) {
+    for (const auto& frame : response.frames().frames()) {
+      contiguous = contiguous && frame.index() == frames;
+      last = frame.index();
+      ++frames;
+    }
+  }
+  const grpc::Status status = stream->Finish();
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(frames, 1350u);
+  EXPECT_EQ(last, 1349u);
+  EXPECT_TRUE(contiguous);
+}
+
+// The length check happens on the header, before decoding.
+TEST(FlowControlTest, GenerateRefusesAFileLongerThanTheStreamLimit) {
+  ServerOptions options;
+  options.max_stream_audio_seconds = 5;
+  auto app = StartServer(options);
+  ASSERT_NE(app, nullptr);
+  auto stub = Stub(*app);
+  auto file = audio::EncodeAudio(audio::AudioBuffer{16000, 1, Speech(6.0, 16000)}, audio::AudioFileFormat::kWavPcm16);
+  ASSERT_TRUE(file.ok());
+  grpc::ClientContext context;
+  auto stream = stub->Generate(&context);
+  persona::v1::GenerateRequest request;
+  request.mutable_config()->set_file_name("six_seconds.wav");
+  ASSERT_TRUE(stream->Write(request));
+  persona::v1::GenerateRequest chunk;
+  chunk.set_file_chunk(*file);
+  ASSERT_TRUE(stream->Write(chunk));
+  stream->WritesDone();
+  persona::v1::GenerateResponse response;
+  while (stream->Read(&response)) {
+  }
+  const grpc::Status status = stream->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::OUT_OF_RANGE) << status.error_message();
+  EXPECT_THAT(status.error_message(), ::testing::HasSubstr("max_stream_audio_seconds"));
+}
+
+}  // namespace
+}  // namespace persona::server
