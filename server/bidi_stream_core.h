@@ -5,11 +5,13 @@
 // Finish. Decisions are made under the core's lock; the gRPC calls happen
 // after releasing it, because gRPC may run reactions inline.
 //
-// The reactor pointer is used only until Finish has been called, so the core
-// (shared with other threads) may outlive the reactor. Thread-safe.
+// The reactor and RPC context pointers are used only until Finish has been
+// called, so the core (shared with other threads) may outlive the reactor.
+// Thread-safe.
 #ifndef PERSONA_SERVER_BIDI_STREAM_CORE_H_
 #define PERSONA_SERVER_BIDI_STREAM_CORE_H_
 
+#include <grpcpp/server_context.h>
 #include <grpcpp/support/server_callback.h>
 #include <grpcpp/support/status.h>
 
@@ -26,7 +28,9 @@ namespace persona::server {
 template <typename Request, typename Response>
 class BidiStreamCore {
  public:
-  explicit BidiStreamCore(grpc::ServerBidiReactor<Request, Response>* reactor) : reactor_(reactor) {}
+  // `rpc_context` may be null (then stalled writes cannot be cancelled).
+  BidiStreamCore(grpc::ServerBidiReactor<Request, Response>* reactor, grpc::ServerContextBase* rpc_context)
+      : reactor_(reactor), rpc_context_(rpc_context) {}
 
   // Queues a response and writes it as soon as the previous one is done.
   // Returns false (and drops it) once Finish has been requested.
@@ -91,6 +95,29 @@ class BidiStreamCore {
     return read_started_;
   }
 
+  // Cancels the RPC when a write has been in flight for longer than
+  // `stall_limit`: the client stopped reading (HTTP/2 flow control holds the
+  // write), and nothing but a cancellation would ever free the stream. The
+  // stream finishes with `status`. Returns whether it cancelled.
+  bool CancelIfWriteStalled(absl::Time now, absl::Duration stall_limit, const grpc::Status& status) {
+    {
+      absl::MutexLock lock(&mu_);
+      if (rpc_context_ == nullptr || !write_in_flight_ || finish_called_) return false;
+      if (now - write_started_ <= stall_limit) return false;
+      finish_requested_ = true;
+      finish_status_ = status;
+      drain_ = false;
+      queue_.clear();
+      // Holds Finish (and so OnDone, which ends the context's life) back
+      // until TryCancel has returned.
+      ++starting_;
+    }
+    // gRPC may run OnWriteDone(false) inline; no lock is held here.
+    rpc_context_->TryCancel();
+    EndStarting();
+    return true;
+  }
+
   // Forwarded from the reactor's OnWriteDone. `ok` false: the client is gone.
   void OnWriteDone(bool ok) {
     Response* to_write = nullptr;
@@ -101,8 +128,10 @@ class BidiStreamCore {
       if (!ok) {
         queue_.clear();
         // Also when an OK finish was waiting to drain: the client never got
-        // what remained, so the RPC did not succeed.
-        if (!finish_called_) {
+        // what remained, so the RPC did not succeed. A failure already
+        // decided (e.g. a stalled reader) keeps its own status.
+        const bool failure_decided = finish_requested_ && !drain_;
+        if (!finish_called_ && !failure_decided) {
           finish_requested_ = true;
           finish_status_ = grpc::Status(grpc::StatusCode::CANCELLED, "client stopped reading");
           drain_ = false;
@@ -132,6 +161,7 @@ class BidiStreamCore {
     in_flight_ = std::move(queue_.front());
     queue_.pop_front();
     write_in_flight_ = true;
+    write_started_ = absl::Now();
     ++starting_;
     return &in_flight_;
   }
@@ -161,6 +191,7 @@ class BidiStreamCore {
   }
 
   grpc::ServerBidiReactor<Request, Response>* const reactor_;
+  grpc::ServerContextBase* const rpc_context_;
   mutable absl::Mutex mu_;
   std::deque<Response> queue_ ABSL_GUARDED_BY(mu_);
   Response in_flight_ ABSL_GUARDED_BY(mu_);  // Alive until its OnWriteDone.
@@ -168,6 +199,7 @@ class BidiStreamCore {
   bool read_in_flight_ ABSL_GUARDED_BY(mu_) = false;
   bool reads_closed_ ABSL_GUARDED_BY(mu_) = false;
   absl::Time read_started_ ABSL_GUARDED_BY(mu_);
+  absl::Time write_started_ ABSL_GUARDED_BY(mu_);
   int starting_ ABSL_GUARDED_BY(mu_) = 0;
   bool finish_requested_ ABSL_GUARDED_BY(mu_) = false;
   bool finish_called_ ABSL_GUARDED_BY(mu_) = false;

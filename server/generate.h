@@ -22,8 +22,8 @@ inline constexpr double kMaxNpzAudioSeconds = 3600;
 class GenerateStream : public SessionStream<persona::v1::GenerateRequest, persona::v1::GenerateResponse> {
  public:
   GenerateStream(grpc::ServerBidiReactor<persona::v1::GenerateRequest, persona::v1::GenerateResponse>* reactor,
-                 ServiceContext* context)
-      : SessionStream(reactor, context, "Generate") {}
+                 grpc::CallbackServerContext* rpc_context, ServiceContext* context)
+      : SessionStream(reactor, rpc_context, context, "Generate") {}
 
  protected:
   absl::Status HandleRequest(const persona::v1::GenerateRequest& request) override;

@@ -15,13 +15,13 @@ std::string NewSessionId() {
 }
 
 grpc::ServerBidiReactor<persona::v1::StreamGesturesRequest, persona::v1::StreamGesturesResponse>*
-GestureService::StreamGestures(grpc::CallbackServerContext*) {
-  return new SessionReactor<StreamGesturesStream>(context_);
+GestureService::StreamGestures(grpc::CallbackServerContext* rpc_context) {
+  return new SessionReactor<StreamGesturesStream>(rpc_context, context_);
 }
 
 grpc::ServerBidiReactor<persona::v1::GenerateRequest, persona::v1::GenerateResponse>* GestureService::Generate(
-    grpc::CallbackServerContext*) {
-  return new SessionReactor<GenerateStream>(context_);
+    grpc::CallbackServerContext* rpc_context) {
+  return new SessionReactor<GenerateStream>(rpc_context, context_);
 }
 
 grpc::ServerUnaryReactor* GestureService::GetModelInfo(grpc::CallbackServerContext* context,

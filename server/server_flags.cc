@@ -25,6 +25,8 @@ ABSL_FLAG(double, max_buffered_audio_seconds, 30, "Audio a session buffers befor
 ABSL_FLAG(int64_t, max_chunk_bytes, 1 << 20, "Largest audio or file chunk per message");
 ABSL_FLAG(double, idle_timeout_seconds, 30, "A stream with no message for this long (before end of audio) "
                                             "ends with DEADLINE_EXCEEDED");
+ABSL_FLAG(double, stalled_reader_timeout_seconds, 60,
+          "A stream whose client accepts no response for this long is cancelled (DEADLINE_EXCEEDED)");
 ABSL_FLAG(double, max_stream_audio_seconds, 4 * 3600.0, "Most audio per stream; more is OUT_OF_RANGE");
 ABSL_FLAG(int64_t, max_upload_bytes, int64_t{256} << 20, "Largest audio file a Generate call may upload");
 ABSL_FLAG(int, max_style_frames, 30 * 120, "Longest style reference clip in frames");
@@ -53,6 +55,7 @@ absl::StatusOr<ServerOptions> ServerOptionsFromFlags() {
   options.max_buffered_audio_seconds = absl::GetFlag(FLAGS_max_buffered_audio_seconds);
   options.max_chunk_bytes = absl::GetFlag(FLAGS_max_chunk_bytes);
   options.idle_timeout_seconds = absl::GetFlag(FLAGS_idle_timeout_seconds);
+  options.stalled_reader_timeout_seconds = absl::GetFlag(FLAGS_stalled_reader_timeout_seconds);
   options.max_stream_audio_seconds = absl::GetFlag(FLAGS_max_stream_audio_seconds);
   options.max_upload_bytes = absl::GetFlag(FLAGS_max_upload_bytes);
   options.max_style_frames = absl::GetFlag(FLAGS_max_style_frames);
@@ -81,6 +84,7 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   if (options.max_buffered_audio_seconds < 10) return fail("max_buffered_audio_seconds", "must be >= 10");
   if (options.max_chunk_bytes < 1024) return fail("max_chunk_bytes", "must be >= 1024");
   if (options.idle_timeout_seconds <= 0) return fail("idle_timeout_seconds", "must be > 0");
+  if (options.stalled_reader_timeout_seconds <= 0) return fail("stalled_reader_timeout_seconds", "must be > 0");
   if (options.max_stream_audio_seconds <= 0) return fail("max_stream_audio_seconds", "must be > 0");
   if (options.max_upload_bytes < 1024) return fail("max_upload_bytes", "must be >= 1024");
   if (options.max_style_frames < 4) return fail("max_style_frames", "must be >= 4");

@@ -38,6 +38,7 @@ struct ServerOptions {
   // Per-stream limits.
   int64_t max_chunk_bytes = 1 << 20;        // One AudioChunk / file chunk.
   double idle_timeout_seconds = 30;         // No message before end of audio.
+  double stalled_reader_timeout_seconds = 60;  // One response unaccepted this long.
   double max_stream_audio_seconds = 4 * 3600.0;
   int64_t max_upload_bytes = 256 << 20;     // One Generate file.
   int max_style_frames = 30 * 120;          // Reference clip length.

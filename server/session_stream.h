@@ -136,8 +136,9 @@ class SessionStream : public engine::FrameSink,
   using RequestType = Request;
   using ResponseType = Response;
 
-  SessionStream(grpc::ServerBidiReactor<Request, Response>* reactor, ServiceContext* context, std::string rpc_name)
-      : context_(context), rpc_name_(std::move(rpc_name)), core_(reactor) {}
+  SessionStream(grpc::ServerBidiReactor<Request, Response>* reactor, grpc::CallbackServerContext* rpc_context,
+                ServiceContext* context, std::string rpc_name)
+      : context_(context), rpc_name_(std::move(rpc_name)), core_(reactor, rpc_context) {}
 
   // Registers for idle checks and starts reading. Call once, right after
   // construction (needs shared_from_this).
@@ -218,10 +219,19 @@ class SessionStream : public engine::FrameSink,
     ResumeReading();
   }
 
-  // IdleCheckable. Only while the server waits on a read it started: a
-  // client the server itself stopped reading (engine or output backlog) is
-  // never idle.
+  // IdleCheckable. Idle: only while the server waits on a read it started;
+  // a client the server itself stopped reading (engine or output backlog)
+  // is never idle. Stalled: a client that accepts no response for
+  // stalled_reader_timeout_seconds is cancelled, whatever else it does.
   void CheckIdle(absl::Time now) override {
+    const double stall_seconds = context_->options.stalled_reader_timeout_seconds;
+    if (core_.CancelIfWriteStalled(
+            now, absl::Seconds(stall_seconds),
+            ToGrpcStatus(absl::DeadlineExceededError(absl::StrCat(
+                "the client accepted no response for ", stall_seconds, " s (stalled_reader_timeout_seconds)"))))) {
+      CancelSession();
+      return;
+    }
     {
       absl::MutexLock lock(&mu_);
       if (!WaitingForClientLocked()) return;
@@ -351,7 +361,8 @@ class SessionStream : public engine::FrameSink,
 template <typename Stream>
 class SessionReactor : public grpc::ServerBidiReactor<typename Stream::RequestType, typename Stream::ResponseType> {
  public:
-  explicit SessionReactor(ServiceContext* context) : stream_(std::make_shared<Stream>(this, context)) {
+  SessionReactor(grpc::CallbackServerContext* rpc_context, ServiceContext* context)
+      : stream_(std::make_shared<Stream>(this, rpc_context, context)) {
     stream_->Begin();
   }
   void OnReadDone(bool ok) override { stream_->OnReadDone(ok); }

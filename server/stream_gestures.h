@@ -13,8 +13,8 @@ class StreamGesturesStream
  public:
   StreamGesturesStream(grpc::ServerBidiReactor<persona::v1::StreamGesturesRequest,
                                                persona::v1::StreamGesturesResponse>* reactor,
-                       ServiceContext* context)
-      : SessionStream(reactor, context, "StreamGestures") {}
+                       grpc::CallbackServerContext* rpc_context, ServiceContext* context)
+      : SessionStream(reactor, rpc_context, context, "StreamGestures") {}
 
  protected:
   absl::Status HandleRequest(const persona::v1::StreamGesturesRequest& request) override;

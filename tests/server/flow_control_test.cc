@@ -41,6 +41,24 @@ std::unique_ptr<persona::v1::GestureService::Stub> Stub(const ServerApp& app) {
       grpc::CreateChannel("127.0.0.1:" + std::to_string(app.grpc_port()), grpc::InsecureChannelCredentials()));
 }
 
+using ClientStream =
+    grpc::ClientReaderWriter<persona::v1::StreamGesturesRequest, persona::v1::StreamGesturesResponse>;
+
+// Sends `samples` (f32le) in chunks of `chunk_samples`, then EndOfAudio and
+// half-closes. Stops early if the stream breaks.
+void SendAudioAndEnd(ClientStream& stream, const std::vector<float>& samples, size_t chunk_samples) {
+  for (size_t offset = 0; offset < samples.size(); offset += chunk_samples) {
+    persona::v1::StreamGesturesRequest chunk;
+    chunk.mutable_audio()->set_data(std::string(reinterpret_cast<const char*>(samples.data() + offset),
+                                                std::min(chunk_samples, samples.size() - offset) * 4));
+    if (!stream.Write(chunk)) return;
+  }
+  persona::v1::StreamGesturesRequest end;
+  end.mutable_end_of_audio();
+  stream.Write(end);
+  stream.WritesDone();
+}
+
 // A client that stops reading for longer than the idle timeout while the
 // server holds its output is slowed down (the server stops reading its
 // audio), not failed with DEADLINE_EXCEEDED.
@@ -59,18 +77,7 @@ TEST(FlowControlTest, ASlowReaderIsNotIdle) {
   request.mutable_config()->mutable_options()->set_profile(persona::v1::PROFILE_LOW_LATENCY);
   ASSERT_TRUE(stream->Write(request));
   const std::vector<float> audio = Speech(20.0, 16000);
-  std::thread writer([&] {
-    for (size_t offset = 0; offset < audio.size(); offset += 1600) {
-      persona::v1::StreamGesturesRequest chunk;
-      chunk.mutable_audio()->set_data(std::string(reinterpret_cast<const char*>(audio.data() + offset),
-                                                  std::min<size_t>(1600, audio.size() - offset) * 4));
-      if (!stream->Write(chunk)) return;
-    }
-    persona::v1::StreamGesturesRequest end;
-    end.mutable_end_of_audio();
-    stream->Write(end);
-    stream->WritesDone();
-  });
+  std::thread writer([&] { SendAudioAndEnd(*stream, audio, 1600); });
   absl::SleepFor(absl::Seconds(3));  // Not reading: the server's output backs up.
   persona::v1::StreamGesturesResponse response;
   uint64_t frames = 0;
@@ -79,6 +86,56 @@ TEST(FlowControlTest, ASlowReaderIsNotIdle) {
   const grpc::Status status = stream->Finish();
   EXPECT_TRUE(status.ok()) << status.error_message();
   EXPECT_EQ(frames, 600u);
+}
+
+// A client that sends its audio and then never reads would hold its session
+// (and a max_sessions slot) for ever: HTTP/2 flow control blocks the
+// server's write. After stalled_reader_timeout_seconds the server cancels it
+// and the slot is free again.
+TEST(FlowControlTest, AClientThatNeverReadsIsCancelledAndItsSlotFreed) {
+  ServerOptions options;
+  options.stalled_reader_timeout_seconds = 1;
+  options.max_sessions = 1;
+  auto app = StartServer(options);
+  ASSERT_NE(app, nullptr);
+  auto stub = Stub(*app);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(2));
+  auto stream = stub->StreamGestures(&context);
+  persona::v1::StreamGesturesRequest request;
+  request.mutable_config()->mutable_audio()->set_sample_rate_hz(16000);
+  request.mutable_config()->mutable_audio()->set_encoding(persona::v1::AUDIO_ENCODING_PCM_F32LE);
+  ASSERT_TRUE(stream->Write(request));
+  // Ten minutes of audio: far more output (about 20 MB of frames) than the
+  // HTTP/2 windows hold.
+  const std::vector<float> audio = Speech(600.0, 16000);
+  std::thread writer([&] { SendAudioAndEnd(*stream, audio, 16000); });
+
+  // The slot frees without this client doing anything: a second session
+  // (max_sessions = 1) is eventually admitted and completes.
+  persona::v1::StreamGesturesResponse second_first;
+  grpc::Status second_status;
+  const absl::Time give_up = absl::Now() + absl::Seconds(60);
+  do {
+    absl::SleepFor(absl::Milliseconds(500));
+    grpc::ClientContext second_context;
+    auto second = stub->StreamGestures(&second_context);
+    ASSERT_TRUE(second->Write(request));
+    SendAudioAndEnd(*second, std::vector<float>(audio.begin(), audio.begin() + 16000), 16000);
+    while (second->Read(&second_first)) {
+    }
+    second_status = second->Finish();
+  } while (second_status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED && absl::Now() < give_up);
+  EXPECT_TRUE(second_status.ok()) << second_status.error_message();
+
+  // The stalled client finds its stream ended early, not with every frame.
+  persona::v1::StreamGesturesResponse response;
+  uint64_t frames = 0;
+  while (stream->Read(&response)) frames += response.frames().frames_size();
+  writer.join();
+  const grpc::Status status = stream->Finish();
+  EXPECT_FALSE(status.ok());
+  EXPECT_LT(frames, 18000u);
 }
 
 // With the smallest allowed audio buffer, a long Generate upload still
