@@ -126,6 +126,11 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
                     << LogField("precision", app->engine_->precision())
                     << LogField("model", app->engine_->model_config().name)
                     << LogField("tls", !options.tls_cert_path.empty());
+  if (torch.intra_op_threads > 1 && !torch.omp_wait_policy_passive) {
+    PERSONA_LOG(Warning) << "OMP_WAIT_POLICY is not PASSIVE: idle OpenMP threads will spin and slow "
+                            "multi-threaded inference 2-3x; start the server with OMP_WAIT_POLICY=PASSIVE"
+                         << LogField("torch_threads", torch.intra_op_threads);
+  }
   if (!blas.optimized) {
     PERSONA_LOG(Warning) << "running on an unoptimised BLAS; model inference will be about "
                             "30x slower. Install libopenblas0-pthread."

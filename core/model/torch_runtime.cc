@@ -2,6 +2,7 @@
 
 #include <malloc.h>
 
+#include <cstdlib>
 #include <thread>
 
 #include <ATen/Context.h>
@@ -10,6 +11,7 @@
 #include <ATen/Version.h>
 #include <torch/cuda.h>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "core/util/blas_info.h"
 
@@ -55,6 +57,8 @@ TorchRuntimeInfo GetTorchRuntimeInfo() {
     const size_t begin = at_key + key.size();
     info.cpu_capability = config.substr(begin, config.find('\n', begin) - begin);
   }
+  const char* wait_policy = std::getenv("OMP_WAIT_POLICY");
+  info.omp_wait_policy_passive = wait_policy != nullptr && absl::EqualsIgnoreCase(wait_policy, "passive");
   info.cuda_available = torch::cuda::is_available();
   info.cuda_device_count = static_cast<int>(torch::cuda::device_count());
   return info;

@@ -18,6 +18,10 @@ struct TorchRuntimeInfo {
   std::string cpu_capability;  // e.g. "AVX512".
   bool cuda_available = false;
   int cuda_device_count = 0;
+  // libgomp reads OMP_WAIT_POLICY once, when it loads, so it cannot be set
+  // from main(). Without PASSIVE its idle threads spin and starve the BLAS
+  // and gRPC threads: multi-threaded inference measured 2-3x slower here.
+  bool omp_wait_policy_passive = false;
 };
 
 // Sets libtorch's intra-op thread count and the BLAS pool's (0 = one per

@@ -114,6 +114,7 @@ absl::Status RunModelBench(const ModelBenchOptions& options) {
   report.Add("device", options.device);
   report.Add("threads", runtime.intra_op_threads);
   report.Add("blas_threads", DetectBlas().threads);
+  report.Add("omp_wait_policy_passive", runtime.omp_wait_policy_passive);
   report.Add("batch", options.batch);
   report.Add("steps", steps);
   report.Add("locked_tokens", options.locked_tokens);

@@ -236,6 +236,8 @@ absl::Status RunSessionsBench(const SessionsBenchOptions& options) {
   report.Add("precision", engine->precision());
   report.Add("audio_seconds_per_session", options.seconds);
   report.Add("max_batch_size", options.max_batch_size);
+  report.Add("threads", model::GetTorchRuntimeInfo().intra_op_threads);
+  report.Add("omp_wait_policy_passive", model::GetTorchRuntimeInfo().omp_wait_policy_passive);
   int largest_real_time = 0;
   nlohmann::json runs = nlohmann::json::array();
   for (int n : counts) {
