@@ -29,6 +29,12 @@ if(PERSONA_SANITIZER_FLAGS)
   # headers compiled into our objects.
   add_compile_options(${PERSONA_SANITIZER_FLAGS})
   add_link_options(${PERSONA_SANITIZER_FLAGS})
+  # GCC's flow analysis sees through the sanitizer instrumentation badly and
+  # reports maybe-uninitialized inside libtorch's optional<Generator> (GCC
+  # documents such false positives); plain builds keep the warning.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    list(APPEND PERSONA_WARNING_FLAGS -Wno-maybe-uninitialized)
+  endif()
 endif()
 
 # persona_target_defaults(<target>): warnings (as errors in CI) and the repo

@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Runs the benchmarks behind docs/performance.md on a built tree and writes
+# each run's JSON summary as one line of $out/results.jsonl (default
+# out/bench/), plus the feature benchmark's Google Benchmark JSON. Run it on
+# an otherwise idle machine; figures from a loaded one are not comparable.
+#
+#   scripts/bench.sh            # everything (about 10 minutes on 2 cores)
+#   scripts/bench.sh model      # only the model benchmarks
+#   scripts/bench.sh sessions   # only the engine and end-to-end runs
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bin="${PERSONA_BUILD_DIR:-$root/build}/bin"
+out="${PERSONA_BENCH_OUT:-$root/out/bench}"
+what="${1:-all}"
+# libgomp reads this once at load; without it idle OpenMP threads spin.
+export OMP_WAIT_POLICY=PASSIVE
+
+mkdir -p "$out"
+results="$out/results.jsonl"
+[[ "$what" == all ]] && : >"$results"
+
+bench() {
+  echo "bench: persona-bench $*" >&2
+  "$bin/persona-bench" "$@" --json 2>>"$out/bench.log" | tail -n 1 >>"$results"
+}
+
+if [[ "$what" == all || "$what" == model ]]; then
+  # Small config: one core (the issue's 30x target), batched, two cores.
+  bench --config=small --threads=1 --blas_threads=1 --windows=9
+  bench --config=small --threads=1 --blas_threads=1 --batch=8 --windows=5
+  bench --config=small --threads=2 --blas_threads=1 --batch=16 --windows=5
+  # Paper config on both cores, fp32 and bf16, first window and a
+  # window with the 8-token locked prefix.
+  bench --config=paper --threads=2 --blas_threads=1 --windows=5
+  bench --config=paper --threads=2 --blas_threads=1 --windows=5 --locked_tokens=8
+  bench --config=paper --threads=2 --blas_threads=1 --windows=5 --precision=bf16
+  bench --config=paper --threads=2 --blas_threads=1 --windows=5 --precision=bf16 --locked_tokens=8
+  echo "bench: persona_data_bench" >&2
+  "$bin/persona_data_bench" --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
+    --benchmark_format=json >"$out/features.json" 2>>"$out/bench.log"
+fi
+
+if [[ "$what" == all || "$what" == sessions ]]; then
+  # Concurrent real-time-paced sessions through the engine (small config).
+  bench --sessions=48 --sweep --profile=quality --config=small --threads=2 --blas_threads=1 --seconds=20
+  bench --sessions=1 --profile=low_latency --config=small --threads=2 --blas_threads=1 --seconds=20
+  bench --sessions=1 --profile=quality --config=small --threads=2 --blas_threads=1 --seconds=20
+
+  # End to end: the server on its default model, the client streaming the
+  # sample utterance at real-time pace, once per profile.
+  log="$out/server.log"
+  "$bin/persona-server" --port=0 --metrics_port=-1 --listen_address=127.0.0.1 2>"$log" &
+  server=$!
+  trap 'kill "$server" 2>/dev/null || true' EXIT
+  port=""
+  for _ in $(seq 1 100); do
+    port="$(sed -n 's/.*grpc_port=\([0-9]*\).*/\1/p' "$log" | head -n 1)"
+    [[ -n "$port" ]] && break
+    sleep 0.2
+  done
+  [[ -n "$port" ]] || { echo "bench: server did not start:" >&2; cat "$log" >&2; exit 1; }
+  for profile in quality low_latency; do
+    echo "bench: persona-client stream --profile=$profile" >&2
+    "$bin/persona-client" stream --server="127.0.0.1:$port" --audio="$root/models/samples/sample_utterance.flac" \
+      --out="$out/stream_$profile.npz" --profile="$profile" --json 2>>"$out/bench.log" |
+      tail -n 1 | sed "s/^{/{\"bench\":\"client_stream\",\"profile\":\"$profile\",/" >>"$results"
+  done
+  kill -TERM "$server"
+  wait "$server" || true
+  trap - EXIT
+fi
+
+echo "bench: results in $results" >&2
