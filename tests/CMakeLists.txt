@@ -123,6 +123,7 @@ persona_add_tests(train_tests
     core/train/evaluator_test.cc
     core/train/metrics_test.cc
     core/train/trainer_test.cc
+    core/train/training_set_test.cc
   LIBS persona::train nlohmann_json::nlohmann_json)
 
 # The persona-train / persona-eval executables end to end.

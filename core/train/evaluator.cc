@@ -537,10 +537,13 @@ class Evaluator {
           const MetricValue& other = report_.Row(baseline)->metrics.at(metric);
           if (!other.available) continue;
           bool better;
-          if (metric == "l1div") {
-            // Diversity: closer to the ground truth's is better (the paper
-            // prefers higher, but more than the truth is not more natural).
-            const double target = truth->metrics.at("l1div").mean;
+          // Diversity is better closer to the truth's (more than the truth
+          // is not more natural), and so is a reconstruction's BC (it should
+          // reproduce the truth's beats); a generation's BC is better higher,
+          // the paper's direction.
+          const bool toward_truth = metric == "l1div" || (metric == "bc" && system == reconstruction);
+          if (toward_truth && truth->metrics.at(metric).available) {
+            const double target = truth->metrics.at(metric).mean;
             better = std::abs(value.mean - target) < std::abs(other.mean - target);
           } else {
             better = HigherIsBetter(metric) ? value.mean > other.mean : value.mean < other.mean;
@@ -788,9 +791,14 @@ std::string EvalReport::Markdown() const {
                   "orientation kept); NBC = BC / BC of the ground truth. L1div: L1 diversity of the joint positions. "
                   "Generation: ± is the std over runs.\n\n");
   if (!comparisons.empty()) {
-    absl::StrAppend(&md, "Against the baselines:\n\n");
+    absl::StrAppend(&md,
+                    "Against the baselines (JRMSE and FGD lower, L1div closer to the truth's, BC higher for the "
+                    "generation and closer to the truth's for the reconstruction):\n\n");
     for (const std::string& line : comparisons) absl::StrAppend(&md, "- ", line, "\n");
-    absl::StrAppend(&md, "\n");
+    absl::StrAppend(&md,
+                    "\nA generation's JRMSE against the truth is listed for completeness only: the mean pose "
+                    "minimises squared error by construction, and motion with the truth's variance but its own "
+                    "timing scores about twice the truth's variance.\n\n");
   }
   absl::StrAppend(&md, "Disentanglement probe (speaker accuracy of a linear classifier): ");
   if (!probe.applicable) {

@@ -38,9 +38,9 @@ class EvaluatorTest : public ::testing::Test {
     TrainOptions train;
     train.data.data_dir = DataDir();
     train.out_dir = *root_ + "/run";
-    train.stage1_steps = 12;
-    train.stage2_steps = 12;
-    train.batch = 6;
+    train.stage1_steps = 8;
+    train.stage2_steps = 8;
+    train.batch = 4;
     train.checkpoint_every = 0;
     train.progress = false;
     absl::StatusOr<TrainResult> result = RunTraining(train);

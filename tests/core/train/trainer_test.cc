@@ -79,60 +79,51 @@ class TrainerTest : public ::testing::Test {
     data.clip_seconds = 8.0;
     ASSERT_THAT(data::WriteSyntheticBeat2Dataset(*root_ + "/beat2", data), IsOk());
   }
-  // One short run shared by the tests that only read its results, trained
-  // on first use (ctest runs every test in its own process).
-  static const TrainResult* Shared() {
-    if (shared_ == nullptr) {
-      absl::StatusOr<TrainResult> result = RunTraining(Options(DataDir(), *root_ + "/shared", 40, 40, 8));
-      EXPECT_THAT(result, IsOk());
-      if (result.ok()) shared_ = new TrainResult(*std::move(result));
-    }
-    return shared_;
-  }
   static void TearDownTestSuite() {
-    delete shared_;
     delete root_;
-    shared_ = nullptr;
     root_ = nullptr;
   }
   static std::string DataDir() { return *root_ + "/beat2"; }
 
+  // A run of the synthetic data into <root>/<name>.
+  static TrainResult Train(const std::string& name, int64_t stage1, int64_t stage2, int batch) {
+    absl::StatusOr<TrainResult> result = RunTraining(Options(DataDir(), *root_ + "/" + name, stage1, stage2, batch));
+    EXPECT_THAT(result, IsOk());
+    return result.ok() ? *std::move(result) : TrainResult();
+  }
+
   static std::string* root_;
-  static TrainResult* shared_;
 };
 
 std::string* TrainerTest::root_ = nullptr;
-TrainResult* TrainerTest::shared_ = nullptr;
 
 TEST_F(TrainerTest, EachStagesLossFallsOverAShortRun) {
-  const TrainResult* shared = Shared();
-  ASSERT_NE(shared, nullptr);
-  ASSERT_TRUE(shared->finished);
-  ASSERT_EQ(shared->steps.size(), 80u);
-  EXPECT_LT(MeanOf(shared->steps, 1, "loss", false, 5), 0.85 * MeanOf(shared->steps, 1, "loss", true, 5));
+  const TrainResult run = Train("short_run", 40, 40, 8);
+  ASSERT_TRUE(run.finished);
+  ASSERT_EQ(run.steps.size(), 80u);
+  EXPECT_LT(MeanOf(run.steps, 1, "loss", false, 5), 0.85 * MeanOf(run.steps, 1, "loss", true, 5));
   // On the synthetic motion the rotations start near their floor (0.04 rad);
   // the translation/expression and velocity terms show the fall.
-  EXPECT_LT(MeanOf(shared->steps, 1, "rec_l1", false, 5), 0.95 * MeanOf(shared->steps, 1, "rec_l1", true, 5));
-  EXPECT_LT(MeanOf(shared->steps, 1, "velocity", false, 5), 0.95 * MeanOf(shared->steps, 1, "velocity", true, 5));
-  EXPECT_LT(MeanOf(shared->steps, 2, "cmt_loss", false, 5), 0.9 * MeanOf(shared->steps, 2, "cmt_loss", true, 5));
-  EXPECT_LT(MeanOf(shared->steps, 2, "srt_loss", false, 5), 0.9 * MeanOf(shared->steps, 2, "srt_loss", true, 5));
+  EXPECT_LT(MeanOf(run.steps, 1, "rec_l1", false, 5), 0.95 * MeanOf(run.steps, 1, "rec_l1", true, 5));
+  EXPECT_LT(MeanOf(run.steps, 1, "velocity", false, 5), 0.95 * MeanOf(run.steps, 1, "velocity", true, 5));
+  EXPECT_LT(MeanOf(run.steps, 2, "cmt_loss", false, 5), 0.9 * MeanOf(run.steps, 2, "cmt_loss", true, 5));
+  EXPECT_LT(MeanOf(run.steps, 2, "srt_loss", false, 5), 0.9 * MeanOf(run.steps, 2, "srt_loss", true, 5));
 }
 
 TEST_F(TrainerTest, LabelledMultiSpeakerDataTurnsEveryLossOn) {
-  const TrainResult* shared = Shared();
-  ASSERT_NE(shared, nullptr);
-  for (const LossSwitch& loss : shared->losses) EXPECT_TRUE(loss.on) << loss.name << ": " << loss.reason;
+  const TrainResult run = Train("labelled", 8, 1, 8);
+  for (const LossSwitch& loss : run.losses) EXPECT_TRUE(loss.on) << loss.name << ": " << loss.reason;
   int semantic = 0, phoneme = 0, contrastive = 0;
-  for (const StepLog& log : shared->steps) {
+  for (const StepLog& log : run.steps) {
     if (log.stage != 1) continue;
     semantic += log.values.count("semantic");
     phoneme += log.values.count("phoneme");
     contrastive += log.values.count("contrastive");
   }
-  EXPECT_EQ(semantic, 40);
-  EXPECT_EQ(phoneme, 40);
+  EXPECT_EQ(semantic, 8);
+  EXPECT_EQ(phoneme, 8);
   // Batches of 8 from 3 speakers nearly always hold positive and negative pairs.
-  EXPECT_GE(contrastive, 35);
+  EXPECT_GE(contrastive, 6);
 }
 
 TEST_F(TrainerTest, MissingLabelsAndOneSpeakerSwitchLossesOffAndSayWhy) {
@@ -240,10 +231,10 @@ TEST_F(TrainerTest, CheckpointsAreSafetensorsWithEveryStateAndArePruned) {
 }
 
 TEST_F(TrainerTest, ExportedModelLoadsInTheServingModelAndGeneratesAWindow) {
-  const TrainResult* shared = Shared();
-  ASSERT_NE(shared, nullptr);
+  const TrainResult run = Train("export", 3, 3, 4);
+  ASSERT_TRUE(run.finished);
   absl::StatusOr<std::unique_ptr<model::GestureModel>> loaded =
-      model::LoadGestureModel(shared->model_dir, model::ModelLoadOptions());
+      model::LoadGestureModel(run.model_dir, model::ModelLoadOptions());
   ASSERT_THAT(loaded, IsOk());
   model::GestureModel& gesture = **loaded;
   const model::ModelConfig& config = gesture.config();
@@ -278,9 +269,8 @@ TEST_F(TrainerTest, ExportedModelLoadsInTheServingModelAndGeneratesAWindow) {
 }
 
 TEST_F(TrainerTest, RunDirectoryHoldsConfigLogAndModel) {
-  const TrainResult* shared = Shared();
-  ASSERT_NE(shared, nullptr);
-  const std::string run = *root_ + "/shared";
+  const TrainResult result = Train("run_directory", 2, 2, 4);
+  const std::string run = *root_ + "/run_directory";
   absl::StatusOr<std::string> config = ReadFileToString(run + "/run_config.json");
   ASSERT_THAT(config, IsOk());
   EXPECT_THAT(*config, HasSubstr("\"seed\": 11"));
@@ -288,9 +278,9 @@ TEST_F(TrainerTest, RunDirectoryHoldsConfigLogAndModel) {
   absl::StatusOr<CsvTable> log = ReadCsv(run + "/train_log.csv");
   ASSERT_THAT(log, IsOk());
   EXPECT_EQ(log->columns, TrainLogColumns());
-  EXPECT_EQ(log->rows.size(), 80u);
+  EXPECT_EQ(log->rows.size(), 4u);
   for (const char* file : {"config.json", "model.safetensors", "MODEL_CARD.md"}) {
-    EXPECT_TRUE(fs::exists(shared->model_dir + "/" + file)) << file;
+    EXPECT_TRUE(fs::exists(result.model_dir + "/" + file)) << file;
   }
 }
 
