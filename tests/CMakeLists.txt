@@ -43,6 +43,13 @@ persona_add_tests(server_binary_tests
   LABELS integration)
 add_dependencies(server_binary_tests persona-server persona-client)
 
+# persona-client's commands as processes against a persona-server process.
+persona_add_tests(client_tests
+  SOURCES client/client_test.cc
+  LIBS persona::util persona::audio persona::motion persona_random_model nlohmann_json::nlohmann_json
+  LABELS integration)
+add_dependencies(client_tests persona-server persona-client)
+
 # ---- Motion, audio and dataset layer (docs/data.md).
 persona_add_tests(npy_tests
   SOURCES core/util/npy_test.cc
