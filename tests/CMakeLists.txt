@@ -77,8 +77,8 @@ persona_add_tests(model_api_tests
   LIBS persona::model_api)
 
 persona_add_tests(model_tests
-  SOURCES core/model/generation_test.cc
-  LIBS persona::model)
+  SOURCES core/model/generation_test.cc core/model/precision_test.cc
+  LIBS persona::model persona::audio)
 
 persona_add_tests(engine_tests
   SOURCES core/engine/window_plan_test.cc core/engine/engine_test.cc

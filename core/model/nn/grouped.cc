@@ -52,15 +52,17 @@ torch::Tensor Transformer(const StackedParameters& w, const TransformerConfig& c
   return x.view({groups, batch, length, dim});
 }
 
-// The head's hidden features (ClassifierHead::Hidden) of x (P, N, d).
+// The head's hidden features (ClassifierHead::Hidden) of x (P, N, d), in
+// fp32 whatever the body's precision.
 torch::Tensor HeadHidden(const StackedParameters& w, const torch::Tensor& x) {
-  auto h = torch::gelu(Linear(x, w["head.dense.weight"], w["head.dense.bias"]));
-  return LayerNorm(h, w["head.norm.weight"], w["head.norm.bias"], 1e-12);
+  auto h = torch::gelu(Linear(x.to(torch::kFloat32), w.Fp32("head.dense.weight"), w.Fp32("head.dense.bias")));
+  return LayerNorm(h, w.Fp32("head.norm.weight"), w.Fp32("head.norm.bias"), 1e-12);
 }
 
 }  // namespace
 
-StackedParameters::StackedParameters(const std::vector<std::shared_ptr<torch::nn::Module>>& modules)
+StackedParameters::StackedParameters(const std::vector<std::shared_ptr<torch::nn::Module>>& modules,
+                                     const std::vector<std::string>& fp32_names)
     : groups_(static_cast<int64_t>(modules.size())) {
   torch::NoGradGuard no_grad;
   for (const auto& item : modules.front()->named_parameters()) {
@@ -68,11 +70,18 @@ StackedParameters::StackedParameters(const std::vector<std::shared_ptr<torch::nn
     for (const auto& module : modules) parts.push_back(module->named_parameters()[item.key()]);
     stacked_[item.key()] = torch::stack(parts).contiguous();
   }
+  for (const std::string& name : fp32_names) fp32_[name] = (*this)[name].to(torch::kFloat32);
 }
 
 const torch::Tensor& StackedParameters::operator[](const std::string& name) const {
   auto it = stacked_.find(name);
   TORCH_CHECK(it != stacked_.end(), "grouped transformer has no parameter ", name);
+  return it->second;
+}
+
+const torch::Tensor& StackedParameters::Fp32(const std::string& name) const {
+  auto it = fp32_.find(name);
+  TORCH_CHECK(it != fp32_.end(), "grouped transformer has no parameter ", name);
   return it->second;
 }
 
@@ -89,7 +98,10 @@ std::vector<std::shared_ptr<torch::nn::Module>> AsModules(const std::vector<Modu
 
 GroupedContentTransformer::GroupedContentTransformer(const std::vector<ContentMaskedTransformer>& parts,
                                                      const TransformerConfig& config)
-    : w_(AsModules(parts)), config_(config), mask_id_(parts.front()->mask_id()) {
+    : w_(AsModules(parts), {"head.dense.weight", "head.dense.bias", "head.norm.weight", "head.norm.bias",
+                            "head.out.weight", "head.out.bias"}),
+      config_(config),
+      mask_id_(parts.front()->mask_id()) {
   const auto& weight = w_["speech_projection.weight"];
   positions_ = SinusoidalPositions(4096, config.latent_dim).to(weight.options());
 }
@@ -115,12 +127,16 @@ torch::Tensor GroupedContentTransformer::forward(const torch::Tensor& tokens, co
                                   segments.select(1, 2).view({groups, 1, 1, dim})},
                              2);
   auto hidden = Transformer(w_, config_, sequence).narrow(2, 1 + length, length).reshape({groups, batch * length, dim});
-  return Linear(HeadHidden(w_, hidden), w_["head.out.weight"], w_["head.out.bias"]).view({groups, batch, length, -1});
+  return Linear(HeadHidden(w_, hidden), w_.Fp32("head.out.weight"), w_.Fp32("head.out.bias"))
+      .view({groups, batch, length, -1});
 }
 
 GroupedStyleTransformer::GroupedStyleTransformer(const std::vector<StyleResidualTransformer>& parts,
                                                  const TransformerConfig& config)
-    : w_(AsModules(parts)), config_(config), num_style_layers_(parts.front()->num_style_layers()) {
+    : w_(AsModules(parts), {"head.dense.weight", "head.dense.bias", "head.norm.weight", "head.norm.bias",
+                            "style_embedding", "output_bias"}),
+      config_(config),
+      num_style_layers_(parts.front()->num_style_layers()) {
   positions_ = SinusoidalPositions(4096, config.latent_dim).to(w_["null_style"].options());
 }
 
@@ -144,8 +160,8 @@ torch::Tensor GroupedStyleTransformer::forward(const torch::Tensor& history, int
   auto sequence = torch::cat({style_token.unsqueeze(2), layer_token, history + positions_.narrow(0, 0, length)}, 2);
   auto hidden = HeadHidden(w_, Transformer(w_, config_, sequence).narrow(2, 2, length).reshape({groups, batch * length, dim}));
   // Tied projection: h . E_layer^T + b_layer.
-  auto logits = BatchedMatmul(hidden, w_["style_embedding"].select(1, layer), /*transpose_b=*/true) +
-                w_["output_bias"].select(1, layer).unsqueeze(1);
+  auto logits = BatchedMatmul(hidden, w_.Fp32("style_embedding").select(1, layer), /*transpose_b=*/true) +
+                w_.Fp32("output_bias").select(1, layer).unsqueeze(1);
   return logits.view({groups, batch, length, -1});
 }
 

@@ -26,13 +26,20 @@ namespace persona::model::nn {
 // dimension, by parameter name.
 class StackedParameters {
  public:
-  explicit StackedParameters(const std::vector<std::shared_ptr<torch::nn::Module>>& modules);
+  // Keeps an fp32 copy of the parameters named in `fp32_names`.
+  StackedParameters(const std::vector<std::shared_ptr<torch::nn::Module>>& modules,
+                    const std::vector<std::string>& fp32_names);
   const torch::Tensor& operator[](const std::string& name) const;
+  // The fp32 copy of parameter `name` (the same tensor when it is fp32), for
+  // the classifier heads: bf16 logits (8-bit mantissa), amplified by the
+  // guidance scale, flip token choices (precision_test measures the effect).
+  const torch::Tensor& Fp32(const std::string& name) const;
   int64_t groups() const { return groups_; }
 
  private:
   int64_t groups_;
   std::map<std::string, torch::Tensor> stacked_;
+  std::map<std::string, torch::Tensor> fp32_;
 };
 
 class GroupedContentTransformer {
