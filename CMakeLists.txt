@@ -33,6 +33,10 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_program(PERSONA_GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
 find_package(Torch REQUIRED)
+# libtorch's at::parallel_for is a header template that runs its chunks
+# serially unless the including code is compiled with OpenMP (_OPENMP), so
+# the model code that calls it builds with the OpenMP libtorch itself uses.
+find_package(OpenMP REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
 # libzip-dev ships a CMake config that needs the zipcmp tools; pkg-config does not.
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)

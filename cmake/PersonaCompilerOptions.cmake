@@ -37,10 +37,15 @@ if(PERSONA_SANITIZER_FLAGS)
   endif()
 endif()
 
-# persona_target_defaults(<target>): warnings (as errors in CI) and the repo
+# persona_target_defaults(<target>): warnings (as errors in CI), the LSan
+# suppressions in executables of ASan builds, and the repo
 # root as include directory, so includes read "core/motion/rotation.h".
 function(persona_target_defaults target)
   target_compile_options(${target} PRIVATE ${PERSONA_WARNING_FLAGS})
+  get_target_property(type ${target} TYPE)
+  if(PERSONA_SANITIZE STREQUAL "address" AND type STREQUAL "EXECUTABLE")
+    target_sources(${target} PRIVATE ${PROJECT_SOURCE_DIR}/cmake/lsan_suppressions.cc)
+  endif()
   target_include_directories(${target} PUBLIC
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
     $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}>)

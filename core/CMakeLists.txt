@@ -45,7 +45,7 @@ persona_target_defaults(persona_model)
 # called directly for batched small matrix products (nn/layers.cc).
 find_library(PERSONA_BLAS_LIBRARY blas REQUIRED)
 target_link_libraries(persona_model PUBLIC persona_model_api persona_audio ${TORCH_LIBRARIES}
-  PRIVATE ${PERSONA_BLAS_LIBRARY})
+  PRIVATE ${PERSONA_BLAS_LIBRARY} OpenMP::OpenMP_CXX)
 add_library(persona::model ALIAS persona_model)
 
 # ---- Motion, audio and dataset layer (docs/data.md). No torch, no gRPC.

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Runs the benchmarks behind docs/performance.md on a built tree and writes
 # each run's JSON summary as one line of $out/results.jsonl (default
-# out/bench/), plus the feature benchmark's Google Benchmark JSON. Run it on
+# out/bench/), plus the kernel and feature benchmarks' Google Benchmark JSON. Run it on
 # an otherwise idle machine; figures from a loaded one are not comparable.
 #
-#   scripts/bench.sh            # everything (about 10 minutes on 2 cores)
+#   scripts/bench.sh            # everything (about 9 minutes on 2 cores)
 #   scripts/bench.sh model      # only the model benchmarks
 #   scripts/bench.sh sessions   # only the engine and end-to-end runs
 set -euo pipefail
@@ -36,6 +36,9 @@ if [[ "$what" == all || "$what" == model ]]; then
   bench --config=paper --threads=2 --blas_threads=1 --windows=5 --locked_tokens=8
   bench --config=paper --threads=2 --blas_threads=1 --windows=5 --precision=bf16
   bench --config=paper --threads=2 --blas_threads=1 --windows=5 --precision=bf16 --locked_tokens=8
+  echo "bench: persona_model_kernels_bench" >&2
+  "$bin/persona_model_kernels_bench" --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
+    --benchmark_format=json >"$out/kernels.json" 2>>"$out/bench.log"
   echo "bench: persona_data_bench" >&2
   "$bin/persona_data_bench" --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
     --benchmark_format=json >"$out/features.json" 2>>"$out/bench.log"
@@ -44,7 +47,7 @@ fi
 if [[ "$what" == all || "$what" == sessions ]]; then
   # Concurrent real-time-paced sessions through the engine (small config).
   bench --sessions=48 --sweep --profile=quality --config=small --threads=2 --blas_threads=1 --seconds=20
-  bench --sessions=1 --profile=low_latency --config=small --threads=2 --blas_threads=1 --seconds=20
+  bench --sessions=16 --sweep --profile=low_latency --config=small --threads=2 --blas_threads=1 --seconds=20
   bench --sessions=1 --profile=quality --config=small --threads=2 --blas_threads=1 --seconds=20
 
   # End to end: the server on its default model, the client streaming the

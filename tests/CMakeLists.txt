@@ -118,6 +118,12 @@ add_executable(persona_data_bench bench/features_benchmark.cc)
 persona_target_defaults(persona_data_bench)
 target_link_libraries(persona_data_bench PRIVATE persona_testing persona::audio persona::motion benchmark::benchmark)
 
+# Decoding-loop kernels before/after (grouped transformers, direct batched
+# products); run by hand or by scripts/bench.sh.
+add_executable(persona_model_kernels_bench bench/model_kernels_benchmark.cc)
+persona_target_defaults(persona_model_kernels_bench)
+target_link_libraries(persona_model_kernels_bench PRIVATE persona::model benchmark::benchmark)
+
 # libFuzzer targets (clang only): scripts/fuzz.sh builds and runs them.
 if(PERSONA_BUILD_FUZZERS)
   add_subdirectory(fuzz)

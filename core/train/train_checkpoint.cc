@@ -63,7 +63,9 @@ absl::StatusOr<torch::Tensor> FromRecord(const TensorRecord& record, torch::Scal
                                                    c10::toString(expected)));
   }
   auto tensor = torch::empty(record.shape, torch::TensorOptions().dtype(type));
-  std::memcpy(tensor.data_ptr(), record.data.data(), record.data.size());
+  // An empty tensor has no storage (null data_ptr), and memcpy must not be
+  // passed null even for zero bytes.
+  if (!record.data.empty()) std::memcpy(tensor.data_ptr(), record.data.data(), record.data.size());
   return tensor;
 }
 

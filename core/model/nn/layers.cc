@@ -3,6 +3,7 @@
 #include <ATen/Parallel.h>
 #include <cblas.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace persona::model::nn {
@@ -37,7 +38,10 @@ torch::Tensor BatchedMatmul(const torch::Tensor& a, const torch::Tensor& b, bool
   const float* pb = b3.data_ptr<float>();
   float* pc = out.data_ptr<float>();
   const int64_t b_stride = b3.size(1) * b3.size(2);
-  at::parallel_for(0, batch, 1, [&](int64_t begin, int64_t end) {
+  // Parallel only in chunks of at least ~4M multiply-adds: waking the
+  // OpenMP team costs more than a smaller product takes.
+  const int64_t grain = std::max<int64_t>(1, (int64_t{4} << 20) / std::max<int64_t>(1, m * n * k));
+  at::parallel_for(0, batch, grain, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) {
       cblas_sgemm(CblasRowMajor, CblasNoTrans, transpose_b ? CblasTrans : CblasNoTrans, static_cast<int>(m),
                   static_cast<int>(n), static_cast<int>(k), 1.0f, pa + i * m * k, static_cast<int>(k),

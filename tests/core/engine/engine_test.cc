@@ -301,8 +301,12 @@ TEST(EngineTest, MemoryIsBoundedWhateverTheStreamLength) {
     for (size_t offset = 0; offset < minute.size(); offset += 32000) {
       bool pause = false;
       ASSERT_TRUE(session->PushAudio(absl::string_view(minute).substr(offset, 32000), &pause).ok());
+      // Stay at most 8 s ahead of the model, as a paced client does, so the
+      // backlog (and what it holds) does not depend on this machine's speed.
+      while (session->received_audio_seconds() - sink->frame_count() / 30.0 > 8) {
+        absl::SleepFor(absl::Milliseconds(1));
+      }
     }
-    while (session->received_audio_seconds() - sink->frame_count() / 30.0 > 8) absl::SleepFor(absl::Milliseconds(1));
     if (m == 0) after_one_minute = session->RetainedBytes();
     if (m > 0) largest_later = std::max(largest_later, session->RetainedBytes());
   }
