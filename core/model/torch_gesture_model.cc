@@ -193,10 +193,12 @@ class TorchGestureModel : public GestureModel {
     const int64_t chunks =
         device_.is_cpu() ? std::min<int64_t>(at::get_num_threads(), static_cast<int64_t>(group.size())) : 1;
     if (chunks <= 1) {
-      // A lone window runs faster on one thread: ATen's intra-op parallelism
-      // over the decoding loop's small operators costs more than it saves
-      // (docs/performance.md), and the other cores serve the sessions' audio.
-      SingleThreadedScope single_threaded(device_.is_cpu());
+      // In fp32 a lone window runs faster on one thread: its products go to
+      // the single-threaded BLAS anyway, and ATen's intra-op parallelism over
+      // the decoding loop's small operators costs more than it saves; the
+      // other cores serve the sessions' audio. bf16 products run in oneDNN,
+      // which does use the threads (docs/performance.md).
+      SingleThreadedScope single_threaded(device_.is_cpu() && precision_ == "fp32");
       return RunGroup(requests, group, results, timings);
     }
     std::vector<absl::Status> statuses(chunks);
