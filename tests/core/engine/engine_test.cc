@@ -314,7 +314,10 @@ TEST(EngineTest, MemoryIsBoundedWhateverTheStreamLength) {
   ASSERT_TRUE(sink->WaitDone());
   EXPECT_EQ(sink->frame_count(), 10u * 60 * 30);
   EXPECT_GT(after_one_minute, 0u);
-  EXPECT_LE(largest_later, after_one_minute * 5 / 4) << "memory grew with the stream";
+  // Retained bytes count buffer capacity, which grows in doublings with the
+  // largest backlog seen, and that depends on scheduling: one doubling is not
+  // growth. A buffer that kept the stream would hold ten times as much.
+  EXPECT_LE(largest_later, after_one_minute * 2) << "memory grew with the stream";
 }
 
 TEST(EngineTest, CancellingMidWindowFreesTheSessionAndSparesOthers) {
