@@ -26,14 +26,8 @@ out_dir="$root/models/default"
 threads="${PERSONA_TRAIN_THREADS:-1}"
 lock="${PERSONA_BUILD_LOCK:-/tmp/persona-build.lock}"
 
-# The recipe (docs/training.md, "The default model", explains each choice):
-# the paper's losses, optimizer and learning rates except the CMT's, which
-# at 2e-4 stays near the token unigram (9 % accuracy) in a CPU-sized run.
-stage1_steps=1500
-stage2_steps=2000
-batch=32
-cmt_lr=1e-3
-seed=1
+# shellcheck source=scripts/default_model_common.sh
+source "$root/scripts/default_model_common.sh"
 
 resume=()
 train=1
@@ -44,16 +38,8 @@ case "${1:-}" in
   *) echo "usage: $0 [--resume | --skip_training]" >&2; exit 2 ;;
 esac
 
-clip="$fixtures/2_scott_0_1_1"
-for file in "$clip.npz" "$clip.wav" "$fixtures/beatx_2_330_mean.npy" "$fixtures/mean_vel_smplxflame_30.npy"; do
-  [[ -f "$file" ]] || { echo "missing fixture $file (set PERSONA_FIXTURES)" >&2; exit 1; }
-done
-
 start=$(date +%s)
-if [[ ! -f "$build_dir/build.ninja" ]]; then
-  flock "$lock" cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
-fi
-flock "$lock" cmake --build "$build_dir" --target persona-train persona-eval -j2
+default_model_prepare
 
 if (( train )); then
   if [[ ${#resume[@]} -eq 0 ]]; then
@@ -61,14 +47,13 @@ if (( train )); then
   fi
   nice -n 10 "$build_dir/bin/persona-train" \
     --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 --stats="$fixtures" \
-    --preset=small --name=persona-small-scott \
-    --stage1_steps=$stage1_steps --stage2_steps=$stage2_steps --batch=$batch --cmt_lr=$cmt_lr --seed=$seed \
-    --threads="$threads" --checkpoint_every=250 --out="$run_dir" "${resume[@]}"
+    --name=persona-small-scott "${recipe_train_flags[@]}" --decoding="$recipe_decoding" \
+    --threads="$threads" --out="$run_dir" "${resume[@]}"
 fi
 
 nice -n 10 "$build_dir/bin/persona-eval" \
   --model="$run_dir/model" --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 \
-  --mean_vel="$fixtures/mean_vel_smplxflame_30.npy" --runs=5 --seed=$seed --threads="$threads" \
+  --mean_vel="$fixtures/mean_vel_smplxflame_30.npy" --runs=5 --seed=$recipe_seed --threads="$threads" \
   --train_log="$run_dir/train_log.csv" --out="$run_dir/eval" --update_model_card
 
 size=$(stat -c %s "$run_dir/model/model.safetensors")

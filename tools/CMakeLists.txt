@@ -1,12 +1,18 @@
 # Operator tools: persona-train, persona-eval, persona-bench.
+
+# The data flags persona-train and persona-eval share.
+add_library(persona_tool_data_flags STATIC common/data_flags.cc)
+persona_target_defaults(persona_tool_data_flags)
+target_link_libraries(persona_tool_data_flags PUBLIC persona::train absl::flags absl::strings absl::status)
+
 add_executable(persona-train train/main.cc)
 persona_target_defaults(persona-train)
-target_link_libraries(persona-train PRIVATE persona::train persona::model persona::util
+target_link_libraries(persona-train PRIVATE persona_tool_data_flags persona::train persona::model persona::util
   absl::flags_parse absl::flags_usage absl::strings)
 
 add_executable(persona-eval eval/main.cc)
 persona_target_defaults(persona-eval)
-target_link_libraries(persona-eval PRIVATE persona::train persona::model persona::util
+target_link_libraries(persona-eval PRIVATE persona_tool_data_flags persona::train persona::model persona::util
   absl::flags_parse absl::flags_usage absl::strings)
 
 add_executable(persona-bench

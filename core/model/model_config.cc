@@ -2,7 +2,14 @@
 
 #include <nlohmann/json.hpp>
 
+#include <type_traits>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "core/util/status_macros.h"
 
 namespace persona::model {
 namespace {
@@ -181,7 +188,54 @@ absl::Status ValidateConfig(const ModelConfig& c) {
   if (c.SpeakerIndex(c.default_speaker_id) < 0) {
     return fail("default_speaker_id", "is not in speakers");
   }
-  if (c.generation.steps < 1) return fail("generation.steps", "must be >= 1");
+  return ValidateDecoding(c.generation);
+}
+
+absl::Status ValidateDecoding(const DecodingOptions& d) {
+  auto fail = [](absl::string_view field, absl::string_view why) {
+    return absl::InvalidArgumentError(absl::StrCat("decoding: ", field, " ", why));
+  };
+  if (d.steps < 1) return fail("steps", "must be >= 1");
+  if (!(d.cmt_cfg_scale >= 0) || !(d.srt_cfg_scale >= 0)) return fail("cmt/srt_cfg_scale", "must be >= 0");
+  if (!(d.topk_filter >= 0 && d.topk_filter < 1)) return fail("topk_filter", "must be in [0, 1)");
+  if (!(d.temperature > 0)) return fail("temperature", "must be > 0");
+  if (!(d.remask_alpha >= 0) || !(d.remask_beta >= 0)) return fail("remask_alpha/beta", "must be >= 0");
+  if (!(d.remask_random >= 0 && d.remask_random <= 1)) return fail("remask_random", "must be in [0, 1]");
+  return absl::OkStatus();
+}
+
+std::string DecodingToString(const DecodingOptions& decoding) {
+  std::vector<std::string> items;
+  VisitGeneration(decoding, [&](const char* name, const auto& value) { items.push_back(absl::StrCat(name, "=", value)); });
+  return absl::StrJoin(items, ",");
+}
+
+absl::Status ApplyDecodingOverrides(absl::string_view spec, DecodingOptions* decoding) {
+  DecodingOptions updated = *decoding;
+  for (absl::string_view item : absl::StrSplit(spec, ',', absl::SkipWhitespace())) {
+    const std::pair<absl::string_view, absl::string_view> kv = absl::StrSplit(item, absl::MaxSplits('=', 1));
+    const absl::string_view key = absl::StripAsciiWhitespace(kv.first);
+    const absl::string_view text = absl::StripAsciiWhitespace(kv.second);
+    bool known = false, parsed = false;
+    VisitGeneration(updated, [&](const char* name, auto& value) {
+      if (key != name) return;
+      known = true;
+      if constexpr (std::is_same_v<std::decay_t<decltype(value)>, int>) {
+        parsed = absl::SimpleAtoi(text, &value);
+      } else {
+        parsed = absl::SimpleAtof(text, &value);
+      }
+    });
+    if (!known) {
+      std::vector<std::string> names;
+      VisitGeneration(updated, [&](const char* name, auto&) { names.push_back(name); });
+      return absl::InvalidArgumentError(absl::StrCat("decoding: unknown setting '", key, "' (known: ",
+                                                     absl::StrJoin(names, ", "), ")"));
+    }
+    if (!parsed) return absl::InvalidArgumentError(absl::StrCat("decoding: ", key, "='", text, "' is not a number"));
+  }
+  PERSONA_RETURN_IF_ERROR(ValidateDecoding(updated));
+  *decoding = updated;
   return absl::OkStatus();
 }
 

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 
 namespace persona::model {
 
@@ -120,6 +121,18 @@ absl::StatusOr<ModelConfig> PresetConfig(const std::string& preset);
 // Rejects inconsistent sizes (e.g. heads not dividing widths) with a message
 // naming the field.
 absl::Status ValidateConfig(const ModelConfig& config);
+
+// Rejects decoding settings outside their ranges, naming the field.
+absl::Status ValidateDecoding(const DecodingOptions& decoding);
+
+// Overrides fields of `decoding` from "key=value,key=value" (config.json's
+// `generation` keys, e.g. "remask_random=1,steps=12"), then validates.
+// INVALID_ARGUMENT naming an unknown key or a bad value; `decoding` is left
+// unchanged on error.
+absl::Status ApplyDecodingOverrides(absl::string_view spec, DecodingOptions* decoding);
+
+// "steps=18,cmt_cfg_scale=4,...": every setting, in the overrides' syntax.
+std::string DecodingToString(const DecodingOptions& decoding);
 
 std::string ConfigToJson(const ModelConfig& config);
 absl::StatusOr<ModelConfig> ConfigFromJson(const std::string& json_text);

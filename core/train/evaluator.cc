@@ -165,6 +165,11 @@ class Evaluator {
 
   absl::Status Load() {
     if (options_.generation_runs < 1) return absl::InvalidArgumentError("generation_runs must be >= 1");
+    if (options_.update_model_card && !options_.decoding_overrides.empty()) {
+      return absl::InvalidArgumentError(
+          "decoding overrides and updating the model card do not mix: the card would report settings the model "
+          "does not use (set them in the model's config.json instead)");
+    }
     PERSONA_ASSIGN_OR_RETURN(device_, model::ParseTorchDevice(options_.device));
     PERSONA_ASSIGN_OR_RETURN(net_, model::LoadPersonaNetDirectory(options_.model_dir));
     net_->to(device_);
@@ -172,6 +177,8 @@ class Evaluator {
     model::ModelLoadOptions load;
     load.device = options_.device;
     PERSONA_ASSIGN_OR_RETURN(served_, model::LoadGestureModel(options_.model_dir, load));
+    decoding_ = served_->config().generation;
+    PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(options_.decoding_overrides, &decoding_));
     const model::ModelConfig config = net_->config();
     auto mean = net_->normalizer_mean.to(torch::kCPU).contiguous();
     auto std = net_->normalizer_std.to(torch::kCPU).contiguous();
@@ -254,6 +261,8 @@ class Evaluator {
       mean_velocity_source_ = "mean joint speed of the held-out ground truth (no --mean_vel file given)";
     }
     report_.notes.push_back(absl::StrCat("BC velocity normaliser: ", mean_velocity_source_));
+    report_.notes.push_back(absl::StrCat("Generation decoding: ", model::DecodingToString(decoding_),
+                                         options_.decoding_overrides.empty() ? " (the model's)" : " (overridden)"));
     for (Sequence& sequence : sequences_) {
       report_.sequences += 1;
       report_.frames += sequence.frames;
@@ -407,7 +416,6 @@ class Evaluator {
   // plan; each run has its own seeds.
   absl::StatusOr<motion::FeatureSequence> Generate(const Sequence& sequence, int run) {
     const TrainingClip& clip = eval_set_->clips()[sequence.clip];
-    const model::ModelConfig& config = served_->config();
     const engine::WindowPlan plan = engine::QualityPlan();
     const std::vector<float> silence = SilenceFeatures();
     engine::OverlapAdd overlap(plan, kFeatureDims);
@@ -416,7 +424,7 @@ class Evaluator {
     for (int64_t k = 0; k < windows; ++k) {
       model::WindowRequest request;
       request.speaker_index = sequence.model_speaker;
-      request.decoding = config.generation;
+      request.decoding = decoding_;
       request.seed = (options_.seed + 7919ULL * static_cast<uint64_t>(run)) * 1000003ULL + static_cast<uint64_t>(k);
       const int64_t start = plan.WindowStart(k);
       request.audio_features.resize(static_cast<size_t>(plan.window_frames) * audio::kFrameFeatureDims);
@@ -722,6 +730,7 @@ class Evaluator {
   torch::Device device_{torch::kCPU};
   PersonaNet net_{nullptr};
   std::unique_ptr<model::GestureModel> served_;
+  model::DecodingOptions decoding_;  // The model's, with the overrides applied.
   std::optional<motion::Normalizer> normalizer_;
   model::ModelConfig data_config_;
   std::optional<data::Beat2Dataset> train_data_, eval_data_;

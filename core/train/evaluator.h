@@ -37,6 +37,8 @@ struct EvalOptions {
   std::string device = "cpu";
   uint64_t seed = 1;
   int generation_runs = 5;     // The paper reports mean and std over five runs.
+  // "key=value,..." over the model's decoding settings (model::ApplyDecodingOverrides).
+  std::string decoding_overrides;
   BeatConsistencyOptions bc;
   bool update_model_card = false;  // Replace the card's evaluation section.
 };

@@ -157,6 +157,8 @@ json OptionsFingerprint(const TrainOptions& o) {
 absl::Status ValidateOptions(const TrainOptions& o) {
   PERSONA_RETURN_IF_ERROR(o.data.Validate());
   if (o.out_dir.empty()) return absl::InvalidArgumentError("an output directory is required");
+  model::DecodingOptions decoding;
+  PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(o.decoding_overrides, &decoding));
   if (o.stage1_steps < 1 || o.stage2_steps < 1) return absl::InvalidArgumentError("both stages need >= 1 step");
   if (o.batch < 2) return absl::InvalidArgumentError("batch must be >= 2");
   if (o.checkpoint_every < 0 || o.stop_after_step < 0) {
@@ -240,6 +242,7 @@ class Trainer {
     config_.speakers = SpeakersOf(dataset);
     config_.default_speaker_id = config_.speakers.front().id;
     if (!options_.whisper_weights.empty()) config_.speech.kind = "whisper_base";
+    PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(options_.decoding_overrides, &config_.generation));
     PERSONA_RETURN_IF_ERROR(model::ValidateConfig(config_));
 
     if (!options_.stats_dir.empty()) {

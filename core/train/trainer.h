@@ -78,6 +78,9 @@ struct TrainOptions {
   int64_t stop_after_step = 0;       // Stop (after a checkpoint) at this global step; 0 = run to the end.
 
   std::string whisper_weights;  // Converted Whisper-base safetensors: use and freeze that encoder.
+  // "key=value,..." over the preset's decoding settings, written into the
+  // exported config.json as the model's defaults (model::ApplyDecodingOverrides).
+  std::string decoding_overrides;
   bool progress = true;         // Progress bar on stderr.
   std::string command_line;     // Recorded in the run config and model card.
 };

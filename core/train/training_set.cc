@@ -29,6 +29,10 @@ absl::Status DataSource::Validate() const {
   if (!(train_fraction > 0.0 && train_fraction <= 1.0)) {
     return absl::InvalidArgumentError(absl::StrCat("train_fraction ", train_fraction, " must be in (0, 1]"));
   }
+  if (held_out_end_fraction > 1.0 || (train_fraction < 1.0 && !(held_out_end_fraction > train_fraction))) {
+    return absl::InvalidArgumentError(absl::StrCat("held-out end ", held_out_end_fraction,
+                                                   " must be in (train_fraction ", train_fraction, ", 1]"));
+  }
   if (!motion_npz.empty() && train_fraction >= 1.0) {
     // One clip and nothing held out: there would be no evaluation data.
     return absl::InvalidArgumentError("a single clip needs train_fraction < 1 to hold out its tail");
@@ -44,7 +48,7 @@ absl::StatusOr<data::Beat2Dataset> OpenDataset(const DataSource& source, bool he
   options.keep_raw_motion = true;
   if (held_out) {
     options.begin_fraction = source.train_fraction < 1.0 ? source.train_fraction : 0.0;
-    options.end_fraction = 1.0;
+    options.end_fraction = source.train_fraction < 1.0 ? source.held_out_end_fraction : 1.0;
   } else {
     options.begin_fraction = 0.0;
     options.end_fraction = source.train_fraction;

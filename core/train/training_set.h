@@ -32,6 +32,10 @@ struct DataSource {
   // Fraction of every clip used for training; the rest is held out. With a
   // directory and train_fraction = 1, the held-out data is `eval_split`.
   double train_fraction = 1.0;
+  // End of the held-out range when clips are split: frames [train_fraction,
+  // held_out_end_fraction) are held out. Below 1 it makes a validation
+  // split that leaves the clips' tails (the test data) untouched.
+  double held_out_end_fraction = 1.0;
   std::string train_split = "train";
   std::string eval_split = "test";
   std::vector<int> speakers;  // BEAT2 speaker ids to keep; empty = all.

@@ -52,7 +52,9 @@ TEST_F(TrainEvalToolsTest, TrainStopResumeThenEvaluate) {
   EXPECT_THAT(stopped.stderr_text, HasSubstr("stopped after step 4"));
   EXPECT_FALSE(fs::exists(root_ + "/run/model/model.safetensors"));
 
-  testing::CommandResult resumed = Train({"--resume"});
+  // Decoding settings are not part of what a resume must match: they only
+  // set the exported model's defaults.
+  testing::CommandResult resumed = Train({"--resume", "--decoding=steps=5"});
   ASSERT_EQ(resumed.exit_code, 0) << resumed.stderr_text;
   EXPECT_THAT(resumed.stderr_text, HasSubstr("model written to"));
   EXPECT_THAT(resumed.stderr_text, HasSubstr("[stage 2 CMT+SRT] 3/3"));
@@ -60,12 +62,18 @@ TEST_F(TrainEvalToolsTest, TrainStopResumeThenEvaluate) {
   for (const char* file : {"run_config.json", "model/config.json", "model/model.safetensors", "model/MODEL_CARD.md"}) {
     EXPECT_TRUE(fs::exists(root_ + "/run/" + file)) << file;
   }
+  absl::StatusOr<std::string> config = ReadFileToString(root_ + "/run/model/config.json");
+  ASSERT_THAT(config, IsOk());
+  EXPECT_THAT(*config, HasSubstr("\"steps\": 5"));
 
   testing::CommandResult eval = testing::RunCommand(
       {testing::BinaryDir() + "/persona-eval", "--model=" + root_ + "/run/model", "--data=" + root_ + "/beat2",
-       "--out=" + root_ + "/eval", "--train_log=" + root_ + "/run/train_log.csv", "--runs=1", "--threads=1"},
+       "--out=" + root_ + "/eval", "--train_log=" + root_ + "/run/train_log.csv", "--runs=1", "--threads=1",
+       "--decoding=remask_random=1"},
       absl::Minutes(5));
   ASSERT_EQ(eval.exit_code, 0) << eval.stderr_text;
+  EXPECT_THAT(eval.stdout_text, HasSubstr("remask_random=1 (overridden)"));
+  EXPECT_THAT(eval.stdout_text, HasSubstr("steps=5,"));
   EXPECT_THAT(eval.stdout_text, HasSubstr("| baseline: mean pose |"));
   EXPECT_THAT(eval.stdout_text, HasSubstr("Disentanglement probe"));
   for (const char* file : {"eval.md", "eval.csv", "eval.json", "part_errors.png", "training_curves.png"}) {
@@ -81,6 +89,9 @@ TEST_F(TrainEvalToolsTest, BadFlagsFailWithAMessage) {
   testing::CommandResult bad_preset = Train({"--preset=huge"});
   EXPECT_NE(bad_preset.exit_code, 0);
   EXPECT_THAT(bad_preset.stderr_text, HasSubstr("unknown model preset"));
+  testing::CommandResult bad_decoding = Train({"--decoding=temprature=2"});
+  EXPECT_NE(bad_decoding.exit_code, 0);
+  EXPECT_THAT(bad_decoding.stderr_text, HasSubstr("unknown setting 'temprature'"));
   testing::CommandResult no_model =
       testing::RunCommand({testing::BinaryDir() + "/persona-eval", "--data=" + root_ + "/beat2"}, absl::Minutes(1));
   EXPECT_NE(no_model.exit_code, 0);

@@ -17,18 +17,17 @@
 #include "absl/strings/str_split.h"
 #include "core/model/torch_runtime.h"
 #include "core/train/evaluator.h"
+#include "tools/common/data_flags.h"
 
 ABSL_FLAG(std::string, model, "", "Model directory (config.json + model.safetensors)");
-ABSL_FLAG(std::string, data, "", "BEAT2 directory: trains the probe on --train_split, evaluates --eval_split");
-ABSL_FLAG(std::string, motion, "", "One clip's BEAT2 motion npz (instead of --data)");
-ABSL_FLAG(std::string, audio, "", "That clip's audio file");
-ABSL_FLAG(std::string, textgrid, "", "That clip's TextGrid (optional)");
-ABSL_FLAG(std::string, sem, "", "That clip's sem file (optional)");
-ABSL_FLAG(double, train_fraction, -1,
-          "Training share of each clip; the tail is evaluated (default 0.8 for one clip, 1 for --data)");
+ABSL_FLAG(double, held_out_end, 1.0,
+          "End of the held-out range of each split clip: [train_fraction, held_out_end) is evaluated "
+          "(below 1: a validation split that leaves the tail untouched)");
+ABSL_FLAG(std::string, decoding, "",
+          "Override the model's decoding settings for the generation runs, e.g. remask_random=1,steps=12 "
+          "(config.json's generation keys)");
 ABSL_FLAG(std::string, train_split, "train", "Split of --data the model was trained on");
 ABSL_FLAG(std::string, eval_split, "test", "Split of --data to evaluate (with --train_fraction=1)");
-ABSL_FLAG(std::string, speakers, "", "Comma-separated BEAT2 speaker ids to keep (default all)");
 ABSL_FLAG(std::string, mean_vel, "",
           "BEAT2's mean_vel_smplxflame_30.npy for BC (default: the held-out truth's mean joint speed)");
 ABSL_FLAG(std::string, out, "", "Directory for eval.md, eval.csv, eval.json and the PNG plots");
@@ -51,23 +50,16 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "persona-eval: --model is required\n");
     return EXIT_FAILURE;
   }
-  options.data.data_dir = absl::GetFlag(FLAGS_data);
-  options.data.motion_npz = absl::GetFlag(FLAGS_motion);
-  options.data.audio = absl::GetFlag(FLAGS_audio);
-  options.data.textgrid = absl::GetFlag(FLAGS_textgrid);
-  options.data.sem = absl::GetFlag(FLAGS_sem);
-  const double fraction = absl::GetFlag(FLAGS_train_fraction);
-  options.data.train_fraction = fraction > 0 ? fraction : (options.data.motion_npz.empty() ? 1.0 : 0.8);
+  absl::StatusOr<persona::train::DataSource> data = persona::tools::DataSourceFromFlags();
+  if (!data.ok()) {
+    std::fprintf(stderr, "persona-eval: %s\n", std::string(data.status().message()).c_str());
+    return EXIT_FAILURE;
+  }
+  options.data = *std::move(data);
+  options.data.held_out_end_fraction = absl::GetFlag(FLAGS_held_out_end);
+  options.decoding_overrides = absl::GetFlag(FLAGS_decoding);
   options.data.train_split = absl::GetFlag(FLAGS_train_split);
   options.data.eval_split = absl::GetFlag(FLAGS_eval_split);
-  for (absl::string_view id : absl::StrSplit(absl::GetFlag(FLAGS_speakers), ',', absl::SkipEmpty())) {
-    int speaker = 0;
-    if (!absl::SimpleAtoi(id, &speaker)) {
-      std::fprintf(stderr, "persona-eval: --speakers: '%s' is not a speaker id\n", std::string(id).c_str());
-      return EXIT_FAILURE;
-    }
-    options.data.speakers.push_back(speaker);
-  }
   options.mean_velocity = absl::GetFlag(FLAGS_mean_vel);
   options.out_dir = absl::GetFlag(FLAGS_out);
   options.train_log = absl::GetFlag(FLAGS_train_log);

@@ -20,15 +20,8 @@
 #include "core/model/torch_runtime.h"
 #include "core/train/progress.h"
 #include "core/train/trainer.h"
+#include "tools/common/data_flags.h"
 
-ABSL_FLAG(std::string, data, "", "BEAT2 directory (smplxflame_30/, wave16k/, textgrid/, sem/, train_test_split.csv)");
-ABSL_FLAG(std::string, motion, "", "One clip's BEAT2 motion npz (instead of --data)");
-ABSL_FLAG(std::string, audio, "", "That clip's audio file");
-ABSL_FLAG(std::string, textgrid, "", "That clip's TextGrid (optional; without it the phoneme loss is off)");
-ABSL_FLAG(std::string, sem, "", "That clip's sem file (optional; without it the semantic loss is off)");
-ABSL_FLAG(double, train_fraction, -1,
-          "Fraction of each clip to train on; the tail is held out (default 0.8 for one clip, 1 for --data)");
-ABSL_FLAG(std::string, speakers, "", "Comma-separated BEAT2 speaker ids to keep (default all)");
 ABSL_FLAG(std::string, stats, "",
           "Directory with beatx_2_330_{mean,std}.npy and beatx_2_trans_{mean,std}.npy (default: statistics of the "
           "training data)");
@@ -53,6 +46,9 @@ ABSL_FLAG(int, keep_checkpoints, 2, "Checkpoints kept in <out>/checkpoints");
 ABSL_FLAG(bool, resume, false, "Resume from the newest checkpoint in --out");
 ABSL_FLAG(std::string, resume_from, "", "Resume from this checkpoint file");
 ABSL_FLAG(int64_t, stop_after_step, 0, "Checkpoint and stop after this global step (0 = train to the end)");
+ABSL_FLAG(std::string, decoding, "",
+          "The exported model's default decoding settings over the preset's, e.g. remask_random=1 "
+          "(config.json's generation keys; scripts/tune_decoding.sh chooses them)");
 ABSL_FLAG(std::string, whisper_weights, "",
           "Converted Whisper-base encoder safetensors: use the whisper_base speech encoder, frozen");
 ABSL_FLAG(bool, progress, true, "Show a progress bar on stderr");
@@ -73,21 +69,12 @@ int main(int argc, char** argv) {
   using persona::train::TrainOptions;
   TrainOptions options;
   options.command_line = CommandLine(argc, argv);
-  options.data.data_dir = absl::GetFlag(FLAGS_data);
-  options.data.motion_npz = absl::GetFlag(FLAGS_motion);
-  options.data.audio = absl::GetFlag(FLAGS_audio);
-  options.data.textgrid = absl::GetFlag(FLAGS_textgrid);
-  options.data.sem = absl::GetFlag(FLAGS_sem);
-  const double fraction = absl::GetFlag(FLAGS_train_fraction);
-  options.data.train_fraction = fraction > 0 ? fraction : (options.data.motion_npz.empty() ? 1.0 : 0.8);
-  for (absl::string_view id : absl::StrSplit(absl::GetFlag(FLAGS_speakers), ',', absl::SkipEmpty())) {
-    int speaker = 0;
-    if (!absl::SimpleAtoi(id, &speaker)) {
-      std::fprintf(stderr, "persona-train: --speakers: '%s' is not a speaker id\n", std::string(id).c_str());
-      return EXIT_FAILURE;
-    }
-    options.data.speakers.push_back(speaker);
+  absl::StatusOr<persona::train::DataSource> data = persona::tools::DataSourceFromFlags();
+  if (!data.ok()) {
+    std::fprintf(stderr, "persona-train: %s\n", std::string(data.status().message()).c_str());
+    return EXIT_FAILURE;
   }
+  options.data = *std::move(data);
   options.stats_dir = absl::GetFlag(FLAGS_stats);
   options.preset = absl::GetFlag(FLAGS_preset);
   options.model_name = absl::GetFlag(FLAGS_name);
@@ -108,6 +95,7 @@ int main(int argc, char** argv) {
   options.resume_from = absl::GetFlag(FLAGS_resume_from);
   options.stop_after_step = absl::GetFlag(FLAGS_stop_after_step);
   options.whisper_weights = absl::GetFlag(FLAGS_whisper_weights);
+  options.decoding_overrides = absl::GetFlag(FLAGS_decoding);
   options.progress = absl::GetFlag(FLAGS_progress);
 
   const int threads = absl::GetFlag(FLAGS_threads) > 0 ? absl::GetFlag(FLAGS_threads)

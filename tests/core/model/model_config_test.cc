@@ -8,6 +8,7 @@
 namespace persona::model {
 namespace {
 
+using ::persona::testing::IsOk;
 using ::persona::testing::StatusIs;
 using ::testing::HasSubstr;
 
@@ -60,6 +61,32 @@ TEST(ModelConfigTest, ValidationNamesTheInconsistentField) {
   c = SmallConfig();
   c.default_speaker_id = "99";
   EXPECT_THAT(ValidateConfig(c), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("default_speaker_id")));
+}
+
+TEST(ModelConfigTest, DecodingOverridesChangeOnlyTheNamedSettings) {
+  DecodingOptions decoding;
+  ASSERT_THAT(ApplyDecodingOverrides("remask_random=1, steps=12", &decoding), IsOk());
+  EXPECT_FLOAT_EQ(decoding.remask_random, 1.0f);
+  EXPECT_EQ(decoding.steps, 12);
+  EXPECT_FLOAT_EQ(decoding.cmt_cfg_scale, DecodingOptions().cmt_cfg_scale);
+  ASSERT_THAT(ApplyDecodingOverrides("", &decoding), IsOk());
+  EXPECT_EQ(decoding.steps, 12);
+
+  // The text form reads back to the same settings.
+  DecodingOptions copy;
+  ASSERT_THAT(ApplyDecodingOverrides(DecodingToString(decoding), &copy), IsOk());
+  EXPECT_EQ(copy, decoding);
+}
+
+TEST(ModelConfigTest, BadDecodingOverridesNameTheSettingAndChangeNothing) {
+  DecodingOptions decoding;
+  EXPECT_THAT(ApplyDecodingOverrides("temprature=0.5", &decoding),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("unknown setting 'temprature'")));
+  EXPECT_THAT(ApplyDecodingOverrides("steps=many", &decoding),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("steps='many'")));
+  EXPECT_THAT(ApplyDecodingOverrides("steps=8,remask_random=1.5", &decoding),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("remask_random")));
+  EXPECT_EQ(decoding, DecodingOptions());
 }
 
 }  // namespace

@@ -66,6 +66,18 @@ TEST_F(TrainingSetTest, SplitsAndSpeakersFollowTheSource) {
   ASSERT_THAT(tail, IsOk());
   ASSERT_EQ(head->clips().size(), tail->clips().size());
   EXPECT_EQ(tail->clips()[0].begin_frame, head->clips()[0].num_frames);
+
+  // A validation split: the held-out range stops short of the clip's end,
+  // so the test tail stays unseen.
+  DataSource validation = split;
+  validation.train_fraction = 0.5;
+  validation.held_out_end_fraction = 0.75;
+  absl::StatusOr<data::Beat2Dataset> middle = OpenDataset(validation, true);
+  ASSERT_THAT(middle, IsOk());
+  const data::Beat2Clip& band = middle->clips()[0];
+  const int total = head->clips()[0].num_frames + tail->clips()[0].num_frames;
+  EXPECT_EQ(band.begin_frame, std::lround(0.5 * total));
+  EXPECT_EQ(band.begin_frame + band.num_frames, head->clips()[0].num_frames);
 }
 
 TEST_F(TrainingSetTest, RejectsSourcesThatNameNoDataOrHoldNothingOut) {
@@ -81,6 +93,8 @@ TEST_F(TrainingSetTest, RejectsSourcesThatNameNoDataOrHoldNothingOut) {
   EXPECT_THAT(clip.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("train_fraction")));
   clip.train_fraction = 0.8;
   EXPECT_THAT(clip.Validate(), IsOk());
+  clip.held_out_end_fraction = 0.8;  // Nothing left between the two.
+  EXPECT_THAT(clip.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("held-out end")));
 }
 
 TEST_F(TrainingSetTest, NormalisesWindowsAndReducesLabelsToTokens) {

@@ -1,0 +1,31 @@
+# The default model's training recipe and setup, sourced by train_default_model.sh
+# (the shipped model, trained on the first 80 % of the clip) and
+# tune_decoding.sh (a validation model on the first 60 %, which chooses the
+# decoding settings). docs/training.md, "The default model", explains each
+# choice: the paper's losses, optimizer and learning rates except the
+# CMT's, which at 2e-4 stays near the token unigram (9 % accuracy) in a
+# CPU-sized run.
+# shellcheck shell=bash
+recipe_train_flags=(
+  --preset=small --stage1_steps=1500 --stage2_steps=2000 --batch=32 --cmt_lr=1e-3 --seed=1 --checkpoint_every=250
+)
+recipe_seed=1
+
+# Decoding settings of the shipped model over the preset's, chosen by
+# tune_decoding.sh on the validation split (docs/training.md, "Decoding").
+recipe_decoding=""
+
+# Both scripts' setup: the fixture files ($fixtures) they need, and
+# persona-train / persona-eval built in $build_dir through the build lock.
+# Sets $clip (the clip's path without extension).
+default_model_prepare() {
+  clip="$fixtures/2_scott_0_1_1"
+  local file
+  for file in "$clip.npz" "$clip.wav" "$fixtures/beatx_2_330_mean.npy" "$fixtures/mean_vel_smplxflame_30.npy"; do
+    [[ -f "$file" ]] || { echo "missing fixture $file (set PERSONA_FIXTURES)" >&2; exit 1; }
+  done
+  if [[ ! -f "$build_dir/build.ninja" ]]; then
+    flock "$lock" cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
+  fi
+  flock "$lock" cmake --build "$build_dir" --target persona-train persona-eval -j2
+}
