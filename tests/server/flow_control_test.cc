@@ -12,6 +12,7 @@
 #include "core/audio/audio_file.h"
 #include "proto/persona/v1/gesture_service.grpc.pb.h"
 #include "server/server_app.h"
+#include "tests/server/generate_upload.h"
 #include "tests/testing/fake_gesture_model.h"
 
 namespace persona::server {
@@ -151,15 +152,9 @@ TEST(FlowControlTest, GenerateCompletesWithTheSmallestAudioBuffer) {
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(2));
   auto stream = stub->Generate(&context);
-  persona::v1::GenerateRequest request;
-  request.mutable_config()->set_result_format(persona::v1::RESULT_FORMAT_FRAMES);
-  ASSERT_TRUE(stream->Write(request));
-  for (size_t offset = 0; offset < file->size(); offset += 100000) {
-    persona::v1::GenerateRequest chunk;
-    chunk.set_file_chunk(file->substr(offset, 100000));
-    ASSERT_TRUE(stream->Write(chunk));
-  }
-  stream->WritesDone();
+  persona::v1::GenerateConfig config;
+  config.set_result_format(persona::v1::RESULT_FORMAT_FRAMES);
+  ASSERT_TRUE(UploadForGeneration(*stream, config, *file, 100000));
   persona::v1::GenerateResponse response;
   uint64_t frames = 0, last = 0;
   bool contiguous = true;
@@ -188,13 +183,9 @@ TEST(FlowControlTest, GenerateRefusesAFileLongerThanTheStreamLimit) {
   ASSERT_TRUE(file.ok());
   grpc::ClientContext context;
   auto stream = stub->Generate(&context);
-  persona::v1::GenerateRequest request;
-  request.mutable_config()->set_file_name("six_seconds.wav");
-  ASSERT_TRUE(stream->Write(request));
-  persona::v1::GenerateRequest chunk;
-  chunk.set_file_chunk(*file);
-  ASSERT_TRUE(stream->Write(chunk));
-  stream->WritesDone();
+  persona::v1::GenerateConfig config;
+  config.set_file_name("six_seconds.wav");
+  ASSERT_TRUE(UploadForGeneration(*stream, config, *file, file->size()));
   persona::v1::GenerateResponse response;
   while (stream->Read(&response)) {
   }

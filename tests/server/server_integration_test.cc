@@ -23,6 +23,7 @@
 #include "proto/grpc/health/v1/health.grpc.pb.h"
 #include "proto/persona/v1/gesture_service.grpc.pb.h"
 #include "server/server_app.h"
+#include "tests/server/generate_upload.h"
 #include "tests/testing/fixtures.h"
 #include "tests/testing/random_model.h"
 #include "tests/testing/status_matchers.h"
@@ -285,16 +286,10 @@ TEST_F(ServerIntegrationTest, GenerateReturnsABeat2NpzForAWholeFile) {
   ASSERT_TRUE(file.ok()) << file.status();
   grpc::ClientContext context;
   auto stream = stub_->Generate(&context);
-  persona::v1::GenerateRequest request;
-  request.mutable_config()->set_result_format(persona::v1::RESULT_FORMAT_BEAT2_NPZ);
-  request.mutable_config()->set_file_name("tone.flac");
-  ASSERT_TRUE(stream->Write(request));
-  for (size_t offset = 0; offset < file->size(); offset += 20000) {
-    persona::v1::GenerateRequest chunk;
-    chunk.set_file_chunk(file->substr(offset, 20000));
-    ASSERT_TRUE(stream->Write(chunk));
-  }
-  stream->WritesDone();
+  persona::v1::GenerateConfig config;
+  config.set_result_format(persona::v1::RESULT_FORMAT_BEAT2_NPZ);
+  config.set_file_name("tone.flac");
+  ASSERT_TRUE(UploadForGeneration(*stream, config, *file, 20000));
   std::string npz;
   persona::v1::GenerateResponse response;
   uint64_t frames = 0;
@@ -313,13 +308,10 @@ TEST_F(ServerIntegrationTest, GenerateReturnsABeat2NpzForAWholeFile) {
 TEST_F(ServerIntegrationTest, GenerateRejectsAFileItCannotDecode) {
   grpc::ClientContext context;
   auto stream = stub_->Generate(&context);
-  persona::v1::GenerateRequest request;
-  request.mutable_config()->set_file_name("garbage.wav");
-  ASSERT_TRUE(stream->Write(request));
-  persona::v1::GenerateRequest chunk;
-  chunk.set_file_chunk("RIFF....WAVEnot really");
-  ASSERT_TRUE(stream->Write(chunk));
-  stream->WritesDone();
+  persona::v1::GenerateConfig config;
+  config.set_file_name("garbage.wav");
+  const std::string garbage = "RIFF....WAVEnot really";
+  ASSERT_TRUE(UploadForGeneration(*stream, config, garbage, garbage.size()));
   persona::v1::GenerateResponse response;
   while (stream->Read(&response)) {
   }
