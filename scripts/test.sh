@@ -13,5 +13,9 @@ build_dir="${PERSONA_BUILD_DIR:-$root/build}"
 cd "$build_dir"
 ctest --output-on-failure --timeout 1800 -j "${PERSONA_TEST_JOBS:-2}"
 
+# Clang's thread-safety analysis of every source that takes a mutex
+# (build-clang/; GCC ignores ABSL_GUARDED_BY).
+"$root/scripts/thread_safety.sh"
+
 # Bounded libFuzzer runs of the file and stream parsers (clang, build-fuzz/).
 "$root/scripts/fuzz.sh"
