@@ -9,6 +9,9 @@
 #   scripts/tune_decoding.sh --skip_training # sweep again over the trained validation model
 #
 # Writes $run_dir/decoding_sweep.md (a table sorted by FGD) and prints it.
+# The rule for recipe_decoding in default_model_common.sh: the lowest FGD;
+# settings within one standard error of it are ties, broken by BC; the
+# paper's settings win a tie (docs/training.md, "Decoding").
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
