@@ -17,8 +17,14 @@ recipe_decoding=""
 
 # Both scripts' setup: the fixture files ($fixtures) they need, and
 # persona-train / persona-eval built in $build_dir through the build lock.
-# Sets $clip (the clip's path without extension).
+# Works from the repository root with paths relative to it, so the model
+# card's recorded command holds no machine's absolute paths. Sets $clip (the
+# clip's path without extension).
 default_model_prepare() {
+  cd "$root"
+  fixtures="$(realpath -m --relative-to=. "$fixtures")"
+  build_dir="$(realpath -m --relative-to=. "$build_dir")"
+  run_dir="$(realpath -m --relative-to=. "$run_dir")"
   clip="$fixtures/2_scott_0_1_1"
   local file
   for file in "$clip.npz" "$clip.wav" "$fixtures/beatx_2_330_mean.npy" "$fixtures/mean_vel_smplxflame_30.npy"; do
