@@ -111,7 +111,8 @@ class Evaluator {
     report_.model_dir = options_.model_dir;
     PERSONA_RETURN_IF_ERROR(PrepareSequences());
     // Systems: reconstruction, generation runs, baselines.
-    SystemMetrics reconstruction, mean_pose, replay;
+    SystemMetrics reconstruction, mean_pose;
+    std::vector<SystemMetrics> replays(kReplayOffsets);  // [0] is the baseline.
     std::vector<SystemMetrics> generation(options_.generation_runs);
     L1Diversity truth_diversity;
     double truth_bc_sum = 0, truth_bc_weight = 0;
@@ -123,7 +124,9 @@ class Evaluator {
       }
       Score(sequence, Reconstruct(sequence), &reconstruction);
       Score(sequence, Encode(sequence, MeanPose(sequence)), &mean_pose);
-      Score(sequence, Encode(sequence, Replay(sequence)), &replay);
+      for (int k = 0; k < kReplayOffsets; ++k) {
+        Score(sequence, Encode(sequence, Replay(sequence, k)), &replays[k]);
+      }
       for (int run = 0; run < options_.generation_runs; ++run) {
         PERSONA_ASSIGN_OR_RETURN(motion::FeatureSequence generated, Generate(sequence, run));
         Score(sequence, Encode(sequence, std::move(generated)), &generation[run]);
@@ -152,8 +155,12 @@ class Evaluator {
     report_.rows.push_back(gen_row);
     PERSONA_ASSIGN_OR_RETURN(EvalRow mean_row, Summarise(kMeanPoseRow, {&mean_pose}, truth_latents, truth_bc));
     report_.rows.push_back(mean_row);
-    PERSONA_ASSIGN_OR_RETURN(EvalRow replay_row, Summarise(kReplayRow, {&replay}, truth_latents, truth_bc));
+    PERSONA_ASSIGN_OR_RETURN(EvalRow replay_row, Summarise(kReplayRow, {&replays[0]}, truth_latents, truth_bc));
     report_.rows.push_back(replay_row);
+    std::vector<const SystemMetrics*> offsets;
+    for (const SystemMetrics& r : replays) offsets.push_back(&r);
+    PERSONA_ASSIGN_OR_RETURN(EvalRow offsets_row, Summarise(kReplayOffsetsRow, offsets, truth_latents, truth_bc));
+    report_.rows.push_back(offsets_row);
     Compare();
     PERSONA_RETURN_IF_ERROR(RunProbe());
     PERSONA_RETURN_IF_ERROR(WriteOutputs());
@@ -382,8 +389,9 @@ class Evaluator {
   }
 
   // The first training clip of the sequence's speaker (else the first
-  // training clip) from its first frame, looped if shorter.
-  motion::FeatureSequence Replay(const Sequence& sequence) const {
+  // training clip), looped if shorter, from frame offset/kReplayOffsets of
+  // its length (offset 0: its first frame, the baseline).
+  motion::FeatureSequence Replay(const Sequence& sequence, int offset) const {
     const int speaker = eval_data_->clips()[sequence.clip].speaker_id;
     const data::Beat2Clip* source = &train_data_->clips().front();
     for (const data::Beat2Clip& clip : train_data_->clips()) {
@@ -395,8 +403,10 @@ class Evaluator {
     motion::FeatureSequence replay;
     replay.num_frames = sequence.frames;
     replay.values.resize(static_cast<size_t>(sequence.frames) * kFeatureDims);
+    const int length = source->features.num_frames;
+    const int start = static_cast<int>(static_cast<int64_t>(length) * offset / kReplayOffsets);
     for (int t = 0; t < sequence.frames; ++t) {
-      std::copy_n(source->features.Frame(t % source->features.num_frames), kFeatureDims, replay.Frame(t));
+      std::copy_n(source->features.Frame((start + t) % length), kFeatureDims, replay.Frame(t));
     }
     return replay;
   }
@@ -798,7 +808,9 @@ std::string EvalReport::Markdown() const {
                   "128-frame chunks. FGD: Frechet distance of the RVQ-VAE encoder's concatenated part latents to "
                   "the ground truth's. BC: beat consistency (threshold 0.3, sigma 0.3 s, 2 s trims, global "
                   "orientation kept); NBC = BC / BC of the ground truth. L1div: L1 diversity of the joint positions. "
-                  "Generation: ± is the std over runs.\n\n");
+                  "Generation: ± is the std over runs. The diagnostic row (not a baseline) replays the training clip "
+                  "from 5 evenly spaced start frames, the first being the baseline's: ± is the std over those "
+                  "starts.\n\n");
   if (!comparisons.empty()) {
     absl::StrAppend(&md,
                     "Against the baselines (JRMSE and FGD lower, L1div closer to the truth's, BC higher for the "

@@ -97,6 +97,11 @@ inline constexpr char kReconstructionRow[] = "RVQ-VAE reconstruction";
 inline constexpr char kGenerationRow[] = "generation";
 inline constexpr char kMeanPoseRow[] = "baseline: mean pose";
 inline constexpr char kReplayRow[] = "baseline: training clip replay";
+// Not a baseline: the replay from kReplayOffsets evenly spaced start frames
+// of the training clip (the first is kReplayRow's), mean and std over them.
+// It shows how much the replay baseline owes to where the clip starts.
+inline constexpr char kReplayOffsetsRow[] = "diagnostic: replay from 5 offsets";
+inline constexpr int kReplayOffsets = 5;
 
 absl::StatusOr<EvalReport> RunEvaluation(const EvalOptions& options);
 

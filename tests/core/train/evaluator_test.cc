@@ -77,8 +77,9 @@ TEST_F(EvaluatorTest, ReportsEveryRowAndMetricAgainstTheBaselines) {
   absl::StatusOr<EvalReport> report = RunEvaluation(Options(out));
   ASSERT_THAT(report, IsOk());
   EXPECT_EQ(report->sequences, 3);  // The test clip of each speaker.
-  ASSERT_EQ(report->rows.size(), 5u);
-  for (const char* name : {kGroundTruthRow, kReconstructionRow, kGenerationRow, kMeanPoseRow, kReplayRow}) {
+  ASSERT_EQ(report->rows.size(), 6u);
+  for (const char* name :
+       {kGroundTruthRow, kReconstructionRow, kGenerationRow, kMeanPoseRow, kReplayRow, kReplayOffsetsRow}) {
     ASSERT_NE(report->Row(name), nullptr) << name;
   }
   const EvalRow& truth = *report->Row(kGroundTruthRow);
@@ -93,6 +94,10 @@ TEST_F(EvaluatorTest, ReportsEveryRowAndMetricAgainstTheBaselines) {
     }
     EXPECT_GT(row.metrics.at("fgd").mean, 0.0) << name;
   }
+  // The offsets row spreads over different start frames, of which the
+  // baseline's is one; it is no baseline the comparisons name.
+  EXPECT_GT(report->Row(kReplayOffsetsRow)->metrics.at("fgd").std, 0.0);
+  for (const std::string& line : report->comparisons) EXPECT_THAT(line, ::testing::Not(HasSubstr("offsets")));
   // A pose held still has no diversity and no motion beats.
   EXPECT_EQ(report->Row(kMeanPoseRow)->metrics.at("l1div").mean, 0.0);
   EXPECT_GT(report->Row(kGenerationRow)->metrics.at("l1div").mean, 0.0);
