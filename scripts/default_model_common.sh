@@ -5,11 +5,22 @@
 # choice: the paper's losses, optimizer and learning rates except the
 # CMT's, which at 2e-4 stays near the token unigram (9 % accuracy) in a
 # CPU-sized run.
+# The sourcing script sets $root first.
 # shellcheck shell=bash
-recipe_train_flags=(
-  --preset=small --stage1_steps=1500 --stage2_steps=2000 --batch=32 --cmt_lr=1e-3 --seed=1 --checkpoint_every=250
-)
+fixtures="${PERSONA_FIXTURES:-$root/../shared/fixtures/beat2}"
+build_dir="${PERSONA_BUILD_DIR:-$root/build}"
+# One intra-op thread: on this shared 2-core machine it is as fast as two
+# when the machine is idle and about 5x faster while others build (two
+# threads' barriers stall whenever either core is taken). The thread count
+# is part of what makes a run reproducible bit for bit.
+threads="${PERSONA_TRAIN_THREADS:-1}"
+lock="${PERSONA_BUILD_LOCK:-/tmp/persona-build.lock}"
+
 recipe_seed=1
+recipe_train_flags=(
+  --preset=small --stage1_steps=1500 --stage2_steps=2000 --batch=32 --cmt_lr=1e-3 --seed=$recipe_seed
+  --checkpoint_every=250
+)
 
 # Decoding settings of the shipped model over the preset's, chosen by
 # tune_decoding.sh on the validation split (docs/training.md, "Decoding").

@@ -24,10 +24,12 @@ fi
 # Every object whose source mentions a mutex, found afresh each run so new
 # files are covered without editing this list.
 mapfile -t sources < <(cd "$root" && grep -rlE 'absl::Mutex|ABSL_GUARDED_BY' --include='*.cc' core server client tools)
+targets="$(ninja -C "$build_dir" -t targets all)"
 objects=()
 for source in "${sources[@]}"; do
-  object="$(ninja -C "$build_dir" -t targets all | awk -F: -v s="/${source#*/}.o:" 'index($0, s) { print $1 }' |
-            grep -F "$(dirname "$source" | cut -d/ -f1)/" | head -n1 || true)"
+  # core/engine/session.cc -> core/CMakeFiles/<target>.dir/engine/session.cc.o
+  top="${source%%/*}" rest="${source#*/}"
+  object="$(grep -m1 -oE "^$top/CMakeFiles/[^/:]+\.dir/${rest//./\\.}\.o" <<< "$targets" || true)"
   [[ -n "$object" ]] || { echo "thread_safety.sh: no object builds $source" >&2; exit 1; }
   objects+=("$object")
 done

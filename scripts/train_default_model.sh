@@ -7,7 +7,8 @@
 #   scripts/train_default_model.sh --resume         # continue an interrupted run
 #   scripts/train_default_model.sh --skip_training  # re-evaluate the finished run
 #
-# Seeded and deterministic on a given machine and thread count. Builds go
+# Seeded and deterministic for one build on a given machine and thread
+# count (docs/training.md: not across builds). Builds go
 # through the shared build lock; training runs at nice 10 so other builds
 # keep their share of the CPU. Needs the fixtures (../shared/fixtures/beat2
 # or $PERSONA_FIXTURES) only here: the exported model carries its
@@ -15,19 +16,10 @@
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-fixtures="${PERSONA_FIXTURES:-$root/../shared/fixtures/beat2}"
-build_dir="${PERSONA_BUILD_DIR:-$root/build}"
-run_dir="${PERSONA_DEFAULT_RUN_DIR:-$build_dir/default_model_run}"
-out_dir="$root/models/default"
-# One intra-op thread: on this shared 2-core machine it is as fast as two
-# when the machine is idle and about 5x faster while others build (two
-# threads' barriers stall whenever either core is taken). The thread count
-# is part of what makes a run reproducible bit for bit.
-threads="${PERSONA_TRAIN_THREADS:-1}"
-lock="${PERSONA_BUILD_LOCK:-/tmp/persona-build.lock}"
-
 # shellcheck source=scripts/default_model_common.sh
 source "$root/scripts/default_model_common.sh"
+run_dir="${PERSONA_DEFAULT_RUN_DIR:-$build_dir/default_model_run}"
+out_dir="$root/models/default"
 
 resume=()
 train=1

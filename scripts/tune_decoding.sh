@@ -17,12 +17,8 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/default_model_common.sh
 source "$root/scripts/default_model_common.sh"
-fixtures="${PERSONA_FIXTURES:-$root/../shared/fixtures/beat2}"
-build_dir="${PERSONA_BUILD_DIR:-$root/build}"
 run_dir="${PERSONA_VALIDATION_RUN_DIR:-$build_dir/validation_model_run}"
-threads="${PERSONA_TRAIN_THREADS:-1}"
 runs="${PERSONA_TUNE_RUNS:-10}"
-lock="${PERSONA_BUILD_LOCK:-/tmp/persona-build.lock}"
 train_fraction=0.6
 held_out_end=0.8
 

@@ -29,7 +29,11 @@ absl::Status DataSource::Validate() const {
   if (!(train_fraction > 0.0 && train_fraction <= 1.0)) {
     return absl::InvalidArgumentError(absl::StrCat("train_fraction ", train_fraction, " must be in (0, 1]"));
   }
-  if (held_out_end_fraction > 1.0 || (train_fraction < 1.0 && !(held_out_end_fraction > train_fraction))) {
+  if (train_fraction >= 1.0 && held_out_end_fraction != 1.0) {
+    // Unsplit clips hold out the evaluation split, which has no end to move.
+    return absl::InvalidArgumentError("a held-out end needs split clips (train_fraction < 1)");
+  }
+  if (train_fraction < 1.0 && !(held_out_end_fraction > train_fraction && held_out_end_fraction <= 1.0)) {
     return absl::InvalidArgumentError(absl::StrCat("held-out end ", held_out_end_fraction,
                                                    " must be in (train_fraction ", train_fraction, ", 1]"));
   }
@@ -48,7 +52,7 @@ absl::StatusOr<data::Beat2Dataset> OpenDataset(const DataSource& source, bool he
   options.keep_raw_motion = true;
   if (held_out) {
     options.begin_fraction = source.train_fraction < 1.0 ? source.train_fraction : 0.0;
-    options.end_fraction = source.train_fraction < 1.0 ? source.held_out_end_fraction : 1.0;
+    options.end_fraction = source.held_out_end_fraction;
   } else {
     options.begin_fraction = 0.0;
     options.end_fraction = source.train_fraction;

@@ -95,6 +95,9 @@ TEST_F(TrainingSetTest, RejectsSourcesThatNameNoDataOrHoldNothingOut) {
   EXPECT_THAT(clip.Validate(), IsOk());
   clip.held_out_end_fraction = 0.8;  // Nothing left between the two.
   EXPECT_THAT(clip.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("held-out end")));
+  DataSource directory = Source();  // Unsplit: the held-out data is a split.
+  directory.held_out_end_fraction = 0.8;
+  EXPECT_THAT(directory.Validate(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("split clips")));
 }
 
 TEST_F(TrainingSetTest, NormalisesWindowsAndReducesLabelsToTokens) {
