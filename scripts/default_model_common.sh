@@ -4,7 +4,8 @@
 # decoding settings). docs/training.md, "The default model", explains each
 # choice: the paper's losses, optimizer and learning rates except the
 # CMT's, which at 2e-4 stays near the token unigram (9 % accuracy) in a
-# CPU-sized run.
+# CPU-sized run; the small preset's CMTs read their own speech encoder
+# (model_config.h, cmt_speech).
 # The sourcing script sets $root first.
 # shellcheck shell=bash
 fixtures="${PERSONA_FIXTURES:-$root/../shared/fixtures/beat2}"

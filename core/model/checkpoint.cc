@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <set>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
@@ -63,14 +64,21 @@ SafetensorsFile ExportState(nn::PersonaNet& net, bool include_training_state) {
 
 absl::Status ImportState(nn::PersonaNet& net, const SafetensorsFile& file, bool require_training_state,
                          const std::string& source) {
+  return ImportModuleState(net, file, "", require_training_state, source);
+}
+
+absl::Status ImportModuleState(nn::PersonaNet& net, const SafetensorsFile& file, const std::string& module_prefix,
+                               bool require_training_state, const std::string& source) {
   auto named = NamedTensors(net);
   for (const auto& [name, record] : file.tensors) {
+    if (!absl::StartsWith(name, module_prefix)) continue;
     if (named.find(name) == named.end()) {
       return absl::InvalidArgumentError(absl::StrCat(
           source, ": unexpected tensor '", name, "' (not part of a ", net->config().preset, " model)"));
     }
   }
   for (auto& [name, tensor] : named) {
+    if (!absl::StartsWith(name, module_prefix)) continue;
     auto it = file.tensors.find(name);
     if (it == file.tensors.end()) {
       if (nn::IsTrainingOnlyTensor(name) && !require_training_state) continue;

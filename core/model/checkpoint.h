@@ -30,6 +30,12 @@ SafetensorsFile ExportState(nn::PersonaNet& net, bool include_training_state);
 absl::Status ImportState(nn::PersonaNet& net, const SafetensorsFile& file, bool require_training_state,
                          const std::string& source);
 
+// ImportState for the tensors named `module_prefix`... only ("rvq." for the
+// RVQ-VAE): the same checks within that module; the rest of the net and of
+// the file is left alone.
+absl::Status ImportModuleState(nn::PersonaNet& net, const SafetensorsFile& file, const std::string& module_prefix,
+                               bool require_training_state, const std::string& source);
+
 // Model directory layout: config.json, model.safetensors (config also in its
 // metadata), MODEL_CARD.md (optional, written by training).
 constexpr char kConfigFileName[] = "config.json";

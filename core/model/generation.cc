@@ -217,10 +217,12 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   auto speech = rvq->EncodeSpeech(batch.frame_features, batch.mel);
   auto semantic_logits = rvq->SemanticLogits(speech, rvq->EncodeText(batch.word_ids, samples, tokens));
   result.semantic_scores = SemanticScore(semantic_logits);
+
+  auto cmt_speech = net_->CmtSpeech(batch.frame_features, speech);
   result.timings.speech_seconds = SecondsSince(start);
 
   start = Clock::now();
-  auto content = DecodeContent(*cmt_, batch, speech, result.semantic_scores, observer);
+  auto content = DecodeContent(*cmt_, batch, cmt_speech, result.semantic_scores, observer);
   for (int part = 0; part < nn::kNumParts; ++part) result.content_tokens.push_back(content[part]);
   result.timings.cmt_seconds = SecondsSince(start);
 

@@ -81,6 +81,9 @@ void VisitTop(Struct& c, Fn&& fn) {
   fn("default_speaker_id", c.default_speaker_id);
   fn("cmt_cond_drop_prob", c.cmt_cond_drop_prob);
   fn("srt_cond_drop_prob", c.srt_cond_drop_prob);
+  fn("cmt_speech", c.cmt_speech);
+  fn("cmt_speech_dropout", c.cmt_speech_dropout);
+  fn("cmt_speech_hidden", c.cmt_speech_hidden);
 }
 
 struct Writer {
@@ -148,6 +151,7 @@ ModelConfig SmallConfig() {
   config.cmt = TransformerConfig{96, 2, 4, 192, 0.1f};
   config.srt = TransformerConfig{96, 2, 4, 192, 0.1f};
   config.speech.hidden = 64;
+  config.cmt_speech = kCmtSpeechOwnEncoder;
   // A smaller hashed vocabulary keeps the checkpoint under 16 MB.
   config.text_buckets = 1024;
   config.speakers = {{"1", "speaker1", false}};
@@ -184,6 +188,13 @@ absl::Status ValidateConfig(const ModelConfig& c) {
   if (c.speech.kind != "default" && c.speech.kind != "whisper_base") {
     return fail("speech.kind", "must be 'default' or 'whisper_base'");
   }
+  if (c.cmt_speech != kCmtSpeechRvqEncoder && c.cmt_speech != kCmtSpeechOwnEncoder) {
+    return fail("cmt_speech", absl::StrCat("must be '", kCmtSpeechRvqEncoder, "' or '", kCmtSpeechOwnEncoder, "'"));
+  }
+  if (!(c.cmt_speech_dropout >= 0 && c.cmt_speech_dropout < 1)) {
+    return fail("cmt_speech_dropout", "must be in [0, 1)");
+  }
+  if (c.cmt_speech_hidden < 1) return fail("cmt_speech_hidden", "must be >= 1");
   if (c.speakers.empty()) return fail("speakers", "must list at least one speaker");
   if (c.SpeakerIndex(c.default_speaker_id) < 0) {
     return fail("default_speaker_id", "is not in speakers");
@@ -273,6 +284,8 @@ absl::StatusOr<ModelConfig> ConfigFromJson(const std::string& json_text) {
   auto base = PresetConfig(preset);
   if (!base.ok()) return base.status();
   ModelConfig config = *base;
+  // Configs written before cmt_speech existed were all trained this way.
+  config.cmt_speech = kCmtSpeechRvqEncoder;
   absl::Status status;
   VisitTop(config, Reader{&in, "", &status});
   auto section = [&](const char* key, auto visit, auto& target) {

@@ -105,6 +105,18 @@ struct ModelConfig {
   std::string default_speaker_id;
   float cmt_cond_drop_prob = 0.2f;   // CFG dropout in training.
   float srt_cond_drop_prob = 0.1f;
+  // The speech features the CMTs attend to. kCmtSpeechRvqEncoder: the
+  // RVQ-VAE's e_a, frozen in stage 2 (the paper's arrangement, where e_a is
+  // a pretrained Whisper). kCmtSpeechOwnEncoder: a conv encoder over the
+  // 30 fps features of its own, trained with the CMTs in stage 2, for when
+  // e_a is the default encoder, whose only training signal is stage 1's
+  // gated MSAF residual (docs/training.md, "Stage 2: CMT and SRT").
+  // config.json files without the key predate the choice: rvq_encoder.
+  std::string cmt_speech = "rvq_encoder";
+  // Dropout on the own encoder's features in training: with one minute of
+  // speech it memorises the training audio without it (docs/training.md).
+  float cmt_speech_dropout = 0.3f;
+  int cmt_speech_hidden = 32;  // Its conv channels.
 
   int tokens_per_window() const { return window_frames >> rvq.down_t; }
   int downsample_factor() const { return 1 << rvq.down_t; }
@@ -112,6 +124,9 @@ struct ModelConfig {
   // Index of `speaker_id` in `speakers`, or -1.
   int SpeakerIndex(const std::string& speaker_id) const;
 };
+
+inline constexpr char kCmtSpeechRvqEncoder[] = "rvq_encoder";
+inline constexpr char kCmtSpeechOwnEncoder[] = "own_encoder";
 
 // Presets. Both carry one placeholder speaker until training sets the list.
 ModelConfig PaperConfig();

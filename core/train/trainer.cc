@@ -13,6 +13,7 @@
 #include <optional>
 #include <regex>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -107,7 +108,8 @@ struct Stage1Batch {
 struct TokenCache {
   std::vector<torch::Tensor> tokens;      // Per part (N, T', Q_p), device.
   std::vector<torch::Tensor> cpu_tokens;  // The same on the CPU (reference spans).
-  torch::Tensor speech;                   // (N, T', code_dim)
+  torch::Tensor speech;                   // (N, T', code_dim) e_a
+  torch::Tensor frame_audio;              // (N, W, F), only for the CMTs' own speech encoder
   torch::Tensor semantic_score;           // (N, T')
   torch::Tensor speakers;                 // (N)
 };
@@ -151,7 +153,9 @@ json OptionsFingerprint(const TrainOptions& o) {
           {"mask_random_share", o.mask_random_share},
           {"style_prefix_min", o.style_prefix_min},
           {"style_prefix_max", o.style_prefix_max},
-          {"whisper_weights", o.whisper_weights}};
+          {"whisper_weights", o.whisper_weights},
+          {"stage1_from", o.stage1_from},
+          {"cmt_speech", o.cmt_speech}};
 }
 
 absl::Status ValidateOptions(const TrainOptions& o) {
@@ -205,6 +209,8 @@ class Trainer {
     if (options_.resume || !options_.resume_from.empty()) {
       PERSONA_ASSIGN_OR_RETURN(checkpoint, OpenResumeCheckpoint());
       PERSONA_RETURN_IF_ERROR(RestoreFrom(*checkpoint));
+    } else if (!options_.stage1_from.empty()) {
+      PERSONA_RETURN_IF_ERROR(ImportStage1());
     }
     PERSONA_RETURN_IF_ERROR(WriteRunConfig());
     PERSONA_ASSIGN_OR_RETURN(log_, CsvLog::Open((fs::path(options_.out_dir) / kLogFile).string(),
@@ -242,6 +248,7 @@ class Trainer {
     config_.speakers = SpeakersOf(dataset);
     config_.default_speaker_id = config_.speakers.front().id;
     if (!options_.whisper_weights.empty()) config_.speech.kind = "whisper_base";
+    if (!options_.cmt_speech.empty()) config_.cmt_speech = options_.cmt_speech;
     PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(options_.decoding_overrides, &config_.generation));
     PERSONA_RETURN_IF_ERROR(model::ValidateConfig(config_));
 
@@ -314,6 +321,40 @@ class Trainer {
 
   // ---------------------------------------------------------------- resume
 
+  // --stage1_from: the file's RVQ-VAE instead of training one. A training
+  // checkpoint names its tensors "model.<path>", an exported model "<path>".
+  absl::Status ImportStage1() {
+    const std::string& path = options_.stage1_from;
+    PERSONA_ASSIGN_OR_RETURN(model::SafetensorsFile file, model::ReadSafetensorsFile(path));
+    const std::string prefix = file.tensors.count("model.normalizer_mean") > 0 ? "model." : "";
+    model::SafetensorsFile state;
+    for (const auto& [name, record] : file.tensors) {
+      if (absl::StartsWith(name, prefix)) state.tensors[name.substr(prefix.size())] = record;
+    }
+    // Tokens of motion normalised otherwise would mean other motion.
+    auto mean = state.tensors.find("normalizer_mean");
+    auto std = state.tensors.find("normalizer_std");
+    if (mean == state.tensors.end() || std == state.tensors.end()) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": no normalisation statistics (not a PersonaGest model)"));
+    }
+    torch::NoGradGuard no_grad;
+    for (const auto& [record, ours] : {std::pair{&mean->second, net_->normalizer_mean},
+                                       std::pair{&std->second, net_->normalizer_std}}) {
+      if (record->dtype != model::TensorDtype::kF32 || at::IntArrayRef(record->shape) != ours.sizes()) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": malformed normalisation statistics"));
+      }
+      auto theirs = torch::from_blob(const_cast<char*>(record->data.data()), ours.sizes(), torch::kFloat32);
+      if (!torch::allclose(theirs, ours.to(torch::kCPU), 1e-5, 1e-6)) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "--stage1_from: ", path, " was trained with other normalisation statistics than this run's (",
+            normalizer_source_, ")"));
+      }
+    }
+    PERSONA_RETURN_IF_ERROR(model::ImportModuleState(net_, state, "rvq.", /*require_training_state=*/false, path));
+    global_step_ = options_.stage1_steps;
+    return absl::OkStatus();
+  }
+
   absl::StatusOr<CheckpointReader> OpenResumeCheckpoint() {
     std::string path = options_.resume_from;
     if (path.empty()) {
@@ -340,7 +381,11 @@ class Trainer {
     const json current = OptionsFingerprint(options_);
     std::vector<std::string> differing;
     for (auto it = current.begin(); it != current.end(); ++it) {
-      if (!saved.contains(it.key()) || saved.at(it.key()) != it.value()) differing.push_back(it.key());
+      // Options added since the checkpoint was written match it at their default (empty).
+      const bool absent_default = !saved.contains(it.key()) && it.value() == json("");
+      if (!absent_default && (!saved.contains(it.key()) || saved.at(it.key()) != it.value())) {
+        differing.push_back(it.key());
+      }
     }
     if (!differing.empty()) {
       return absl::FailedPreconditionError(absl::StrCat(
@@ -594,7 +639,7 @@ class Trainer {
     for (auto& p : rvq->parameters()) p.set_requires_grad(false);
     const int64_t count = static_cast<int64_t>(set_->windows().size());
     std::vector<std::vector<torch::Tensor>> tokens(model::nn::kNumParts);
-    std::vector<torch::Tensor> speech, scores, speakers;
+    std::vector<torch::Tensor> speech, frame_audio, scores, speakers;
     for (int64_t first = 0; first < count; first += kCacheChunk) {
       std::vector<int64_t> windows;
       for (int64_t w = first; w < std::min(count, first + kCacheChunk); ++w) windows.push_back(w);
@@ -605,6 +650,7 @@ class Trainer {
       auto indices = rvq->Tokenize(net_->SplitParts(batch.features), logits);
       for (int part = 0; part < model::nn::kNumParts; ++part) tokens[part].push_back(indices[part]);
       speech.push_back(e_a);
+      if (net_->cmt_speech_encoder()) frame_audio.push_back(batch.audio);
       scores.push_back(model::SemanticScore(logits));
       speakers.push_back(batch.speakers);
     }
@@ -613,6 +659,7 @@ class Trainer {
       cache_.cpu_tokens.push_back(cache_.tokens.back().to(torch::kCPU));
     }
     cache_.speech = torch::cat(speech);
+    if (!frame_audio.empty()) cache_.frame_audio = torch::cat(frame_audio);
     cache_.semantic_score = torch::cat(scores);
     cache_.speakers = torch::cat(speakers);
   }
@@ -622,6 +669,8 @@ class Trainer {
     for (int part = 0; part < model::nn::kNumParts; ++part) {
       cmt_parameters_.push_back(net_->cmt(part)->parameters());
     }
+    // The CMTs' own speech encoder trains with them, clipped on its own.
+    if (net_->cmt_speech_encoder()) cmt_parameters_.push_back(net_->cmt_speech_encoder()->parameters());
     for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
       srt_parameters_.push_back(net_->srt(part)->parameters());
     }
@@ -638,6 +687,7 @@ class Trainer {
       PERSONA_RETURN_IF_ERROR(checkpoint->RestoreOptimizer("srt", *srt_optimizer_, parameter_names_));
     }
     for (int part = 0; part < model::nn::kNumParts; ++part) net_->cmt(part)->train();
+    if (net_->cmt_speech_encoder()) net_->cmt_speech_encoder()->train();
     for (int part = 0; part < model::nn::kNumStyledParts; ++part) net_->srt(part)->train();
     ProgressBar bar("stage 2 CMT+SRT", total, global_step_ - first, options_.progress);
     for (int64_t step = global_step_ - first + 1; step <= total; ++step) {
@@ -663,7 +713,9 @@ class Trainer {
     const int64_t batch = static_cast<int64_t>(windows.size());
     const int64_t tokens = set_->tokens_per_window();
     auto index = torch::tensor(windows, torch::kLong).to(device_);
-    auto speech = cache_.speech.index_select(0, index);
+    auto speech = net_->CmtSpeech(
+        cache_.frame_audio.defined() ? cache_.frame_audio.index_select(0, index) : torch::Tensor(),
+        cache_.speech.index_select(0, index));
     auto score = cache_.semantic_score.index_select(0, index);
     auto speakers = cache_.speakers.index_select(0, index);
     StepLog log;
@@ -776,6 +828,12 @@ class Trainer {
     return filled;
   }
 
+  static std::string CmtSpeechText(const model::ModelConfig& config) {
+    if (config.cmt_speech == model::kCmtSpeechRvqEncoder) return "the RVQ-VAE's speech encoder, frozen";
+    return absl::StrCat("their own speech encoder (", config.cmt_speech_hidden, " channels, dropout ",
+                        config.cmt_speech_dropout, "), trained in stage 2");
+  }
+
   std::string ModelCard(const model::ModelConfig& config) const {
     const LabelCoverage& c = set_->coverage();
     std::string card = absl::StrCat("# ", config.name, "\n\n",
@@ -801,8 +859,11 @@ class Trainer {
                     "- normalisation: ", normalizer_source_, " (stored in the checkpoint)\n\n",
                     "## Training\n\n",
                     "| setting | value |\n|---|---|\n",
-                    "| stage 1 (RVQ-VAE) steps | ", o.stage1_steps, " |\n",
+                    o.stage1_from.empty()
+                        ? absl::StrCat("| stage 1 (RVQ-VAE) steps | ", o.stage1_steps, " |\n")
+                        : absl::StrCat("| stage 1 (RVQ-VAE) | from `", o.stage1_from, "` |\n"),
                     "| stage 2 (CMT + SRT) steps | ", o.stage2_steps, " |\n",
+                    "| CMT speech input | ", CmtSpeechText(config), " |\n",
                     "| batch | ", o.batch, " windows |\n",
                     "| learning rates | RVQ-VAE ", o.stage1_lr, ", CMT ", o.cmt_lr, " (x", o.lr_decay, " at ",
                     absl::StrFormat("%.0f", 100 * o.cmt_decay_at), " %), SRT ", o.srt_lr, " (x", o.lr_decay, " at ",

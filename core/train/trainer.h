@@ -77,6 +77,12 @@ struct TrainOptions {
   std::string resume_from;           // ... or this file.
   int64_t stop_after_step = 0;       // Stop (after a checkpoint) at this global step; 0 = run to the end.
 
+  // A training checkpoint or an exported model.safetensors whose RVQ-VAE
+  // (tokenizer, speech encoder, psi) replaces stage 1: stage 2 trains on it
+  // from global step stage1_steps. The file's preset and normalisation
+  // statistics must be this run's.
+  std::string stage1_from;
+  std::string cmt_speech;  // model::ModelConfig::cmt_speech; empty = the preset's.
   std::string whisper_weights;  // Converted Whisper-base safetensors: use and freeze that encoder.
   // "key=value,..." over the preset's decoding settings, written into the
   // exported config.json as the model's defaults (model::ApplyDecodingOverrides).

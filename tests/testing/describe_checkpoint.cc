@@ -3,6 +3,7 @@
 // checkpoint.md is generated with it; checkpoint_doc_test checks they agree).
 #include <cstdio>
 #include <map>
+#include <set>
 #include <string>
 
 #include "absl/strings/str_join.h"
@@ -26,10 +27,17 @@ std::map<std::string, std::string> Shapes(persona::model::ModelConfig config) {
 int main() {
   const auto small = Shapes(persona::model::SmallConfig());
   const auto paper = Shapes(persona::model::PaperConfig());
+  std::set<std::string> names;
+  for (const auto* preset : {&small, &paper}) {
+    for (const auto& [name, shape] : *preset) names.insert(name);
+  }
+  auto shape_in = [](const std::map<std::string, std::string>& shapes, const std::string& name) {
+    auto it = shapes.find(name);
+    return it == shapes.end() ? "-" : it->second.c_str();
+  };
   std::printf("| tensor | small | paper |\n|---|---|---|\n");
-  for (const auto& [name, shape] : paper) {
-    auto it = small.find(name);
-    std::printf("| `%s` | %s | %s |\n", name.c_str(), it == small.end() ? "-" : it->second.c_str(), shape.c_str());
+  for (const std::string& name : names) {
+    std::printf("| `%s` | %s | %s |\n", name.c_str(), shape_in(small, name), shape_in(paper, name));
   }
   return 0;
 }

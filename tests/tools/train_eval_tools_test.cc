@@ -65,6 +65,13 @@ TEST_F(TrainEvalToolsTest, TrainStopResumeThenEvaluate) {
   absl::StatusOr<std::string> config = ReadFileToString(root_ + "/run/model/config.json");
   ASSERT_THAT(config, IsOk());
   EXPECT_THAT(*config, HasSubstr("\"steps\": 5"));
+  // The card's command reproduces the model: without the flags that only
+  // interrupted and resumed it (exact resume gives the same numbers).
+  absl::StatusOr<std::string> card = ReadFileToString(root_ + "/run/model/MODEL_CARD.md");
+  ASSERT_THAT(card, IsOk());
+  EXPECT_THAT(*card, HasSubstr("--decoding=steps=5"));
+  EXPECT_THAT(*card, ::testing::Not(HasSubstr("--resume")));
+  EXPECT_THAT(*card, ::testing::Not(HasSubstr("--stop_after_step")));
 
   testing::CommandResult eval = testing::RunCommand(
       {testing::BinaryDir() + "/persona-eval", "--model=" + root_ + "/run/model", "--data=" + root_ + "/beat2",

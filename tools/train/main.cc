@@ -14,6 +14,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
@@ -45,6 +46,13 @@ ABSL_FLAG(int64_t, checkpoint_every, 1000, "Write a checkpoint every N steps (0 
 ABSL_FLAG(int, keep_checkpoints, 2, "Checkpoints kept in <out>/checkpoints");
 ABSL_FLAG(bool, resume, false, "Resume from the newest checkpoint in --out");
 ABSL_FLAG(std::string, resume_from, "", "Resume from this checkpoint file");
+ABSL_FLAG(std::string, cmt_speech, "",
+          "Speech input of the CMTs: rvq_encoder (the RVQ-VAE's, frozen; the paper's with Whisper) or own_encoder "
+          "(their own conv encoder, trained in stage 2); default: the preset's (small: own_encoder, paper: "
+          "rvq_encoder)");
+ABSL_FLAG(std::string, stage1_from, "",
+          "Skip stage 1: take the RVQ-VAE of this training checkpoint or exported model.safetensors (same preset and "
+          "normalisation) and train stage 2 on it");
 ABSL_FLAG(int64_t, stop_after_step, 0, "Checkpoint and stop after this global step (0 = train to the end)");
 ABSL_FLAG(std::string, decoding, "",
           "The exported model's default decoding settings over the preset's, e.g. remask_random=1 "
@@ -55,8 +63,17 @@ ABSL_FLAG(bool, progress, true, "Show a progress bar on stderr");
 
 namespace {
 
+// The command that reproduces the run: resuming gives the uninterrupted
+// run's numbers exactly, so the flags that only interrupt or resume it are
+// left out.
 std::string CommandLine(int argc, char** argv) {
-  std::vector<std::string> parts(argv, argv + argc);
+  std::vector<std::string> parts;
+  for (int i = 0; i < argc; ++i) {
+    const absl::string_view arg = argv[i];
+    const bool interrupts = arg == "--resume" || absl::StartsWith(arg, "--resume=") ||
+                            absl::StartsWith(arg, "--resume_from=") || absl::StartsWith(arg, "--stop_after_step=");
+    if (!interrupts) parts.emplace_back(arg);
+  }
   return absl::StrJoin(parts, " ");
 }
 
@@ -93,6 +110,8 @@ int main(int argc, char** argv) {
   options.keep_checkpoints = absl::GetFlag(FLAGS_keep_checkpoints);
   options.resume = absl::GetFlag(FLAGS_resume);
   options.resume_from = absl::GetFlag(FLAGS_resume_from);
+  options.stage1_from = absl::GetFlag(FLAGS_stage1_from);
+  options.cmt_speech = absl::GetFlag(FLAGS_cmt_speech);
   options.stop_after_step = absl::GetFlag(FLAGS_stop_after_step);
   options.whisper_weights = absl::GetFlag(FLAGS_whisper_weights);
   options.decoding_overrides = absl::GetFlag(FLAGS_decoding);

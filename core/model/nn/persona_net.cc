@@ -27,11 +27,20 @@ PersonaNetImpl::PersonaNetImpl(const ModelConfig& config) : config_(config) {
     srt_modules->register_module(PartKey(part), srt);
     srt_.push_back(srt);
   }
+  if (config.cmt_speech == kCmtSpeechOwnEncoder) {
+    cmt_speech_ = register_module(
+        "cmt_speech", ConvSpeechEncoder(audio::kFrameFeatureDims, config.cmt_speech_hidden, config.rvq.code_dim,
+                                        config.rvq.down_t, config.cmt_speech_dropout));
+  }
   normalizer_mean = register_buffer("normalizer_mean", torch::zeros({motion::kFrameFeatureDims}));
   normalizer_std = register_buffer("normalizer_std", torch::ones({motion::kFrameFeatureDims}));
   speaker_betas = register_buffer("speaker_betas", torch::zeros({config.num_speakers(), motion::kNumBetas}));
   default_style = register_buffer(
       "default_style", torch::zeros({config.num_speakers(), kNumStyledParts, config.srt.latent_dim}));
+}
+
+torch::Tensor PersonaNetImpl::CmtSpeech(const torch::Tensor& frame_features, const torch::Tensor& rvq_speech) {
+  return cmt_speech_ ? cmt_speech_->forward(frame_features) : rvq_speech;
 }
 
 std::vector<torch::Tensor> PersonaNetImpl::SplitParts(const torch::Tensor& features) const {

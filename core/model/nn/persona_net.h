@@ -4,6 +4,8 @@
 //              speech encoder, text embedding, psi, phoneme predictor)
 //   cmt.<part> Content Masked Transformer per body part (face included)
 //   srt.<part> Style Residual Transformer per body part (not face)
+//   cmt_speech the CMTs' own speech encoder (only with cmt_speech =
+//              own_encoder; trained in stage 2)
 //   normalizer.mean / normalizer.std   motion feature statistics (421)
 //   default_style                      (speakers, 3, srt latent) global
 //                                      style tokens of each speaker's data
@@ -33,6 +35,13 @@ class PersonaNetImpl : public torch::nn::Module {
   RvqVae& rvq() { return rvq_; }
   ContentMaskedTransformer& cmt(int part) { return cmt_[part]; }
   StyleResidualTransformer& srt(int part) { return srt_[part]; }
+  // Null unless config().cmt_speech is kCmtSpeechOwnEncoder.
+  ConvSpeechEncoder& cmt_speech_encoder() { return cmt_speech_; }
+
+  // The speech features the CMTs attend to (B, T', code_dim): their own
+  // encoding of the 30 fps `frame_features` (B, W, F), or `rvq_speech`
+  // (the RVQ-VAE's e_a) as given.
+  torch::Tensor CmtSpeech(const torch::Tensor& frame_features, const torch::Tensor& rvq_speech);
 
   // Splits normalised frame features (B, T, 421) into the four parts.
   std::vector<torch::Tensor> SplitParts(const torch::Tensor& features) const;
@@ -51,6 +60,7 @@ class PersonaNetImpl : public torch::nn::Module {
   RvqVae rvq_{nullptr};
   std::vector<ContentMaskedTransformer> cmt_;
   std::vector<StyleResidualTransformer> srt_;
+  ConvSpeechEncoder cmt_speech_{nullptr};
 };
 TORCH_MODULE(PersonaNet);
 

@@ -188,10 +188,11 @@ double QuantizerImpl::Perplexity(const torch::Tensor& indices) const {
 // ----------------------------------------------------------- speech and text
 
 ConvSpeechEncoderImpl::ConvSpeechEncoderImpl(int64_t feature_dims, int64_t hidden,
-                                             int64_t code_dim, int64_t down_t) {
+                                             int64_t code_dim, int64_t down_t, double dropout) {
   input_norm_ = register_module("input_norm",
                                 torch::nn::LayerNorm(torch::nn::LayerNormOptions({feature_dims})));
   net_ = torch::nn::Sequential();
+  dropout_ = dropout;
   net_->push_back(Conv(feature_dims, hidden, 3, 1, 1));
   net_->push_back(torch::nn::GELU());
   for (int64_t i = 0; i < down_t; ++i) {
@@ -205,7 +206,8 @@ ConvSpeechEncoderImpl::ConvSpeechEncoderImpl(int64_t feature_dims, int64_t hidde
 }
 
 torch::Tensor ConvSpeechEncoderImpl::forward(const torch::Tensor& frame_features) {
-  return ToChannels(net_->forward(ToChannels(input_norm_(frame_features))));
+  auto features = ToChannels(net_->forward(ToChannels(input_norm_(frame_features))));
+  return dropout_ > 0 ? torch::dropout(features, dropout_, is_training()) : features;
 }
 
 TextEmbeddingImpl::TextEmbeddingImpl(int64_t num_buckets, int64_t dim, int64_t downsample)

@@ -91,14 +91,17 @@ TORCH_MODULE(Quantizer);
 
 // Default speech encoder: conv stack over the data layer's 30 fps features
 // (log-mel, onset, RMS): (B, W, feature_dims) -> (B, W / 4, code_dim).
+// `dropout` on the output features (training only).
 class ConvSpeechEncoderImpl : public torch::nn::Module {
  public:
-  ConvSpeechEncoderImpl(int64_t feature_dims, int64_t hidden, int64_t code_dim, int64_t down_t);
+  ConvSpeechEncoderImpl(int64_t feature_dims, int64_t hidden, int64_t code_dim, int64_t down_t,
+                        double dropout = 0.0);
   torch::Tensor forward(const torch::Tensor& frame_features);
 
  private:
   torch::nn::LayerNorm input_norm_{nullptr};
   torch::nn::Sequential net_{nullptr};
+  double dropout_ = 0.0;
 };
 TORCH_MODULE(ConvSpeechEncoder);
 

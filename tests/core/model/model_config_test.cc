@@ -63,6 +63,25 @@ TEST(ModelConfigTest, ValidationNamesTheInconsistentField) {
   EXPECT_THAT(ValidateConfig(c), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("default_speaker_id")));
 }
 
+TEST(ModelConfigTest, CmtSpeechInputIsThePresetsAndOlderConfigsKeepTheFrozenEncoder) {
+  // The paper's CMTs read its (Whisper) speech encoder; the small preset's
+  // default encoder gets too little training in stage 1 to be read alone.
+  EXPECT_EQ(PaperConfig().cmt_speech, kCmtSpeechRvqEncoder);
+  EXPECT_EQ(SmallConfig().cmt_speech, kCmtSpeechOwnEncoder);
+  PERSONA_ASSERT_OK_AND_ASSIGN(ModelConfig round_trip, ConfigFromJson(ConfigToJson(SmallConfig())));
+  EXPECT_EQ(round_trip.cmt_speech, kCmtSpeechOwnEncoder);
+  // A config.json written before the key existed describes a model whose
+  // CMTs read the RVQ-VAE's encoder, whatever its preset.
+  PERSONA_ASSERT_OK_AND_ASSIGN(ModelConfig older, ConfigFromJson(R"({"preset": "small"})"));
+  EXPECT_EQ(older.cmt_speech, kCmtSpeechRvqEncoder);
+  EXPECT_THAT(ConfigFromJson(R"({"preset": "small", "cmt_speech": "whisper"})"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("cmt_speech")));
+  EXPECT_THAT(ConfigFromJson(R"({"preset": "small", "cmt_speech_dropout": 1.0})"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("cmt_speech_dropout")));
+  EXPECT_THAT(ConfigFromJson(R"({"preset": "small", "cmt_speech_hidden": 0})"),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("cmt_speech_hidden")));
+}
+
 TEST(ModelConfigTest, DecodingOverridesChangeOnlyTheNamedSettings) {
   DecodingOptions decoding;
   ASSERT_THAT(ApplyDecodingOverrides("remask_random=1, steps=12", &decoding), IsOk());

@@ -10,9 +10,11 @@
 #include <cmath>
 #include <filesystem>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_split.h"
 #include "core/audio/features.h"
 #include "core/data/synthetic_dataset.h"
+#include "core/model/nn/persona_net.h"
 #include "core/model/safetensors.h"
 #include "core/model/torch_gesture_model.h"
 #include "core/train/progress.h"
@@ -228,6 +230,84 @@ TEST_F(TrainerTest, CheckpointsAreSafetensorsWithEveryStateAndArePruned) {
   EXPECT_EQ(file->tensors.at("optim.cmt.cmt.upper.token_embedding.weight.step").dtype, model::TensorDtype::kI64);
   EXPECT_TRUE(file->tensors.count("optim.srt.srt.hands.style_embedding.exp_avg_sq"));
   EXPECT_TRUE(file->metadata.count("train_state"));
+}
+
+// The tensors of an exported model or a checkpoint ("model." names) under
+// `prefix`, as raw bytes by name.
+std::map<std::string, std::string> TensorsUnder(const std::string& path, const std::string& prefix) {
+  absl::StatusOr<model::SafetensorsFile> file = model::ReadSafetensorsFile(path);
+  EXPECT_THAT(file, IsOk());
+  std::map<std::string, std::string> tensors;
+  if (!file.ok()) return tensors;
+  for (const auto& [name, record] : file->tensors) {
+    std::string key = absl::StartsWith(name, "model.") ? name.substr(6) : name;
+    if (absl::StartsWith(key, prefix) && !model::nn::IsTrainingOnlyTensor(key)) tensors[key] = record.data;
+  }
+  EXPECT_FALSE(tensors.empty()) << path << " has no tensors under " << prefix;
+  return tensors;
+}
+
+TEST_F(TrainerTest, StageOneTrainsTheRvqVaeAndStageTwoTheCmtsOwnSpeechEncoder) {
+  TrainOptions options = Options(DataDir(), *root_ + "/own_speech", 3, 3, 4);
+  options.cmt_speech = model::kCmtSpeechOwnEncoder;
+  options.checkpoint_every = 1;
+  options.keep_checkpoints = 10;
+  ASSERT_THAT(RunTraining(options), IsOk());
+  const std::string checkpoints = options.out_dir + "/checkpoints/";
+  const std::string step1 = checkpoints + "checkpoint_00000001.safetensors";
+  const std::string stage1_end = checkpoints + "checkpoint_00000003.safetensors";
+  const std::string exported = options.out_dir + "/model/model.safetensors";
+  // The CMTs' own encoder ...
+  EXPECT_NE(TensorsUnder(step1, "rvq."), TensorsUnder(stage1_end, "rvq."));
+  EXPECT_EQ(TensorsUnder(step1, "cmt_speech."), TensorsUnder(stage1_end, "cmt_speech."));
+  // ... which stage 2 trains while the RVQ-VAE stays frozen.
+  EXPECT_EQ(TensorsUnder(stage1_end, "rvq."), TensorsUnder(exported, "rvq."));
+  EXPECT_NE(TensorsUnder(stage1_end, "cmt_speech."), TensorsUnder(exported, "cmt_speech."));
+
+  TrainOptions frozen = Options(DataDir(), *root_ + "/rvq_speech", 1, 1, 4);
+  frozen.cmt_speech = model::kCmtSpeechRvqEncoder;
+  absl::StatusOr<TrainResult> result = RunTraining(frozen);
+  ASSERT_THAT(result, IsOk());
+  absl::StatusOr<model::SafetensorsFile> file = model::ReadSafetensorsFile(result->model_dir + "/model.safetensors");
+  ASSERT_THAT(file, IsOk());
+  for (const auto& [name, record] : file->tensors) EXPECT_FALSE(absl::StartsWith(name, "cmt_speech.")) << name;
+
+  frozen.cmt_speech = "whisper";
+  EXPECT_THAT(RunTraining(frozen), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("cmt_speech")));
+}
+
+TEST_F(TrainerTest, StageOneFromAnotherRunTrainsOnlyStageTwoOnItsTokenizer) {
+  TrainOptions source_options = Options(DataDir(), *root_ + "/stage1_source", 3, 2, 4);
+  source_options.checkpoint_every = 5;
+  absl::StatusOr<TrainResult> trained = RunTraining(source_options);
+  ASSERT_THAT(trained, IsOk());
+  const TrainResult& source = *trained;
+  const std::string source_weights = source.model_dir + "/model.safetensors";
+  for (const std::string& from : {source_weights, *root_ + "/stage1_source/checkpoints/checkpoint_00000005.safetensors"}) {
+    TrainOptions options = Options(DataDir(), *root_ + "/stage1_reused", 3, 2, 4);
+    options.stage1_from = from;
+    absl::StatusOr<TrainResult> reused = RunTraining(options);
+    ASSERT_THAT(reused, IsOk()) << from;
+    ASSERT_EQ(reused->steps.size(), 2u) << from;
+    for (const StepLog& log : reused->steps) EXPECT_EQ(log.stage, 2);
+    EXPECT_EQ(reused->steps.front().global_step, 4);
+    const std::string weights = reused->model_dir + "/model.safetensors";
+    EXPECT_EQ(TensorsUnder(weights, "rvq."), TensorsUnder(source_weights, "rvq.")) << from;
+    EXPECT_NE(TensorsUnder(weights, "cmt."), TensorsUnder(source_weights, "cmt.")) << from;
+    absl::StatusOr<std::string> card = ReadFileToString(reused->model_dir + "/MODEL_CARD.md");
+    ASSERT_THAT(card, IsOk());
+    EXPECT_THAT(*card, HasSubstr(absl::StrCat("| stage 1 (RVQ-VAE) | from `", from, "` |")));
+  }
+
+  // Tokens of differently normalised motion would mean other motion.
+  TrainOptions other_data = Options(DataDir(), *root_ + "/stage1_other_data", 3, 2, 4);
+  other_data.data.max_clips = 3;
+  other_data.stage1_from = source_weights;
+  EXPECT_THAT(RunTraining(other_data),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("other normalisation statistics")));
+  TrainOptions missing = Options(DataDir(), *root_ + "/stage1_missing", 3, 2, 4);
+  missing.stage1_from = *root_ + "/no_such_model.safetensors";
+  EXPECT_FALSE(RunTraining(missing).ok());
 }
 
 TEST_F(TrainerTest, ExportedModelLoadsInTheServingModelAndGeneratesAWindow) {
