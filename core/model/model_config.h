@@ -113,8 +113,9 @@ struct ModelConfig {
   // gated MSAF residual (docs/training.md, "Stage 2: CMT and SRT").
   // config.json files without the key predate the choice: rvq_encoder.
   std::string cmt_speech = "rvq_encoder";
-  // Dropout on the own encoder's features in training: with one minute of
-  // speech it memorises the training audio without it (docs/training.md).
+  // Dropout on the own encoder's features in training: with the default
+  // model's 30-40 s of speech it memorises the training audio without it
+  // (docs/training.md).
   float cmt_speech_dropout = 0.3f;
   int cmt_speech_hidden = 32;  // Its conv channels.
 

@@ -71,8 +71,9 @@ class TorchGestureModel : public GestureModel {
       net_->eval();
       net_->to(device_);
       if (precision_ == "bf16") {
-        // The transformers hold nearly all the compute; the conv RVQ stays in
-        // fp32 (cheap, and closest to the reference output).
+        // The transformers hold nearly all the compute; the conv RVQ and the
+        // CMTs' own conv speech encoder stay in fp32 (cheap, and closest to
+        // the reference output).
         for (int part = 0; part < nn::kNumParts; ++part) net_->cmt(part)->to(torch::kBFloat16);
         for (int part = 0; part < nn::kNumStyledParts; ++part) net_->srt(part)->to(torch::kBFloat16);
       }

@@ -108,11 +108,27 @@ struct Stage1Batch {
 struct TokenCache {
   std::vector<torch::Tensor> tokens;      // Per part (N, T', Q_p), device.
   std::vector<torch::Tensor> cpu_tokens;  // The same on the CPU (reference spans).
-  torch::Tensor speech;                   // (N, T', code_dim) e_a
-  torch::Tensor frame_audio;              // (N, W, F), only for the CMTs' own speech encoder
+  torch::Tensor speech;                   // (N, T', code_dim) e_a, when the CMTs read it
+  torch::Tensor frame_audio;              // (N, W, F), when they have their own encoder
   torch::Tensor semantic_score;           // (N, T')
   torch::Tensor speakers;                 // (N)
 };
+
+// The CMTs' speech input the run builds: the flag, else the preset's.
+std::string EffectiveCmtSpeech(const TrainOptions& o) {
+  if (!o.cmt_speech.empty()) return o.cmt_speech;
+  absl::StatusOr<model::ModelConfig> preset = model::PresetConfig(o.preset);
+  return preset.ok() ? preset->cmt_speech : std::string();
+}
+
+// The values that fingerprint keys added since a checkpoint was written had
+// when it was: every earlier run trained stage 1 itself and its CMTs read
+// the RVQ-VAE's speech encoder.
+const std::map<std::string, json>& OlderCheckpointDefaults() {
+  static const auto* defaults = new std::map<std::string, json>{
+      {"stage1_from", ""}, {"cmt_speech", model::kCmtSpeechRvqEncoder}};
+  return *defaults;
+}
 
 json OptionsFingerprint(const TrainOptions& o) {
   // Everything that changes the numbers a run produces (not where it
@@ -155,7 +171,7 @@ json OptionsFingerprint(const TrainOptions& o) {
           {"style_prefix_max", o.style_prefix_max},
           {"whisper_weights", o.whisper_weights},
           {"stage1_from", o.stage1_from},
-          {"cmt_speech", o.cmt_speech}};
+          {"cmt_speech", EffectiveCmtSpeech(o)}};
 }
 
 absl::Status ValidateOptions(const TrainOptions& o) {
@@ -175,6 +191,11 @@ absl::Status ValidateOptions(const TrainOptions& o) {
     return absl::InvalidArgumentError("mask_random_share must be in [0, 1]");
   }
   if (o.keep_checkpoints < 1) return absl::InvalidArgumentError("keep_checkpoints must be >= 1");
+  if (!o.stage1_from.empty() && o.stop_after_step > 0 && o.stop_after_step <= o.stage1_steps) {
+    return absl::InvalidArgumentError(absl::StrCat("stop_after_step ", o.stop_after_step,
+                                                   " lies in stage 1, which --stage1_from skips (stage 2 starts at ",
+                                                   o.stage1_steps + 1, ")"));
+  }
   return absl::OkStatus();
 }
 
@@ -327,6 +348,17 @@ class Trainer {
     const std::string& path = options_.stage1_from;
     PERSONA_ASSIGN_OR_RETURN(model::SafetensorsFile file, model::ReadSafetensorsFile(path));
     const std::string prefix = file.tensors.count("model.normalizer_mean") > 0 ? "model." : "";
+    if (auto state = file.metadata.find("train_state"); state != file.metadata.end()) {
+      // A training checkpoint: its RVQ-VAE must have finished stage 1.
+      const json train_state = json::parse(state->second, nullptr, /*allow_exceptions=*/false);
+      const json options = train_state.is_object() ? train_state.value("options", json::object()) : json::object();
+      const int64_t step = train_state.is_object() ? train_state.value("global_step", int64_t{0}) : int64_t{0};
+      const int64_t its_stage1 = options.is_object() ? options.value("stage1_steps", int64_t{0}) : int64_t{0};
+      if (step < its_stage1) {
+        return absl::FailedPreconditionError(absl::StrCat("--stage1_from: ", path, " is a checkpoint at step ", step,
+                                                          ", inside its stage 1 of ", its_stage1, " steps"));
+      }
+    }
     model::SafetensorsFile state;
     for (const auto& [name, record] : file.tensors) {
       if (absl::StartsWith(name, prefix)) state.tensors[name.substr(prefix.size())] = record;
@@ -350,7 +382,13 @@ class Trainer {
             normalizer_source_, ")"));
       }
     }
-    PERSONA_RETURN_IF_ERROR(model::ImportModuleState(net_, state, "rvq.", /*require_training_state=*/false, path));
+    if (absl::Status imported =
+            model::ImportModuleState(net_, state, "rvq.", /*require_training_state=*/false, path);
+        !imported.ok()) {
+      return absl::Status(imported.code(), absl::StrCat("--stage1_from: not the RVQ-VAE of a ", config_.preset,
+                                                        " model with speech encoder '", config_.speech.kind,
+                                                        "': ", imported.message()));
+    }
     global_step_ = options_.stage1_steps;
     return absl::OkStatus();
   }
@@ -381,11 +419,13 @@ class Trainer {
     const json current = OptionsFingerprint(options_);
     std::vector<std::string> differing;
     for (auto it = current.begin(); it != current.end(); ++it) {
-      // Options added since the checkpoint was written match it at their default (empty).
-      const bool absent_default = !saved.contains(it.key()) && it.value() == json("");
-      if (!absent_default && (!saved.contains(it.key()) || saved.at(it.key()) != it.value())) {
-        differing.push_back(it.key());
+      json saved_value;
+      if (saved.contains(it.key())) {
+        saved_value = saved.at(it.key());
+      } else if (auto older = OlderCheckpointDefaults().find(it.key()); older != OlderCheckpointDefaults().end()) {
+        saved_value = older->second;
       }
+      if (saved_value != it.value()) differing.push_back(it.key());
     }
     if (!differing.empty()) {
       return absl::FailedPreconditionError(absl::StrCat(
@@ -649,8 +689,11 @@ class Trainer {
       auto logits = rvq->SemanticLogits(e_a, text);
       auto indices = rvq->Tokenize(net_->SplitParts(batch.features), logits);
       for (int part = 0; part < model::nn::kNumParts; ++part) tokens[part].push_back(indices[part]);
-      speech.push_back(e_a);
-      if (net_->cmt_speech_encoder()) frame_audio.push_back(batch.audio);
+      if (net_->cmt_speech_encoder()) {
+        frame_audio.push_back(batch.audio);
+      } else {
+        speech.push_back(e_a);
+      }
       scores.push_back(model::SemanticScore(logits));
       speakers.push_back(batch.speakers);
     }
@@ -658,7 +701,7 @@ class Trainer {
       cache_.tokens.push_back(torch::cat(tokens[part]));
       cache_.cpu_tokens.push_back(cache_.tokens.back().to(torch::kCPU));
     }
-    cache_.speech = torch::cat(speech);
+    if (!speech.empty()) cache_.speech = torch::cat(speech);
     if (!frame_audio.empty()) cache_.frame_audio = torch::cat(frame_audio);
     cache_.semantic_score = torch::cat(scores);
     cache_.speakers = torch::cat(speakers);
@@ -713,9 +756,8 @@ class Trainer {
     const int64_t batch = static_cast<int64_t>(windows.size());
     const int64_t tokens = set_->tokens_per_window();
     auto index = torch::tensor(windows, torch::kLong).to(device_);
-    auto speech = net_->CmtSpeech(
-        cache_.frame_audio.defined() ? cache_.frame_audio.index_select(0, index) : torch::Tensor(),
-        cache_.speech.index_select(0, index));
+    auto speech = cache_.frame_audio.defined() ? net_->CmtSpeech(cache_.frame_audio.index_select(0, index), {})
+                                               : cache_.speech.index_select(0, index);
     auto score = cache_.semantic_score.index_select(0, index);
     auto speakers = cache_.speakers.index_select(0, index);
     StepLog log;

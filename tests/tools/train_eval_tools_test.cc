@@ -54,7 +54,7 @@ TEST_F(TrainEvalToolsTest, TrainStopResumeThenEvaluate) {
 
   // Decoding settings are not part of what a resume must match: they only
   // set the exported model's defaults.
-  testing::CommandResult resumed = Train({"--resume", "--decoding=steps=5"});
+  testing::CommandResult resumed = Train({"--resume", "--decoding=steps=5", "--stop_after_step", "100"});
   ASSERT_EQ(resumed.exit_code, 0) << resumed.stderr_text;
   EXPECT_THAT(resumed.stderr_text, HasSubstr("model written to"));
   EXPECT_THAT(resumed.stderr_text, HasSubstr("[stage 2 CMT+SRT] 3/3"));
@@ -69,9 +69,14 @@ TEST_F(TrainEvalToolsTest, TrainStopResumeThenEvaluate) {
   // interrupted and resumed it (exact resume gives the same numbers).
   absl::StatusOr<std::string> card = ReadFileToString(root_ + "/run/model/MODEL_CARD.md");
   ASSERT_THAT(card, IsOk());
-  EXPECT_THAT(*card, HasSubstr("--decoding=steps=5"));
-  EXPECT_THAT(*card, ::testing::Not(HasSubstr("--resume")));
-  EXPECT_THAT(*card, ::testing::Not(HasSubstr("--stop_after_step")));
+  const size_t command_at = card->find("Command:\n\n    ");
+  ASSERT_NE(command_at, std::string::npos);
+  const std::string command = card->substr(command_at, card->find('\n', command_at + 14) - command_at);
+  EXPECT_THAT(command, HasSubstr("--decoding=steps=5"));
+  EXPECT_THAT(command, HasSubstr("--stage2_steps="));
+  EXPECT_THAT(command, ::testing::Not(HasSubstr("resume")));
+  EXPECT_THAT(command, ::testing::Not(HasSubstr("stop_after_step")));
+  EXPECT_THAT(command, ::testing::Not(HasSubstr(" 100"))) << "the separate value of --stop_after_step";
 
   testing::CommandResult eval = testing::RunCommand(
       {testing::BinaryDir() + "/persona-eval", "--model=" + root_ + "/run/model", "--data=" + root_ + "/beat2",

@@ -18,6 +18,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
 #include "core/model/torch_runtime.h"
 #include "core/train/progress.h"
 #include "core/train/trainer.h"
@@ -65,14 +66,22 @@ namespace {
 
 // The command that reproduces the run: resuming gives the uninterrupted
 // run's numbers exactly, so the flags that only interrupt or resume it are
-// left out.
+// left out, in every spelling absl accepts (-flag or --flag, =value or a
+// separate value).
 std::string CommandLine(int argc, char** argv) {
   std::vector<std::string> parts;
   for (int i = 0; i < argc; ++i) {
-    const absl::string_view arg = argv[i];
-    const bool interrupts = arg == "--resume" || absl::StartsWith(arg, "--resume=") ||
-                            absl::StartsWith(arg, "--resume_from=") || absl::StartsWith(arg, "--stop_after_step=");
-    if (!interrupts) parts.emplace_back(arg);
+    absl::string_view arg = argv[i];
+    absl::string_view name = arg;
+    if (!absl::ConsumePrefix(&name, "--")) absl::ConsumePrefix(&name, "-");
+    const absl::string_view flag = name.substr(0, name.find('='));
+    const bool has_value = flag.size() < name.size();
+    if (i > 0 && (flag == "resume" || flag == "noresume")) continue;
+    if (i > 0 && (flag == "resume_from" || flag == "stop_after_step")) {
+      if (!has_value) ++i;  // Its value is the next argument.
+      continue;
+    }
+    parts.emplace_back(arg);
   }
   return absl::StrJoin(parts, " ");
 }

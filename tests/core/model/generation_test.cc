@@ -333,6 +333,24 @@ TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
 
 // The reference clip reaches the Style Residual Transformer: different
 // clips give different global style tokens and different style logits.
+TEST_F(GenerationTest, ContentTransformersReadTheirOwnSpeechEncoder) {
+  torch::InferenceMode guard;
+  ASSERT_EQ(net_->config().cmt_speech, kCmtSpeechOwnEncoder);
+  ASSERT_TRUE(net_->cmt_speech_encoder());
+  GenerationResult before = Generate(net_, RandomBatch(net_, 2, 0, 9));
+  for (auto& parameter : net_->cmt_speech_encoder()->parameters()) parameter.add_(torch::randn_like(parameter));
+  GenerationResult after = Generate(net_, RandomBatch(net_, 2, 0, 9));
+  bool changed = false;
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    changed = changed || !torch::equal(before.content_tokens[part], after.content_tokens[part]);
+  }
+  EXPECT_TRUE(changed) << "the CMTs' content tokens ignore their speech encoder";
+
+  ModelConfig frozen = testing::TinyConfig();
+  frozen.cmt_speech = kCmtSpeechRvqEncoder;
+  EXPECT_FALSE(nn::PersonaNet(frozen)->cmt_speech_encoder()) << "no own encoder when the CMTs read the RVQ-VAE's";
+}
+
 TEST_F(GenerationTest, ReferenceStyleConditionsTheStyleTransformer) {
   torch::InferenceMode guard;
   auto features = [&](float amplitude, float frequency) {

@@ -90,7 +90,7 @@ Distance Compare(const std::vector<WindowResult>& a, const std::vector<WindowRes
   return {static_cast<double>(same) / std::max(total, 1), std::sqrt(squared_difference / squared_deviation)};
 }
 
-TEST_F(PrecisionTest, Bf16ChangesTheMotionLessThanAnotherSeedDoes) {
+TEST_F(PrecisionTest, Bf16StaysCloseToFp32) {
   // Near-greedy decoding isolates the numerics from sampling noise; what is
   // left of the seed is the random share of the remasking.
   DecodingOptions decoding = models_[0]->config().generation;
@@ -110,10 +110,14 @@ TEST_F(PrecisionTest, Bf16ChangesTheMotionLessThanAnotherSeedDoes) {
               "another seed: %.3f, %.3f\n",
               precision.token_agreement, precision.motion_relative_error, seed.token_agreement,
               seed.motion_relative_error);
-  // Measured on the default model: 0.91 and 0.19, against 0.65 and 0.52
-  // for another seed (0.84 and 0.31 with bf16 logits).
+  // Measured on the default model whose CMTs ignored the speech: 0.91 and
+  // 0.19, against 0.65 and 0.52 for another seed; with bf16 logits 0.84 and
+  // 0.31, the defect these bounds catch. On the current default model, whose
+  // CMTs follow the speech, 0.86 and 0.067, and another seed moves the
+  // motion little more (0.82, 0.073): the seed is no longer a yardstick, so
+  // the bounds are absolute.
   EXPECT_GE(precision.token_agreement, 0.85);
-  EXPECT_LT(precision.motion_relative_error, 0.5 * seed.motion_relative_error);
+  EXPECT_LT(precision.motion_relative_error, 0.25);
 }
 
 }  // namespace

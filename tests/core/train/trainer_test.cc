@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_split.h"
@@ -283,8 +284,10 @@ TEST_F(TrainerTest, StageOneFromAnotherRunTrainsOnlyStageTwoOnItsTokenizer) {
   ASSERT_THAT(trained, IsOk());
   const TrainResult& source = *trained;
   const std::string source_weights = source.model_dir + "/model.safetensors";
-  for (const std::string& from : {source_weights, *root_ + "/stage1_source/checkpoints/checkpoint_00000005.safetensors"}) {
-    TrainOptions options = Options(DataDir(), *root_ + "/stage1_reused", 3, 2, 4);
+  const std::string source_checkpoint = *root_ + "/stage1_source/checkpoints/checkpoint_00000005.safetensors";
+  int attempt = 0;
+  for (const std::string& from : {source_weights, source_checkpoint}) {
+    TrainOptions options = Options(DataDir(), absl::StrCat(*root_, "/stage1_reused", ++attempt), 3, 2, 4);
     options.stage1_from = from;
     absl::StatusOr<TrainResult> reused = RunTraining(options);
     ASSERT_THAT(reused, IsOk()) << from;
@@ -307,7 +310,50 @@ TEST_F(TrainerTest, StageOneFromAnotherRunTrainsOnlyStageTwoOnItsTokenizer) {
               StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("other normalisation statistics")));
   TrainOptions missing = Options(DataDir(), *root_ + "/stage1_missing", 3, 2, 4);
   missing.stage1_from = *root_ + "/no_such_model.safetensors";
-  EXPECT_FALSE(RunTraining(missing).ok());
+  EXPECT_THAT(RunTraining(missing), StatusIs(absl::StatusCode::kNotFound, HasSubstr("no_such_model.safetensors")));
+  // A stop inside the stage 1 it skips would never come.
+  TrainOptions stop_in_stage1 = Options(DataDir(), *root_ + "/stage1_stop", 3, 2, 4);
+  stop_in_stage1.stage1_from = source_weights;
+  stop_in_stage1.stop_after_step = 2;
+  EXPECT_THAT(RunTraining(stop_in_stage1), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("stage 1")));
+  // A checkpoint taken inside stage 1 holds an unfinished RVQ-VAE.
+  TrainOptions early = Options(DataDir(), *root_ + "/stage1_early", 3, 2, 4);
+  early.stop_after_step = 2;
+  ASSERT_THAT(RunTraining(early), IsOk());
+  TrainOptions from_early = Options(DataDir(), *root_ + "/stage1_from_early", 3, 2, 4);
+  from_early.stage1_from = *root_ + "/stage1_early/checkpoints/checkpoint_00000002.safetensors";
+  EXPECT_THAT(RunTraining(from_early),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("inside its stage 1 of 3 steps")));
+}
+
+TEST_F(TrainerTest, CheckpointsFromBeforeTheCmtSpeechChoiceResumeAsTheFrozenEncoder) {
+  TrainOptions options = Options(DataDir(), *root_ + "/older_checkpoint", 2, 2, 4);
+  options.cmt_speech = model::kCmtSpeechRvqEncoder;
+  options.stop_after_step = 3;
+  ASSERT_THAT(RunTraining(options), IsOk());
+  // Rewrite the checkpoint as a build before these options wrote it.
+  const std::string path = options.out_dir + "/checkpoints/checkpoint_00000003.safetensors";
+  absl::StatusOr<model::SafetensorsFile> file = model::ReadSafetensorsFile(path);
+  ASSERT_THAT(file, IsOk());
+  nlohmann::json state = nlohmann::json::parse(file->metadata.at("train_state"));
+  state["options"].erase("cmt_speech");
+  state["options"].erase("stage1_from");
+  file->metadata["train_state"] = state.dump();
+  ASSERT_THAT(model::WriteSafetensorsFile(path, *file), IsOk());
+
+  // The small preset's default is now the own encoder: not what that run built.
+  TrainOptions preset_default = options;
+  preset_default.cmt_speech.clear();
+  preset_default.stop_after_step = 0;
+  preset_default.resume = true;
+  EXPECT_THAT(RunTraining(preset_default),
+              StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("cmt_speech")));
+  TrainOptions as_written = preset_default;
+  as_written.cmt_speech = model::kCmtSpeechRvqEncoder;
+  absl::StatusOr<TrainResult> resumed = RunTraining(as_written);
+  ASSERT_THAT(resumed, IsOk());
+  EXPECT_TRUE(resumed->finished);
+  EXPECT_EQ(resumed->resumed_from_step, 3);
 }
 
 TEST_F(TrainerTest, ExportedModelLoadsInTheServingModelAndGeneratesAWindow) {
