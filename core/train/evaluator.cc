@@ -809,8 +809,8 @@ std::string EvalReport::Markdown() const {
                   "the ground truth's. BC: beat consistency (threshold 0.3, sigma 0.3 s, 2 s trims, global "
                   "orientation kept); NBC = BC / BC of the ground truth. L1div: L1 diversity of the joint positions. "
                   "Generation: ± is the std over runs. The diagnostic row (not a baseline) replays the training clip "
-                  "from 5 evenly spaced start frames, the first being the baseline's: ± is the std over those "
-                  "starts.\n\n");
+                  "from ", kReplayOffsets, " evenly spaced start frames, the first being the baseline's: ± is the "
+                  "std over those starts.\n\n");
   if (!comparisons.empty()) {
     absl::StrAppend(&md,
                     "Against the baselines (JRMSE and FGD lower, L1div closer to the truth's, BC higher for the "

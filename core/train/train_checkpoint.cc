@@ -40,8 +40,24 @@ TensorRecord ToRecord(const torch::Tensor& tensor) {
   return record;
 }
 
-absl::StatusOr<torch::Tensor> FromRecord(const TensorRecord& record, torch::ScalarType expected,
-                                         const std::string& name, const std::string& source) {
+std::string OptimizerKey(const torch::Tensor& parameter) {
+  // The key torch::optim uses for a parameter's state.
+  return c10::guts::to_string(parameter.unsafeGetTensorImpl());
+}
+
+// A checkpoint's PersonaNet tensors under their module paths.
+SafetensorsFile ModelTensorsOf(const SafetensorsFile& file) {
+  SafetensorsFile state;
+  for (const auto& [name, record] : file.tensors) {
+    if (absl::StartsWith(name, kModelPrefix)) state.tensors[name.substr(std::strlen(kModelPrefix))] = record;
+  }
+  return state;
+}
+
+}  // namespace
+
+absl::StatusOr<torch::Tensor> TensorFromRecord(const TensorRecord& record, torch::ScalarType expected,
+                                               const std::string& name, const std::string& source) {
   torch::ScalarType type;
   switch (record.dtype) {
     case TensorDtype::kF32:
@@ -68,13 +84,6 @@ absl::StatusOr<torch::Tensor> FromRecord(const TensorRecord& record, torch::Scal
   if (!record.data.empty()) std::memcpy(tensor.data_ptr(), record.data.data(), record.data.size());
   return tensor;
 }
-
-std::string OptimizerKey(const torch::Tensor& parameter) {
-  // The key torch::optim uses for a parameter's state.
-  return c10::guts::to_string(parameter.unsafeGetTensorImpl());
-}
-
-}  // namespace
 
 std::map<const void*, std::string> ParameterNames(torch::nn::Module& net) {
   std::map<const void*, std::string> names;
@@ -139,11 +148,20 @@ absl::StatusOr<CheckpointReader> CheckpointReader::Open(const std::string& path)
 }
 
 absl::Status CheckpointReader::RestoreModel(model::nn::PersonaNet& net) const {
-  SafetensorsFile state;
-  for (const auto& [name, record] : file_.tensors) {
-    if (absl::StartsWith(name, kModelPrefix)) state.tensors[name.substr(std::strlen(kModelPrefix))] = record;
+  return model::ImportState(net, ModelTensorsOf(file_), /*require_training_state=*/true, path_);
+}
+
+absl::StatusOr<ModelFile> ReadModelFile(const std::string& path) {
+  PERSONA_ASSIGN_OR_RETURN(SafetensorsFile file, model::ReadSafetensorsFile(path));
+  ModelFile model_file;
+  auto state = file.metadata.find("train_state");
+  if (state == file.metadata.end()) {
+    model_file.tensors = std::move(file);  // An exported model: names are module paths already.
+  } else {
+    model_file.train_state_json = state->second;
+    model_file.tensors = ModelTensorsOf(file);
   }
-  return model::ImportState(net, state, /*require_training_state=*/true, path_);
+  return model_file;
 }
 
 bool CheckpointReader::HasOptimizer(const std::string& name) const {
@@ -167,10 +185,10 @@ absl::Status CheckpointReader::RestoreOptimizer(const std::string& name, torch::
       if (avg_sq == file_.tensors.end() || step == file_.tensors.end()) {
         return absl::InvalidArgumentError(absl::StrCat(path_, ": incomplete optimizer state for '", prefix, "'"));
       }
-      PERSONA_ASSIGN_OR_RETURN(torch::Tensor exp_avg, FromRecord(avg->second, torch::kFloat32, avg->first, path_));
+      PERSONA_ASSIGN_OR_RETURN(torch::Tensor exp_avg, TensorFromRecord(avg->second, torch::kFloat32, avg->first, path_));
       PERSONA_ASSIGN_OR_RETURN(torch::Tensor exp_avg_sq,
-                               FromRecord(avg_sq->second, torch::kFloat32, avg_sq->first, path_));
-      PERSONA_ASSIGN_OR_RETURN(torch::Tensor steps, FromRecord(step->second, torch::kInt64, step->first, path_));
+                               TensorFromRecord(avg_sq->second, torch::kFloat32, avg_sq->first, path_));
+      PERSONA_ASSIGN_OR_RETURN(torch::Tensor steps, TensorFromRecord(step->second, torch::kInt64, step->first, path_));
       if (exp_avg.sizes() != parameter.sizes() || exp_avg_sq.sizes() != parameter.sizes()) {
         return absl::InvalidArgumentError(absl::StrCat(path_, ": optimizer state '", prefix,
                                                        "' does not match the parameter's shape"));
@@ -190,7 +208,7 @@ absl::Status CheckpointReader::RestoreGenerator(const std::string& name, at::Gen
   if (it == file_.tensors.end()) {
     return absl::InvalidArgumentError(absl::StrCat(path_, ": no state for random generator '", name, "'"));
   }
-  PERSONA_ASSIGN_OR_RETURN(torch::Tensor state, FromRecord(it->second, torch::kUInt8, it->first, path_));
+  PERSONA_ASSIGN_OR_RETURN(torch::Tensor state, TensorFromRecord(it->second, torch::kUInt8, it->first, path_));
   std::lock_guard<std::mutex> lock(generator.mutex());
   generator.set_state(state);
   return absl::OkStatus();
@@ -201,7 +219,7 @@ absl::StatusOr<std::vector<int64_t>> CheckpointReader::Indices(const std::string
   if (it == file_.tensors.end()) {
     return absl::InvalidArgumentError(absl::StrCat(path_, ": no data entry '", name, "'"));
   }
-  PERSONA_ASSIGN_OR_RETURN(torch::Tensor values, FromRecord(it->second, torch::kInt64, it->first, path_));
+  PERSONA_ASSIGN_OR_RETURN(torch::Tensor values, TensorFromRecord(it->second, torch::kInt64, it->first, path_));
   const int64_t* data = values.data_ptr<int64_t>();
   return std::vector<int64_t>(data, data + values.numel());
 }

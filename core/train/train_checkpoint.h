@@ -61,6 +61,20 @@ class CheckpointReader {
   std::string state_json_;
 };
 
+// The PersonaNet tensors of a training checkpoint or of an exported
+// model.safetensors, named by module path, and the checkpoint's train_state
+// JSON (empty for an exported model).
+struct ModelFile {
+  model::SafetensorsFile tensors;
+  std::string train_state_json;
+};
+absl::StatusOr<ModelFile> ReadModelFile(const std::string& path);
+
+// `record` as a CPU tensor of dtype `expected`; INVALID_ARGUMENT naming
+// `name` and `source` for another dtype.
+absl::StatusOr<torch::Tensor> TensorFromRecord(const model::TensorRecord& record, torch::ScalarType expected,
+                                               const std::string& name, const std::string& source);
+
 // Module-path names of `net`'s parameters, keyed by their TensorImpl, for
 // naming optimizer state.
 std::map<const void*, std::string> ParameterNames(torch::nn::Module& net);

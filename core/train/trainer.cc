@@ -13,7 +13,6 @@
 #include <optional>
 #include <regex>
 
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -346,11 +345,10 @@ class Trainer {
   // checkpoint names its tensors "model.<path>", an exported model "<path>".
   absl::Status ImportStage1() {
     const std::string& path = options_.stage1_from;
-    PERSONA_ASSIGN_OR_RETURN(model::SafetensorsFile file, model::ReadSafetensorsFile(path));
-    const std::string prefix = file.tensors.count("model.normalizer_mean") > 0 ? "model." : "";
-    if (auto state = file.metadata.find("train_state"); state != file.metadata.end()) {
+    PERSONA_ASSIGN_OR_RETURN(ModelFile file, ReadModelFile(path));
+    if (!file.train_state_json.empty()) {
       // A training checkpoint: its RVQ-VAE must have finished stage 1.
-      const json train_state = json::parse(state->second, nullptr, /*allow_exceptions=*/false);
+      const json train_state = json::parse(file.train_state_json, nullptr, /*allow_exceptions=*/false);
       const json options = train_state.is_object() ? train_state.value("options", json::object()) : json::object();
       const int64_t step = train_state.is_object() ? train_state.value("global_step", int64_t{0}) : int64_t{0};
       const int64_t its_stage1 = options.is_object() ? options.value("stage1_steps", int64_t{0}) : int64_t{0};
@@ -359,31 +357,22 @@ class Trainer {
                                                           ", inside its stage 1 of ", its_stage1, " steps"));
       }
     }
-    model::SafetensorsFile state;
-    for (const auto& [name, record] : file.tensors) {
-      if (absl::StartsWith(name, prefix)) state.tensors[name.substr(prefix.size())] = record;
-    }
     // Tokens of motion normalised otherwise would mean other motion.
-    auto mean = state.tensors.find("normalizer_mean");
-    auto std = state.tensors.find("normalizer_std");
-    if (mean == state.tensors.end() || std == state.tensors.end()) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ": no normalisation statistics (not a PersonaGest model)"));
-    }
-    torch::NoGradGuard no_grad;
-    for (const auto& [record, ours] : {std::pair{&mean->second, net_->normalizer_mean},
-                                       std::pair{&std->second, net_->normalizer_std}}) {
-      if (record->dtype != model::TensorDtype::kF32 || at::IntArrayRef(record->shape) != ours.sizes()) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": malformed normalisation statistics"));
+    for (const auto& [name, ours] : {std::pair{"normalizer_mean", net_->normalizer_mean},
+                                     std::pair{"normalizer_std", net_->normalizer_std}}) {
+      auto record = file.tensors.tensors.find(name);
+      if (record == file.tensors.tensors.end()) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": no ", name, " (not a PersonaGest model)"));
       }
-      auto theirs = torch::from_blob(const_cast<char*>(record->data.data()), ours.sizes(), torch::kFloat32);
-      if (!torch::allclose(theirs, ours.to(torch::kCPU), 1e-5, 1e-6)) {
+      PERSONA_ASSIGN_OR_RETURN(torch::Tensor theirs, TensorFromRecord(record->second, torch::kFloat32, name, path));
+      if (theirs.sizes() != ours.sizes() || !torch::allclose(theirs, ours.to(torch::kCPU), 1e-5, 1e-6)) {
         return absl::FailedPreconditionError(absl::StrCat(
             "--stage1_from: ", path, " was trained with other normalisation statistics than this run's (",
             normalizer_source_, ")"));
       }
     }
     if (absl::Status imported =
-            model::ImportModuleState(net_, state, "rvq.", /*require_training_state=*/false, path);
+            model::ImportModuleState(net_, file.tensors, "rvq.", /*require_training_state=*/false, path);
         !imported.ok()) {
       return absl::Status(imported.code(), absl::StrCat("--stage1_from: not the RVQ-VAE of a ", config_.preset,
                                                         " model with speech encoder '", config_.speech.kind,
@@ -756,8 +745,9 @@ class Trainer {
     const int64_t batch = static_cast<int64_t>(windows.size());
     const int64_t tokens = set_->tokens_per_window();
     auto index = torch::tensor(windows, torch::kLong).to(device_);
-    auto speech = cache_.frame_audio.defined() ? net_->CmtSpeech(cache_.frame_audio.index_select(0, index), {})
-                                               : cache_.speech.index_select(0, index);
+    auto speech = cache_.frame_audio.defined()
+                      ? net_->cmt_speech_encoder()->forward(cache_.frame_audio.index_select(0, index))
+                      : cache_.speech.index_select(0, index);
     auto score = cache_.semantic_score.index_select(0, index);
     auto speakers = cache_.speakers.index_select(0, index);
     StepLog log;
