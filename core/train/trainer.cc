@@ -13,6 +13,7 @@
 #include <optional>
 #include <regex>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -54,6 +55,30 @@ double SecondsSince(Clock::time_point start) {
 }
 
 std::string Cell(double value) { return absl::StrFormat("%.9g", value); }
+
+// The steps of a training log written by RecordStep; empty cells are values
+// a step did not compute.
+absl::StatusOr<std::vector<StepLog>> ReadStepLogs(const std::string& path) {
+  PERSONA_ASSIGN_OR_RETURN(CsvTable table, ReadCsv(path));
+  std::vector<StepLog> steps;
+  for (const auto& row : table.rows) {
+    StepLog log;
+    bool parsed = absl::SimpleAtoi(row.at("stage"), &log.stage) && absl::SimpleAtoi(row.at("step"), &log.step) &&
+                  absl::SimpleAtoi(row.at("global_step"), &log.global_step) &&
+                  absl::SimpleAtod(row.at("elapsed_s"), &log.elapsed_seconds);
+    for (const auto& [column, cell] : row) {
+      if (cell.empty() || column == "stage" || column == "step" || column == "global_step" || column == "elapsed_s") {
+        continue;
+      }
+      parsed = parsed && absl::SimpleAtod(cell, &log.values[column]);
+    }
+    if (!parsed) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": row ", steps.size() + 1, " is not a training step"));
+    }
+    steps.push_back(std::move(log));
+  }
+  return steps;
+}
 
 // The epoch-wise shuffled window order of one stage; its whole state is
 // (order, cursor, epoch), saved in checkpoints.
@@ -233,10 +258,14 @@ class Trainer {
       PERSONA_RETURN_IF_ERROR(ImportStage1());
     }
     PERSONA_RETURN_IF_ERROR(WriteRunConfig());
-    PERSONA_ASSIGN_OR_RETURN(log_, CsvLog::Open((fs::path(options_.out_dir) / kLogFile).string(),
-                                                TrainLogColumns(), result_.resumed_from_step > 0
-                                                                       ? result_.resumed_from_step
-                                                                       : -1));
+    const std::string log_path = (fs::path(options_.out_dir) / kLogFile).string();
+    PERSONA_ASSIGN_OR_RETURN(log_, CsvLog::Open(log_path, TrainLogColumns(),
+                                                result_.resumed_from_step > 0 ? result_.resumed_from_step : -1));
+    // The model card sums up the whole run, so a resumed run reads back the
+    // steps its log kept from the invocations before it.
+    if (result_.resumed_from_step > 0) {
+      PERSONA_ASSIGN_OR_RETURN(run_steps_, ReadStepLogs(log_path));
+    }
     PERSONA_ASSIGN_OR_RETURN(bool stopped, RunStage1(checkpoint ? &*checkpoint : nullptr));
     if (!stopped) {
       PERSONA_ASSIGN_OR_RETURN(stopped, RunStage2(checkpoint ? &*checkpoint : nullptr));
@@ -497,6 +526,7 @@ class Trainer {
                                               {"elapsed_s", absl::StrFormat("%.3f", log.elapsed_seconds)}};
     for (const auto& [column, value] : log.values) row[column] = Cell(value);
     PERSONA_RETURN_IF_ERROR(log_->Append(row));
+    run_steps_.push_back(log);
     result_.steps.push_back(std::move(log));
     return absl::OkStatus();
   }
@@ -882,7 +912,7 @@ class Trainer {
                       train_frames_, " frames (", absl::StrFormat("%.1f", train_frames_ / 30.0 / 60.0), " min)\n");
     }
     std::vector<std::string> names;
-    for (const auto& s : config.speakers) names.push_back(absl::StrCat(s.id, " (", s.name, ")"));
+    for (const auto& s : config.speakers) names.push_back(absl::StrCat(s.name, " (id ", s.id, ")"));
     absl::StrAppend(&card, "- speakers: ", absl::StrJoin(names, ", "), "\n",
                     "- ", set_->windows().size(), " training windows of ", set_->window_frames(),
                     " frames at stride ", o.window_stride, "\n",
@@ -942,7 +972,7 @@ class Trainer {
     std::string table = "| stage | value | mean |\n|---|---|---|\n";
     for (int stage : {1, 2}) {
       std::vector<const StepLog*> logs;
-      for (const StepLog& log : result_.steps) {
+      for (const StepLog& log : run_steps_) {
         if (log.stage == stage) logs.push_back(&log);
       }
       if (logs.empty()) continue;
@@ -1025,6 +1055,7 @@ class Trainer {
   int64_t global_step_ = 0;
   double elapsed_before_ = 0;
   TrainResult result_;
+  std::vector<StepLog> run_steps_;  // Every step of the run, those of earlier invocations included.
 };
 
 }  // namespace

@@ -72,6 +72,17 @@ std::vector<std::string> LogWithoutTimes(const std::string& path) {
   return rows;
 }
 
+// The model card's table of final training losses.
+std::string FinalLossesOf(const std::string& model_dir) {
+  absl::StatusOr<std::string> card = ReadFileToString(model_dir + "/MODEL_CARD.md");
+  EXPECT_THAT(card, IsOk());
+  if (!card.ok()) return "";
+  const size_t begin = card->find("Final training losses");
+  EXPECT_NE(begin, std::string::npos) << *card;
+  if (begin == std::string::npos) return "";
+  return card->substr(begin, card->find("\n## ", begin) - begin);
+}
+
 class TrainerTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -195,6 +206,12 @@ TEST_F(TrainerTest, ResumingReproducesTheUninterruptedRunExactly) {
   ASSERT_THAT(a, IsOk());
   ASSERT_THAT(b, IsOk());
   EXPECT_TRUE(*a == *b) << "the exported weights differ";
+
+  // The card sums up the whole run, not only the last invocation's steps.
+  const std::string straight_losses = FinalLossesOf(reference->model_dir);
+  EXPECT_THAT(straight_losses, HasSubstr("| 1 | rec_l1 |"));
+  EXPECT_THAT(straight_losses, HasSubstr("| 2 | cmt_loss |"));
+  EXPECT_EQ(FinalLossesOf(third->model_dir), straight_losses);
 }
 
 TEST_F(TrainerTest, ResumeRefusesOptionsThatChangeTheNumbers) {
