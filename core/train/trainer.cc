@@ -133,7 +133,6 @@ struct TokenCache {
   std::vector<torch::Tensor> tokens;      // Per part (N, T', Q_p), device.
   std::vector<torch::Tensor> cpu_tokens;  // The same on the CPU (reference spans).
   torch::Tensor speech;                   // (N, T', code_dim) e_a, when the CMTs read it
-  torch::Tensor frame_audio;              // (N, W, F), when they have their own encoder
   torch::Tensor semantic_score;           // (N, T')
   torch::Tensor speakers;                 // (N)
 };
@@ -533,12 +532,24 @@ class Trainer {
 
   // ---------------------------------------------------------------- stage 1
 
+  // The frame audio features (B, W, F) of `windows`, on the device.
+  torch::Tensor WindowAudio(const std::vector<int64_t>& windows) const {
+    const int64_t frames = set_->window_frames();
+    auto audio = torch::empty({static_cast<int64_t>(windows.size()), frames, audio::kFrameFeatureDims});
+    for (size_t b = 0; b < windows.size(); ++b) {
+      const WindowRef& ref = set_->windows()[windows[b]];
+      const TrainingClip& clip = set_->clips()[ref.clip];
+      std::copy_n(clip.audio_features.data() + static_cast<size_t>(ref.start) * audio::kFrameFeatureDims,
+                  frames * audio::kFrameFeatureDims, audio[static_cast<int64_t>(b)].data_ptr<float>());
+    }
+    return audio.to(device_);
+  }
+
   Stage1Batch MakeStage1Batch(const std::vector<int64_t>& windows) {
     const int64_t batch = static_cast<int64_t>(windows.size());
     const int64_t frames = set_->window_frames(), tokens = set_->tokens_per_window();
     const int classes = config_.rvq.num_semantic_classes;
     auto features = torch::empty({batch, frames, motion::kFrameFeatureDims});
-    auto audio = torch::empty({batch, frames, audio::kFrameFeatureDims});
     auto words = torch::zeros({batch, frames}, torch::kLong);
     auto intensity = torch::zeros({batch, tokens});
     auto sem_targets = torch::zeros({batch, tokens, classes});
@@ -552,8 +563,6 @@ class Trainer {
       const TrainingClip& clip = set_->clips()[ref.clip];
       std::copy_n(clip.features.data() + static_cast<size_t>(ref.start) * motion::kFrameFeatureDims,
                   frames * motion::kFrameFeatureDims, features[b].data_ptr<float>());
-      std::copy_n(clip.audio_features.data() + static_cast<size_t>(ref.start) * audio::kFrameFeatureDims,
-                  frames * audio::kFrameFeatureDims, audio[b].data_ptr<float>());
       auto* word_row = words[b].data_ptr<int64_t>();
       for (int64_t t = 0; t < frames; ++t) word_row[t] = clip.word_ids[ref.start + t];
       TokenLabels labels = set_->Labels(static_cast<int>(windows[b]), classes);
@@ -572,7 +581,7 @@ class Trainer {
     }
     Stage1Batch out;
     out.features = features.to(device_);
-    out.audio = audio.to(device_);
+    out.audio = WindowAudio(windows);
     if (whisper) out.mel = torch::stack(mels).to(device_);
     if (words_on_) out.words = words.to(device_);
     if (semantic_on_) out.intensity = intensity.to(device_);
@@ -698,7 +707,7 @@ class Trainer {
     for (auto& p : rvq->parameters()) p.set_requires_grad(false);
     const int64_t count = static_cast<int64_t>(set_->windows().size());
     std::vector<std::vector<torch::Tensor>> tokens(model::nn::kNumParts);
-    std::vector<torch::Tensor> speech, frame_audio, scores, speakers;
+    std::vector<torch::Tensor> speech, scores, speakers;
     for (int64_t first = 0; first < count; first += kCacheChunk) {
       std::vector<int64_t> windows;
       for (int64_t w = first; w < std::min(count, first + kCacheChunk); ++w) windows.push_back(w);
@@ -708,11 +717,7 @@ class Trainer {
       auto logits = rvq->SemanticLogits(e_a, text);
       auto indices = rvq->Tokenize(net_->SplitParts(batch.features), logits);
       for (int part = 0; part < model::nn::kNumParts; ++part) tokens[part].push_back(indices[part]);
-      if (net_->cmt_speech_encoder()) {
-        frame_audio.push_back(batch.audio);
-      } else {
-        speech.push_back(e_a);
-      }
+      if (!net_->cmt_speech_encoder()) speech.push_back(e_a);
       scores.push_back(model::SemanticScore(logits));
       speakers.push_back(batch.speakers);
     }
@@ -721,7 +726,6 @@ class Trainer {
       cache_.cpu_tokens.push_back(cache_.tokens.back().to(torch::kCPU));
     }
     if (!speech.empty()) cache_.speech = torch::cat(speech);
-    if (!frame_audio.empty()) cache_.frame_audio = torch::cat(frame_audio);
     cache_.semantic_score = torch::cat(scores);
     cache_.speakers = torch::cat(speakers);
   }
@@ -775,9 +779,11 @@ class Trainer {
     const int64_t batch = static_cast<int64_t>(windows.size());
     const int64_t tokens = set_->tokens_per_window();
     auto index = torch::tensor(windows, torch::kLong).to(device_);
-    auto speech = cache_.frame_audio.defined()
-                      ? net_->cmt_speech_encoder()->forward(cache_.frame_audio.index_select(0, index))
-                      : cache_.speech.index_select(0, index);
+    // The CMTs' own encoder reads the windows' frame features, copied from
+    // the training set per batch: a per-window cache would hold every
+    // overlapping window's frames (6.4x the clips' size at stride 20).
+    auto speech = net_->cmt_speech_encoder() ? net_->cmt_speech_encoder()->forward(WindowAudio(windows))
+                                             : cache_.speech.index_select(0, index);
     auto score = cache_.semantic_score.index_select(0, index);
     auto speakers = cache_.speakers.index_select(0, index);
     StepLog log;
