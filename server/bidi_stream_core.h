@@ -87,6 +87,15 @@ class BidiStreamCore {
     if (!more) reads_closed_ = true;
   }
 
+  // Whether the stream is ending without the client's half-close: Finish
+  // was requested or the RPC was cancelled. A read that fails then is not
+  // the end of the client's input.
+  bool EndingWithoutHalfClose() const {
+    absl::MutexLock lock(&mu_);
+    // The context is valid until Finish, which follows finish_requested_.
+    return finish_requested_ || (rpc_context_ != nullptr && rpc_context_->IsCancelled());
+  }
+
   // When the read in flight started; nullopt when none is (the server is not
   // waiting for the client).
   std::optional<absl::Time> ReadingSince() const {

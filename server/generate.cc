@@ -37,6 +37,10 @@ absl::Status GenerateStream::HandleRequest(const persona::v1::GenerateRequest& r
           !status.ok()) {
         return status;
       }
+      if (!persona::v1::ResultFormat_IsValid(request.config().result_format())) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("config.result_format ", request.config().result_format(), " is not a ResultFormat"));
+      }
       {
         absl::MutexLock lock(&mu_);
         configured_ = true;

@@ -132,15 +132,16 @@ absl::StatusOr<engine::SessionOptions> SessionOptionsFromProto(const persona::v1
   } else {
     return absl::InvalidArgumentError("audio.encoding must be AUDIO_ENCODING_PCM_S16LE or AUDIO_ENCODING_PCM_F32LE");
   }
-  options.audio.sample_rate_hz = static_cast<int>(audio.sample_rate_hz());
-  options.audio.num_channels = audio.num_channels() == 0 ? 1 : static_cast<int>(audio.num_channels());
   if (audio.sample_rate_hz() < 8000 || audio.sample_rate_hz() > 48000) {
     return absl::InvalidArgumentError(
         absl::StrCat("audio.sample_rate_hz ", audio.sample_rate_hz(), " not supported (8000..48000)"));
   }
-  if (options.audio.num_channels > 8) {
+  // Checked on the unsigned field, before the narrowing to int.
+  if (audio.num_channels() > 8) {
     return absl::InvalidArgumentError(absl::StrCat("audio.num_channels ", audio.num_channels(), " (at most 8)"));
   }
+  options.audio.sample_rate_hz = static_cast<int>(audio.sample_rate_hz());
+  options.audio.num_channels = audio.num_channels() == 0 ? 1 : static_cast<int>(audio.num_channels());
   PERSONA_RETURN_IF_ERROR(ApplyGenerationOptions(config.options(), engine, limits, &options));
   return options;
 }

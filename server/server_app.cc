@@ -153,6 +153,7 @@ void ServerApp::Housekeeping() {
     }
     // Readiness: not while draining, nor while every session slot is taken,
     // so balancers send new streams elsewhere.
+    absl::MutexLock lock(&readiness_mu_);
     const bool now_ready = engine_->accepting_sessions() && engine_->active_sessions() < options_.max_sessions;
     if (now_ready != ready) {
       server_->GetHealthCheckService()->SetServingStatus(kReadinessService, now_ready);
@@ -164,8 +165,11 @@ void ServerApp::Housekeeping() {
 void ServerApp::DrainAndStop() {
   if (server_ == nullptr) return;
   metrics_->SetDraining(true);
-  engine_->StopAcceptingSessions();
-  server_->GetHealthCheckService()->SetServingStatus(kReadinessService, false);
+  {
+    absl::MutexLock lock(&readiness_mu_);
+    engine_->StopAcceptingSessions();
+    server_->GetHealthCheckService()->SetServingStatus(kReadinessService, false);
+  }
   PERSONA_LOG(Info) << "draining" << LogField("active_sessions", engine_->active_sessions())
                     << LogField("deadline_seconds", options_.drain_deadline_seconds);
   // Shutdown refuses new RPCs, waits for in-flight ones until the deadline,

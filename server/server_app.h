@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "core/engine/engine.h"
 #include "core/model/gesture_model.h"
@@ -72,6 +73,9 @@ class ServerApp {
   std::unique_ptr<grpc::Server> server_;
   std::thread housekeeping_;
   absl::Notification stop_housekeeping_;
+  // Serialises readiness updates, so a housekeeping tick computed before a
+  // drain cannot report SERVING after the drain reported NOT_SERVING.
+  absl::Mutex readiness_mu_;
   int grpc_port_ = 0;
   int metrics_port_ = -1;
 };

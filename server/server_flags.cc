@@ -82,7 +82,10 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   // Above two windows of audio (2 x 4.27 s), so a paused session always has
   // a window it can run.
   if (options.max_buffered_audio_seconds < 10) return fail("max_buffered_audio_seconds", "must be >= 10");
-  if (options.max_chunk_bytes < 1024) return fail("max_chunk_bytes", "must be >= 1024");
+  // gRPC's receive limit (an int) is twice the chunk bound.
+  if (options.max_chunk_bytes < 1024 || options.max_chunk_bytes > (int64_t{256} << 20)) {
+    return fail("max_chunk_bytes", "must be in [1024, 268435456] (256 MiB)");
+  }
   if (options.idle_timeout_seconds <= 0) return fail("idle_timeout_seconds", "must be > 0");
   if (options.stalled_reader_timeout_seconds <= 0) return fail("stalled_reader_timeout_seconds", "must be > 0");
   if (options.max_stream_audio_seconds <= 0) return fail("max_stream_audio_seconds", "must be > 0");

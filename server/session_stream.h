@@ -156,7 +156,9 @@ class SessionStream : public engine::FrameSink,
     request_.Clear();
     if (!ok) {
       core_.ReadHandled(/*more=*/false);
-      OnHalfClose();
+      // Reads fail on cancellation too: no half-close then (no final windows,
+      // no generation of a partial upload); OnCancel cleans up.
+      if (!core_.EndingWithoutHalfClose()) OnHalfClose();
       return;
     }
     const absl::Status status = HandleRequest(request);

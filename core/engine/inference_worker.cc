@@ -155,6 +155,25 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
   for (Job& job : jobs) requests.push_back(std::move(job.request));
   model::BatchTimings timings;
   auto results = model_->GenerateWindows(requests, &timings);
+  std::vector<absl::StatusOr<model::WindowResult>> outcomes;
+  outcomes.reserve(jobs.size());
+  if (results.ok()) {
+    for (model::WindowResult& result : *results) outcomes.push_back(std::move(result));
+  } else if (jobs.size() == 1) {
+    outcomes.push_back(results.status());
+  } else {
+    // One request's error (or a batch too big for the device) must not fail
+    // the other sessions: each window runs again on its own and keeps its
+    // own outcome.
+    for (const model::WindowRequest& request : requests) {
+      auto alone = model_->GenerateWindows(absl::MakeConstSpan(&request, 1), &timings);
+      if (alone.ok()) {
+        outcomes.push_back(std::move(alone->front()));
+      } else {
+        outcomes.push_back(alone.status());
+      }
+    }
+  }
   const double compute = absl::ToDoubleSeconds(absl::Now() - start);
   if (observer_ != nullptr) observer_->OnBatch(static_cast<int>(jobs.size()), compute);
   for (size_t i = 0; i < jobs.size(); ++i) {
@@ -163,11 +182,7 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
     stats.compute_seconds = compute / static_cast<double>(jobs.size());
     stats.batch_size = static_cast<int>(jobs.size());
     if (observer_ != nullptr) observer_->OnQueueWait(stats.queue_seconds);
-    if (results.ok()) {
-      jobs[i].window_done(std::move((*results)[i]), stats);
-    } else {
-      jobs[i].window_done(results.status(), stats);
-    }
+    jobs[i].window_done(std::move(outcomes[i]), stats);
   }
 }
 

@@ -12,6 +12,8 @@ namespace persona::engine {
 namespace {
 
 constexpr int kMelBins = audio::kNumMels;
+// Pushed audio is fed to the feature extractor 0.1 s at a time (PushMono).
+constexpr size_t kExtractSliceSamples = audio::kSampleRateHz / 10;
 
 double SamplesToSeconds(int64_t samples) { return static_cast<double>(samples) / audio::kSampleRateHz; }
 
@@ -122,17 +124,25 @@ absl::Status Session::PushMono(absl::Span<const float> mono, bool* pause) {
   // Resampling is the costly part of a push; it runs outside mu_.
   std::vector<float> resampled;
   PERSONA_RETURN_IF_ERROR(resampler_->Process(mono, &resampled));
-  absl::MutexLock lock(&mu_);
-  if (closed_) return absl::FailedPreconditionError("session is closed");
-  const absl::Time now = absl::Now();
-  if (first_audio_time_ == absl::InfinitePast() && !mono.empty()) first_audio_time_ = now;
-  FeedExtractorLocked(resampled);
-  arrivals_.emplace_back(features_.total_samples(), now);
-  if (observer_ != nullptr) observer_->OnAudioReceived(SamplesToSeconds(static_cast<int64_t>(resampled.size())));
-  PERSONA_RETURN_IF_ERROR(MaybeSubmitLocked());
-  // Pause only while a window is in the model: its completion lifts it.
-  if (in_flight_ && BufferedAudioSecondsLocked() > limits_.max_buffered_audio_seconds) paused_ = true;
-  if (pause != nullptr) *pause = paused_;
+  // Feature extraction needs mu_, which the worker's callbacks take too: a
+  // large chunk goes in slices, so one session's push never holds up the
+  // worker (and with it every other session) for more than a slice.
+  absl::Span<const float> rest(resampled);
+  do {
+    const absl::Span<const float> slice = rest.subspan(0, kExtractSliceSamples);
+    rest.remove_prefix(slice.size());
+    absl::MutexLock lock(&mu_);
+    if (closed_) return absl::FailedPreconditionError("session is closed");
+    const absl::Time now = absl::Now();
+    if (first_audio_time_ == absl::InfinitePast() && !mono.empty()) first_audio_time_ = now;
+    FeedExtractorLocked(slice);
+    arrivals_.emplace_back(features_.total_samples(), now);
+    if (observer_ != nullptr) observer_->OnAudioReceived(SamplesToSeconds(static_cast<int64_t>(slice.size())));
+    PERSONA_RETURN_IF_ERROR(MaybeSubmitLocked());
+    // Pause only while a window is in the model: its completion lifts it.
+    if (in_flight_ && BufferedAudioSecondsLocked() > limits_.max_buffered_audio_seconds) paused_ = true;
+    if (rest.empty() && pause != nullptr) *pause = paused_;
+  } while (!rest.empty());
   return absl::OkStatus();
 }
 
@@ -314,6 +324,16 @@ absl::Status Session::MaybeSubmitLocked() {
   return absl::OkStatus();
 }
 
+bool Session::SubmitFromCallbackLocked() {
+  const absl::Status submitted = MaybeSubmitLocked();
+  if (submitted.ok()) return true;
+  // MaybeSubmitLocked closed the session; no caller hears its error here.
+  Outgoing error(Outgoing::kError);
+  error.status = submitted;
+  outbox_.push_back(std::move(error));
+  return false;
+}
+
 void Session::MaybeLiftPauseLocked() {
   if (!paused_ || closed_) return;
   if (!in_flight_ || BufferedAudioSecondsLocked() < limits_.max_buffered_audio_seconds / 2) {
@@ -327,14 +347,14 @@ void Session::OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCo
     absl::MutexLock lock(&mu_);
     if (closed_) return;
     if (!style.ok()) {
-      FailLocked(absl::InvalidArgumentError(absl::StrCat("style reference: ", style.status().message())),
+      // The code stays the model's: a bad clip is INVALID_ARGUMENT, a worker
+      // that stopped UNAVAILABLE.
+      FailLocked(absl::Status(style.status().code(), absl::StrCat("style reference: ", style.status().message())),
                  /*notify_sink=*/true);
     } else {
       style_ = *std::move(style);
       style_ready_ = true;
-      if (absl::Status submitted = MaybeSubmitLocked(); !submitted.ok()) {
-        FailLocked(submitted, /*notify_sink=*/true);
-      }
+      SubmitFromCallbackLocked();
     }
   }
   Deliver();
@@ -353,16 +373,7 @@ void Session::OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result
       overlap_add_.AddWindow(k, result->motion_features);
       ++next_window_;
       EmitFinalLocked();
-      if (!closed_) {
-        if (absl::Status submitted = MaybeSubmitLocked(); !submitted.ok()) {
-          // FailLocked already closed the session; the sink must hear of it.
-          Outgoing error(Outgoing::kError);
-          error.status = submitted;
-          outbox_.push_back(std::move(error));
-        } else {
-          MaybeLiftPauseLocked();
-        }
-      }
+      if (!closed_ && SubmitFromCallbackLocked()) MaybeLiftPauseLocked();
     }
   }
   Deliver();

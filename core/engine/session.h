@@ -130,6 +130,9 @@ class Session {
   // A failure (queue full, worker stopping) closes the session and is
   // returned; the caller decides whether the sink hears of it.
   absl::Status MaybeSubmitLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // MaybeSubmitLocked for the worker's callbacks: a refusal goes to the sink
+  // as an error. False when it refused (the session is closed).
+  bool SubmitFromCallbackLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::StatusOr<model::WindowRequest> BuildRequestLocked(int64_t k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // After a window or end of audio: lift a pause the engine can no longer
   // lift itself, or once the backlog has halved.

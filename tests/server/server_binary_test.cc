@@ -73,16 +73,26 @@ TEST_F(ServerBinaryTest, LogsPortsVersionBlasThreadsThenExitsCleanlyOnSigterm) {
   EXPECT_EQ(*code, 0);
 }
 
-TEST_F(ServerBinaryTest, RefusesToStartWithABadModelDirectory) {
-  testing::Subprocess server({testing::BinaryDir() + "/persona-server", "--port=0", "--metrics_port=-1",
-                              "--model=" + dir_ + "/missing"});
+// Runs persona-server with `flag`, expecting it to refuse to start with an
+// error that contains `cause`.
+void ExpectRefusesToStart(const std::string& flag, const std::string& cause) {
+  testing::Subprocess server({testing::BinaryDir() + "/persona-server", "--port=0", "--metrics_port=-1", flag});
   auto code = server.Wait(absl::Seconds(120));
-  ASSERT_TRUE(code.has_value());
-  EXPECT_NE(*code, 0);
+  ASSERT_TRUE(code.has_value()) << flag;
+  EXPECT_NE(*code, 0) << flag;
   bool named = false;
-  for (const std::string& line : server.stderr_lines()) named = named || line.find("missing") != std::string::npos;
-  while (auto line = server.ReadStderrLine(absl::Milliseconds(100))) named = named || line->find("missing") != std::string::npos;
-  EXPECT_TRUE(named) << "the error names the directory";
+  for (const std::string& line : server.stderr_lines()) named = named || line.find(cause) != std::string::npos;
+  while (auto line = server.ReadStderrLine(absl::Milliseconds(100))) named = named || line->find(cause) != std::string::npos;
+  EXPECT_TRUE(named) << flag << ": the error should name " << cause;
+}
+
+TEST_F(ServerBinaryTest, RefusesToStartWithABadModelDirectory) {
+  ExpectRefusesToStart("--model=" + dir_ + "/missing", "missing");
+}
+
+TEST_F(ServerBinaryTest, RefusesAChunkBoundPastWhatGrpcCanReceive) {
+  // Twice the bound is gRPC's receive limit, an int: 2 GiB would overflow it.
+  ExpectRefusesToStart("--max_chunk_bytes=2147483648", "max_chunk_bytes");
 }
 
 TEST_F(ServerBinaryTest, SigtermMidStreamStillDeliversEveryOwedFrame) {

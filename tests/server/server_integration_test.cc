@@ -217,6 +217,8 @@ TEST_F(ServerIntegrationTest, EachBadInputGetsItsCodeWhileAHealthyStreamComplete
   auto* clip = wrong_shape.mutable_config()->mutable_options()->mutable_style()->mutable_clip();
   clip->set_num_frames(10);
   for (int i = 0; i < 10 * 160; ++i) clip->add_poses(0.0f);  // 160 per frame, not 165.
+  StreamGesturesRequest huge_channel_count = Config();
+  huge_channel_count.mutable_config()->mutable_audio()->set_num_channels(0x80000000u);  // Negative as an int.
   const float nan = std::nanf("");
   const std::string nan_bytes(reinterpret_cast<const char*>(&nan), 4);
   const std::vector<Case> cases = {
@@ -224,6 +226,8 @@ TEST_F(ServerIntegrationTest, EachBadInputGetsItsCodeWhileAHealthyStreamComplete
       {"unknown speaker", {unknown_speaker}, grpc::StatusCode::INVALID_ARGUMENT, "unknown speaker_id '99'"},
       {"unsupported sample rate", {Config(96000)}, grpc::StatusCode::INVALID_ARGUMENT, "sample_rate_hz 96000"},
       {"unsupported encoding", {bad_encoding}, grpc::StatusCode::INVALID_ARGUMENT, "audio.encoding"},
+      {"channel count past int", {huge_channel_count}, grpc::StatusCode::INVALID_ARGUMENT,
+       "audio.num_channels 2147483648"},
       {"odd s16 byte count", {Config(), Audio("abc"), End()}, grpc::StatusCode::INVALID_ARGUMENT, "byte"},
       {"NaN samples", {Config(16000, persona::v1::AUDIO_ENCODING_PCM_F32LE), Audio(nan_bytes)},
        grpc::StatusCode::INVALID_ARGUMENT, "nan"},
@@ -318,6 +322,21 @@ TEST_F(ServerIntegrationTest, GenerateRejectsAFileItCannotDecode) {
   const grpc::Status status = stream->Finish();
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("garbage.wav"));
+}
+
+TEST_F(ServerIntegrationTest, GenerateRejectsAResultFormatItDoesNotKnow) {
+  grpc::ClientContext context;
+  auto stream = stub_->Generate(&context);
+  persona::v1::GenerateConfig config;
+  config.set_file_name("tone.wav");
+  config.set_result_format(static_cast<persona::v1::ResultFormat>(7));  // From a newer client, say.
+  UploadForGeneration(*stream, config, "", 1);  // Refused at its config.
+  persona::v1::GenerateResponse response;
+  while (stream->Read(&response)) {
+  }
+  const grpc::Status status = stream->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(status.error_message(), HasSubstr("config.result_format 7"));
 }
 
 TEST_F(ServerIntegrationTest, ModelInfoAndHealthDescribeTheServer) {

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "core/audio/features.h"
 #include "core/motion/smplx_layout.h"
@@ -35,6 +36,7 @@ FakeGestureModel::FakeGestureModel(const Options& options)
 
 absl::StatusOr<std::shared_ptr<const model::StyleCondition>> FakeGestureModel::EncodeStyle(
     const motion::MotionClip& clip) {
+  if (options_.style_latency > absl::ZeroDuration()) absl::SleepFor(options_.style_latency);
   absl::MutexLock lock(&log_->mu);
   ++log_->style_encodings;
   if (clip.num_frames < 4) return absl::InvalidArgumentError("style reference needs at least 4 frames");
@@ -70,12 +72,24 @@ void FakeGestureModel::FrameFor(const float* audio_features, float jitter, std::
 absl::StatusOr<std::vector<model::WindowResult>> FakeGestureModel::GenerateWindows(
     absl::Span<const model::WindowRequest> requests, model::BatchTimings* timings) {
   if (options_.latency_per_call > absl::ZeroDuration()) absl::SleepFor(options_.latency_per_call);
+  // Every call is logged, the refused ones too.
+  {
+    absl::MutexLock lock(&log_->mu);
+    if (options_.record_calls) {
+      log_->calls.push_back(Call{std::vector<model::WindowRequest>(requests.begin(), requests.end())});
+    } else {
+      log_->calls.push_back(Call{});
+    }
+  }
   const int frames = config_.window_frames, tokens = config_.tokens_per_window();
   std::vector<model::WindowResult> results;
   std::vector<float> row;
   for (const model::WindowRequest& request : requests) {
     if (request.audio_features.size() != static_cast<size_t>(frames) * audio::kFrameFeatureDims) {
       return absl::InvalidArgumentError("fake: bad audio_features size");
+    }
+    if (request.speaker_index == options_.refused_speaker_index) {
+      return absl::InvalidArgumentError(absl::StrCat("fake: speaker index ", request.speaker_index, " refused"));
     }
     model::WindowResult result;
     result.motion_features.reserve(static_cast<size_t>(frames) * motion::kFrameFeatureDims);
@@ -93,14 +107,6 @@ absl::StatusOr<std::vector<model::WindowResult>> FakeGestureModel::GenerateWindo
       }
     }
     results.push_back(std::move(result));
-  }
-  {
-    absl::MutexLock lock(&log_->mu);
-    if (options_.record_calls) {
-      log_->calls.push_back(Call{std::vector<model::WindowRequest>(requests.begin(), requests.end())});
-    } else {
-      log_->calls.push_back(Call{});
-    }
   }
   if (timings != nullptr) *timings = model::BatchTimings{};
   return results;

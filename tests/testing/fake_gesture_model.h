@@ -32,6 +32,10 @@ class FakeGestureModel : public model::GestureModel {
     float jitter = 0.0f;  // Amplitude of per-frame noise on the body rotations.
     int num_speakers = 2;
     bool record_calls = true;  // Keep every request in log() (off for long streams).
+    absl::Duration style_latency = absl::ZeroDuration();  // Sleep per EncodeStyle.
+    // Requests with this speaker index fail the call (INVALID_ARGUMENT), as
+    // a request the real model rejects would; -1 = none.
+    int refused_speaker_index = -1;
   };
 
   // What one call saw, for assertions.

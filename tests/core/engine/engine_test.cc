@@ -14,6 +14,7 @@
 #include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "core/audio/features.h"
+#include "core/motion/motion_clip.h"
 #include "tests/testing/fake_gesture_model.h"
 #include "tests/testing/status_matchers.h"
 
@@ -343,6 +344,62 @@ TEST(EngineTest, CancellingMidWindowFreesTheSessionAndSparesOthers) {
   EXPECT_EQ(harness.engine->queue_depth(), 0);
 }
 
+TEST(EngineTest, AWindowTheModelRefusesFailsOnlyItsOwnSession) {
+  EngineOptions options;
+  options.worker.max_batch_size = 4;
+  options.worker.max_queue_delay = absl::Milliseconds(200);
+  FakeGestureModel::Options fake;
+  fake.refused_speaker_index = 1;
+  EngineHarness harness(fake, options);
+  auto good_sink = std::make_shared<RecordingSink>();
+  auto bad_sink = std::make_shared<RecordingSink>();
+  SessionOptions bad_options = harness.Options();
+  bad_options.speaker_index = 1;
+  auto good = *harness.engine->OpenSession(harness.Options(), good_sink);
+  auto bad = *harness.engine->OpenSession(bad_options, bad_sink);
+  const std::string audio = AsF32Bytes(TestAudio(5.0));
+  for (auto* session : {good.get(), bad.get()}) {
+    bool pause = false;
+    ASSERT_TRUE(session->PushAudio(audio, &pause).ok());
+    ASSERT_TRUE(session->EndOfAudio().ok());
+  }
+  ASSERT_TRUE(good_sink->WaitDone());
+  ASSERT_TRUE(bad_sink->WaitDone());
+  EXPECT_TRUE(good_sink->finished()) << good_sink->error();
+  EXPECT_EQ(good_sink->frame_count(), 150u);
+  EXPECT_THAT(bad_sink->error(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("speaker index 1 refused")));
+  absl::MutexLock lock(&harness.log->mu);
+  size_t largest = 0;
+  for (const auto& call : harness.log->calls) largest = std::max(largest, call.requests.size());
+  EXPECT_GE(largest, 2u) << "the two sessions' windows should have shared a call";
+}
+
+TEST(EngineTest, AStyleEncodedIntoAFullQueueEndsItsSessionWithTheError) {
+  EngineOptions options;
+  options.worker.max_queued_jobs = 1;
+  options.worker.max_batch_size = 1;
+  FakeGestureModel::Options fake;
+  fake.style_latency = absl::Milliseconds(300);
+  EngineHarness harness(fake, options);
+  SessionOptions styled_options = harness.Options();
+  styled_options.style_clip = motion::ZeroMotionClip(60);
+  auto styled_sink = std::make_shared<RecordingSink>();
+  auto other_sink = std::make_shared<RecordingSink>();
+  auto styled = *harness.engine->OpenSession(styled_options, styled_sink);
+  absl::SleepFor(absl::Milliseconds(50));  // The worker is encoding the style ...
+  const std::string audio = AsF32Bytes(TestAudio(5.0));
+  bool pause = false;
+  ASSERT_TRUE(styled->PushAudio(audio, &pause).ok());
+  ASSERT_TRUE(styled->EndOfAudio().ok());  // ... after which this session has nobody to tell.
+  auto other = *harness.engine->OpenSession(harness.Options(), other_sink);
+  ASSERT_TRUE(other->PushAudio(audio, &pause).ok());  // Its window fills the queue.
+  ASSERT_TRUE(styled_sink->WaitDone(absl::Seconds(10))) << "the session closed without telling its sink";
+  EXPECT_THAT(styled_sink->error(), StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue full")));
+  ASSERT_TRUE(other->EndOfAudio().ok());
+  ASSERT_TRUE(other_sink->WaitDone());
+  EXPECT_TRUE(other_sink->finished()) << other_sink->error();
+}
+
 TEST(EngineTest, DroppingTheLastReferenceFreesTheSlot) {
   EngineHarness harness;
   {
@@ -418,13 +475,7 @@ TEST(EngineTest, NoSessionStarvesUnderLoad) {
 TEST(EngineTest, StyleReferenceIsEncodedOncePerSession) {
   EngineHarness harness;
   auto options = harness.Options();
-  motion::MotionClip clip;
-  clip.num_frames = 60;
-  clip.poses.assign(60 * motion::kPoseDims, 0.0f);
-  clip.expressions.assign(60 * motion::kNumExpressions, 0.0f);
-  clip.trans.assign(60 * 3, 0.0);
-  clip.betas.assign(motion::kNumBetas, 0.0f);
-  options.style_clip = clip;
+  options.style_clip = motion::ZeroMotionClip(60);
   auto sink = std::make_shared<RecordingSink>();
   auto session = *harness.engine->OpenSession(options, sink);
   std::mt19937 rng(1);

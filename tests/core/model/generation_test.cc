@@ -16,6 +16,7 @@
 #include "core/model/nn/grouped.h"
 #include "core/model/torch_gesture_model.h"
 #include "core/motion/body_parts.h"
+#include "core/motion/motion_clip.h"
 #include "tests/core/model/test_configs.h"
 #include "tests/testing/fixtures.h"
 #include "tests/testing/status_matchers.h"
@@ -50,12 +51,7 @@ GenerationBatch RandomBatch(nn::PersonaNet& net, int samples, int locked, uint64
 }
 
 motion::MotionClip SyntheticClip(int frames, float amplitude, float frequency) {
-  motion::MotionClip clip;
-  clip.num_frames = frames;
-  clip.poses.assign(static_cast<size_t>(frames) * motion::kPoseDims, 0.0f);
-  clip.expressions.assign(static_cast<size_t>(frames) * motion::kNumExpressions, 0.0f);
-  clip.trans.assign(static_cast<size_t>(frames) * 3, 0.0);
-  clip.betas.assign(motion::kNumBetas, 0.0f);
+  motion::MotionClip clip = motion::ZeroMotionClip(frames);
   for (int t = 0; t < frames; ++t) {
     for (int d = 3; d < motion::kPoseDims; ++d) {
       clip.poses[t * motion::kPoseDims + d] = amplitude * std::sin(frequency * t + 0.3f * d);
