@@ -139,8 +139,11 @@ absl::Status Session::PushMono(absl::Span<const float> mono, bool* pause) {
     arrivals_.emplace_back(features_.total_samples(), now);
     if (observer_ != nullptr) observer_->OnAudioReceived(SamplesToSeconds(static_cast<int64_t>(slice.size())));
     PERSONA_RETURN_IF_ERROR(MaybeSubmitLocked());
-    // Pause only while a window is in the model: its completion lifts it.
-    if (in_flight_ && BufferedAudioSecondsLocked() > limits_.max_buffered_audio_seconds) paused_ = true;
+    // Pause only while a window is in the model or the style is being
+    // encoded: their completion lifts it.
+    if ((in_flight_ || !style_ready_) && BufferedAudioSecondsLocked() > limits_.max_buffered_audio_seconds) {
+      paused_ = true;
+    }
     if (rest.empty() && pause != nullptr) *pause = paused_;
   } while (!rest.empty());
   return absl::OkStatus();
@@ -354,7 +357,7 @@ void Session::OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCo
     } else {
       style_ = *std::move(style);
       style_ready_ = true;
-      SubmitFromCallbackLocked();
+      if (SubmitFromCallbackLocked()) MaybeLiftPauseLocked();
     }
   }
   Deliver();

@@ -50,6 +50,10 @@ class RecordingSink : public FrameSink {
   }
 
   bool WaitDone(absl::Duration timeout = absl::Seconds(60)) { return done_.WaitForNotificationWithTimeout(timeout); }
+  int capacity_calls() const {
+    absl::MutexLock lock(&mu_);
+    return capacity_calls_;
+  }
   std::vector<OutputFrame> frames() const {
     absl::MutexLock lock(&mu_);
     return frames_;
@@ -398,6 +402,26 @@ TEST(EngineTest, AStyleEncodedIntoAFullQueueEndsItsSessionWithTheError) {
   ASSERT_TRUE(other->EndOfAudio().ok());
   ASSERT_TRUE(other_sink->WaitDone());
   EXPECT_TRUE(other_sink->finished()) << other_sink->error();
+}
+
+TEST(EngineTest, AudioPausesWhileTheStyleIsStillBeingEncoded) {
+  FakeGestureModel::Options fake;
+  fake.style_latency = absl::Milliseconds(300);
+  EngineHarness harness(fake);
+  SessionOptions options = harness.Options();
+  options.style_clip = motion::ZeroMotionClip(60);
+  auto sink = std::make_shared<RecordingSink>();
+  auto session = *harness.engine->OpenSession(options, sink);
+  // 35 s at once, past max_buffered_audio_seconds (30), before any window
+  // can run: the client must be told to wait, not allowed to buffer hours.
+  bool pause = false;
+  ASSERT_TRUE(session->PushAudio(AsF32Bytes(TestAudio(35.0)), &pause).ok());
+  EXPECT_TRUE(pause);
+  ASSERT_TRUE(session->EndOfAudio().ok());
+  ASSERT_TRUE(sink->WaitDone());
+  EXPECT_TRUE(sink->finished()) << sink->error();
+  EXPECT_EQ(sink->frame_count(), 1050u);
+  EXPECT_GE(sink->capacity_calls(), 1) << "the pause was lifted";
 }
 
 TEST(EngineTest, DroppingTheLastReferenceFreesTheSlot) {
