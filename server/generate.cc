@@ -1,5 +1,7 @@
 #include "server/generate.h"
 
+#include <utility>
+
 #include "absl/strings/str_cat.h"
 #include "core/audio/audio_file.h"
 #include "core/audio/resampler.h"
@@ -62,6 +64,13 @@ absl::Status GenerateStream::HandleRequest(const persona::v1::GenerateRequest& r
         return absl::InvalidArgumentError(absl::StrCat("upload exceeds max_upload_bytes (",
                                                        context_->options.max_upload_bytes, ")"));
       }
+      const auto size = static_cast<int64_t>(chunk.size());
+      if (!context_->upload_budget->TryReserve(size)) {
+        return absl::ResourceExhaustedError(absl::StrCat(
+            "uploads in progress hold the server's max_total_upload_bytes (",
+            context_->upload_budget->capacity_bytes(), "); retry later or on another server"));
+      }
+      upload_reserved_bytes_ += size;
       upload_ += chunk;
       return absl::OkStatus();
     }
@@ -126,11 +135,21 @@ absl::Status GenerateStream::FeedSession() {
   auto resampler = audio::StreamingResampler::Create((*reader)->sample_rate_hz(), audio::kSampleRateHz);
   if (!resampler.ok()) return resampler.status();
   const int64_t piece = (*reader)->sample_rate_hz() * kFeedSeconds;
+  // The header's length can be wrong: the npz bound (results are built in
+  // memory) is checked again on what the file decodes to.
+  const int64_t max_npz_samples = static_cast<int64_t>(kMaxNpzAudioSeconds * (*reader)->sample_rate_hz());
+  int64_t decoded_samples = 0;
   std::vector<float> mono, resampled;
   bool end = false;
   while (!end) {
     if (absl::Status read = (*reader)->ReadMono(piece, &mono); !read.ok()) {
       return absl::InvalidArgumentError(read.message());
+    }
+    decoded_samples += static_cast<int64_t>(mono.size());
+    if (npz && decoded_samples > max_npz_samples) {
+      return absl::OutOfRangeError(absl::StrCat(name, " decodes to more than ", kMaxNpzAudioSeconds,
+                                                " s (its header said ", seconds,
+                                                " s); npz results are limited to that, use RESULT_FORMAT_FRAMES"));
     }
     resampled.clear();
     if (mono.empty()) {
@@ -152,9 +171,23 @@ absl::Status GenerateStream::FeedSession() {
   return absl::OkStatus();
 }
 
+GenerateStream::~GenerateStream() { ReleaseUpload(); }
+
+void GenerateStream::ReleaseUpload() {
+  int64_t reserved = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    reserved = std::exchange(upload_reserved_bytes_, 0);
+    std::string().swap(upload_);
+  }
+  if (reserved > 0) context_->upload_budget->Release(reserved);
+}
+
 void GenerateStream::RunJob() {
-  if (absl::Status status = FeedSession(); !status.ok()) {
-    Fail(status);
+  const absl::Status fed = FeedSession();
+  ReleaseUpload();  // FeedSession has freed the file's bytes.
+  if (!fed.ok()) {
+    Fail(fed);
     return;
   }
   bool npz;

@@ -24,6 +24,7 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
   GenerateStream(grpc::ServerBidiReactor<persona::v1::GenerateRequest, persona::v1::GenerateResponse>* reactor,
                  grpc::CallbackServerContext* rpc_context, ServiceContext* context)
       : SessionStream(reactor, rpc_context, context, "Generate") {}
+  ~GenerateStream() override;
 
  protected:
   absl::Status HandleRequest(const persona::v1::GenerateRequest& request) override;
@@ -40,6 +41,9 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
   // session ended meanwhile.
   bool WaitForOutputRoom();
   void SendNpz();
+  // Frees the buffered upload and gives its bytes back to the server's
+  // upload budget. Idempotent.
+  void ReleaseUpload();
 
   bool configured_ ABSL_GUARDED_BY(mu_) = false;
   bool uploaded_ ABSL_GUARDED_BY(mu_) = false;
@@ -47,6 +51,7 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
   bool finished_ ABSL_GUARDED_BY(mu_) = false;  // npz: the engine is done.
   std::string file_name_ ABSL_GUARDED_BY(mu_);
   std::string upload_ ABSL_GUARDED_BY(mu_);
+  int64_t upload_reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;  // Taken from context_->upload_budget.
   std::vector<engine::OutputFrame> npz_frames_ ABSL_GUARDED_BY(mu_);
   engine::SessionSummary summary_ ABSL_GUARDED_BY(mu_);
   std::vector<float> betas_ ABSL_GUARDED_BY(mu_);  // Copied at config: the engine may go first.

@@ -49,7 +49,8 @@ absl::StatusOr<std::unique_ptr<model::GestureModel>> LoadServerModel(const Serve
                                            "embedded default model", load);
 }
 
-ServerApp::ServerApp(const ServerOptions& options) : options_(options) {}
+ServerApp::ServerApp(const ServerOptions& options)
+    : options_(options), upload_budget_(options.max_total_upload_bytes) {}
 
 ServerApp::~ServerApp() {
   if (server_ != nullptr) {
@@ -94,6 +95,7 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   app->context_.metrics = app->metrics_.get();
   app->context_.registry = &app->streams_;
   app->context_.jobs = &app->jobs_;
+  app->context_.upload_budget = &app->upload_budget_;
   app->service_ = std::make_unique<GestureService>(&app->context_);
 
   PERSONA_ASSIGN_OR_RETURN(auto credentials, Credentials(options));

@@ -51,6 +51,8 @@ class ServerApp {
   int grpc_port() const { return grpc_port_; }
   int metrics_port() const { return metrics_port_; }
   engine::Engine& engine() { return *engine_; }
+  // Bytes of Generate uploads buffered right now (max_total_upload_bytes).
+  int64_t buffered_upload_bytes() const { return upload_budget_.used_bytes(); }
 
   // Readiness turns NOT_SERVING, new sessions are refused, in-flight streams
   // get drain_deadline_seconds to finish (then are cancelled), and the server
@@ -68,6 +70,7 @@ class ServerApp {
   std::unique_ptr<engine::Engine> engine_;
   StreamRegistry streams_;
   JobThreads jobs_;
+  ByteBudget upload_budget_;
   ServiceContext context_;
   std::unique_ptr<GestureService> service_;
   std::unique_ptr<grpc::Server> server_;

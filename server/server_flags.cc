@@ -29,6 +29,8 @@ ABSL_FLAG(double, stalled_reader_timeout_seconds, 60,
           "A stream whose client accepts no response for this long is cancelled (DEADLINE_EXCEEDED)");
 ABSL_FLAG(double, max_stream_audio_seconds, 4 * 3600.0, "Most audio per stream; more is OUT_OF_RANGE");
 ABSL_FLAG(int64_t, max_upload_bytes, int64_t{256} << 20, "Largest audio file a Generate call may upload");
+ABSL_FLAG(int64_t, max_total_upload_bytes, int64_t{1} << 30,
+          "Bytes all Generate uploads may buffer at once; beyond it uploads get RESOURCE_EXHAUSTED");
 ABSL_FLAG(int, max_style_frames, 30 * 120, "Longest style reference clip in frames");
 ABSL_FLAG(double, drain_deadline_seconds, 30.0,
           "On SIGTERM, how long in-flight streams may take to finish");
@@ -58,6 +60,7 @@ absl::StatusOr<ServerOptions> ServerOptionsFromFlags() {
   options.stalled_reader_timeout_seconds = absl::GetFlag(FLAGS_stalled_reader_timeout_seconds);
   options.max_stream_audio_seconds = absl::GetFlag(FLAGS_max_stream_audio_seconds);
   options.max_upload_bytes = absl::GetFlag(FLAGS_max_upload_bytes);
+  options.max_total_upload_bytes = absl::GetFlag(FLAGS_max_total_upload_bytes);
   options.max_style_frames = absl::GetFlag(FLAGS_max_style_frames);
   options.drain_deadline_seconds = absl::GetFlag(FLAGS_drain_deadline_seconds);
   return ValidateServerOptions(options);
@@ -90,6 +93,9 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   if (options.stalled_reader_timeout_seconds <= 0) return fail("stalled_reader_timeout_seconds", "must be > 0");
   if (options.max_stream_audio_seconds <= 0) return fail("max_stream_audio_seconds", "must be > 0");
   if (options.max_upload_bytes < 1024) return fail("max_upload_bytes", "must be >= 1024");
+  if (options.max_total_upload_bytes < options.max_upload_bytes) {
+    return fail("max_total_upload_bytes", "must be >= max_upload_bytes");
+  }
   if (options.max_style_frames < 4) return fail("max_style_frames", "must be >= 4");
   if (options.drain_deadline_seconds < 0) return fail("drain_deadline_seconds", "must be >= 0");
   if (options.torch_threads < 0 || options.blas_threads < 0) return fail("threads", "must be >= 0");

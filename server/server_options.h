@@ -41,6 +41,7 @@ struct ServerOptions {
   double stalled_reader_timeout_seconds = 60;  // One response unaccepted this long.
   double max_stream_audio_seconds = 4 * 3600.0;
   int64_t max_upload_bytes = 256 << 20;     // One Generate file.
+  int64_t max_total_upload_bytes = int64_t{1} << 30;  // All Generate uploads buffered at once.
   int max_style_frames = 30 * 120;          // Reference clip length.
   int max_pending_responses = 64;           // Unsent messages before reads pause.
 

@@ -26,6 +26,7 @@
 #include "core/engine/engine.h"
 #include "core/util/log.h"
 #include "server/bidi_stream_core.h"
+#include "server/byte_budget.h"
 #include "server/metrics.h"
 #include "server/proto_convert.h"
 #include "server/server_options.h"
@@ -123,6 +124,7 @@ struct ServiceContext {
   ServerMetrics* metrics = nullptr;
   StreamRegistry* registry = nullptr;
   JobThreads* jobs = nullptr;
+  ByteBudget* upload_budget = nullptr;  // Generate's buffered uploads, server-wide.
 };
 
 // A random session id ("s-" + 16 hex digits); unguessable, unique in practice.

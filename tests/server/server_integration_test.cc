@@ -17,6 +17,8 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_split.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "core/audio/audio_file.h"
 #include "core/model/torch_gesture_model.h"
 #include "core/motion/motion_clip.h"
@@ -165,6 +167,8 @@ class ServerIntegrationTest : public ::testing::Test {
     options.max_chunk_bytes = 64 << 10;
     options.idle_timeout_seconds = 2;
     options.max_sessions = 16;
+    options.max_upload_bytes = 768 << 10;
+    options.max_total_upload_bytes = 1 << 20;
     auto app = ServerApp::Start(options, *std::move(model));
     ASSERT_TRUE(app.ok()) << app.status();
     app_ = app->release();
@@ -322,6 +326,52 @@ TEST_F(ServerIntegrationTest, GenerateRejectsAFileItCannotDecode) {
   const grpc::Status status = stream->Finish();
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("garbage.wav"));
+}
+
+TEST_F(ServerIntegrationTest, ConcurrentUploadsShareTheServersUploadBudget) {
+  const std::string file(640 << 10, '\0');  // Within max_upload_bytes; two are not within the 1 MiB total.
+  persona::v1::GenerateConfig config;
+  config.set_file_name("zeros.bin");
+  persona::v1::GenerateResponse response;
+  // A whole upload in one more call; its final status.
+  auto upload_whole = [&]() {
+    grpc::ClientContext context;
+    auto stream = stub_->Generate(&context);
+    UploadForGeneration(*stream, config, file, 64 << 10);
+    while (stream->Read(&response)) {
+    }
+    return stream->Finish();
+  };
+
+  grpc::ClientContext first_context;
+  auto first = stub_->Generate(&first_context);
+  persona::v1::GenerateRequest request;
+  *request.mutable_config() = config;
+  ASSERT_TRUE(first->Write(request));
+  for (size_t offset = 0; offset < file.size(); offset += 64 << 10) {
+    persona::v1::GenerateRequest chunk;
+    chunk.set_file_chunk(file.substr(offset, 64 << 10));
+    ASSERT_TRUE(first->Write(chunk));
+  }
+  // The first upload is buffered (not yet half-closed) ...
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (app_->buffered_upload_bytes() < static_cast<int64_t>(file.size()) && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  ASSERT_EQ(app_->buffered_upload_bytes(), static_cast<int64_t>(file.size()));
+  const grpc::Status second = upload_whole();  // ... so a second one does not fit.
+  EXPECT_EQ(second.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << second.error_message();
+  EXPECT_THAT(second.error_message(), HasSubstr("max_total_upload_bytes"));
+  first->WritesDone();
+  while (first->Read(&response)) {
+  }
+  EXPECT_EQ(first->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT) << "zeros are no audio file";
+  // Both streams give their bytes back as they end.
+  while (app_->buffered_upload_bytes() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(10));
+  EXPECT_EQ(app_->buffered_upload_bytes(), 0) << "ended uploads give their bytes back";
+  const grpc::Status third = upload_whole();  // With the budget free again it gets as far as decoding.
+  EXPECT_EQ(third.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << third.error_message();
+  EXPECT_THAT(third.error_message(), HasSubstr("zeros.bin"));
 }
 
 TEST_F(ServerIntegrationTest, GenerateRejectsAResultFormatItDoesNotKnow) {
