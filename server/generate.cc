@@ -1,5 +1,6 @@
 #include "server/generate.h"
 
+#include <algorithm>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -64,13 +65,20 @@ absl::Status GenerateStream::HandleRequest(const persona::v1::GenerateRequest& r
         return absl::InvalidArgumentError(absl::StrCat("upload exceeds max_upload_bytes (",
                                                        context_->options.max_upload_bytes, ")"));
       }
-      const auto size = static_cast<int64_t>(chunk.size());
-      if (!context_->upload_budget->TryReserve(size)) {
-        return absl::ResourceExhaustedError(absl::StrCat(
-            "uploads in progress hold the server's max_total_upload_bytes (",
-            context_->upload_budget->capacity_bytes(), "); retry later or on another server"));
+      // The budget counts the buffer's capacity, which this code grows
+      // itself (doubling, up to max_upload_bytes), not only its size.
+      const auto needed = static_cast<int64_t>(upload_.size() + chunk.size());
+      if (needed > upload_reserved_bytes_) {
+        const int64_t grown =
+            std::min(std::max(needed, 2 * upload_reserved_bytes_), context_->options.max_upload_bytes);
+        if (!context_->upload_budget->TryReserve(grown - upload_reserved_bytes_)) {
+          return absl::ResourceExhaustedError(absl::StrCat(
+              "uploads in progress hold the server's max_total_upload_bytes (",
+              context_->upload_budget->capacity_bytes(), "); retry later or on another server"));
+        }
+        upload_reserved_bytes_ = grown;
+        upload_.reserve(static_cast<size_t>(grown));
       }
-      upload_reserved_bytes_ += size;
       upload_ += chunk;
       return absl::OkStatus();
     }

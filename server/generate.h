@@ -51,7 +51,8 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
   bool finished_ ABSL_GUARDED_BY(mu_) = false;  // npz: the engine is done.
   std::string file_name_ ABSL_GUARDED_BY(mu_);
   std::string upload_ ABSL_GUARDED_BY(mu_);
-  int64_t upload_reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;  // Taken from context_->upload_budget.
+  // upload_'s capacity, taken from context_->upload_budget.
+  int64_t upload_reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;
   std::vector<engine::OutputFrame> npz_frames_ ABSL_GUARDED_BY(mu_);
   engine::SessionSummary summary_ ABSL_GUARDED_BY(mu_);
   std::vector<float> betas_ ABSL_GUARDED_BY(mu_);  // Copied at config: the engine may go first.

@@ -51,7 +51,8 @@ class ServerApp {
   int grpc_port() const { return grpc_port_; }
   int metrics_port() const { return metrics_port_; }
   engine::Engine& engine() { return *engine_; }
-  // Bytes of Generate uploads buffered right now (max_total_upload_bytes).
+  // Bytes Generate's upload buffers hold right now (their capacity; bounded
+  // by max_total_upload_bytes).
   int64_t buffered_upload_bytes() const { return upload_budget_.used_bytes(); }
 
   // Readiness turns NOT_SERVING, new sessions are refused, in-flight streams

@@ -159,7 +159,9 @@ class SessionStream : public engine::FrameSink,
     if (!ok) {
       core_.ReadHandled(/*more=*/false);
       // Reads fail on cancellation too: no half-close then (no final windows,
-      // no generation of a partial upload); OnCancel cleans up.
+      // no generation of a partial upload); OnCancel cleans up. gRPC may show
+      // the cancellation only after this read fails; then the half-close
+      // runs, and OnCancel's cancelled session stops that work.
       if (!core_.EndingWithoutHalfClose()) OnHalfClose();
       return;
     }

@@ -155,8 +155,15 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
   for (Job& job : jobs) requests.push_back(std::move(job.request));
   model::BatchTimings timings;
   auto results = model_->GenerateWindows(requests, &timings);
+  const double compute = absl::ToDoubleSeconds(absl::Now() - start);
+  if (observer_ != nullptr) observer_->OnBatch(static_cast<int>(jobs.size()), compute);
   std::vector<absl::StatusOr<model::WindowResult>> outcomes;
-  outcomes.reserve(jobs.size());
+  std::vector<JobStats> stats(jobs.size());
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    stats[i].queue_seconds = absl::ToDoubleSeconds(start - jobs[i].enqueued);
+    stats[i].compute_seconds = compute / static_cast<double>(jobs.size());
+    stats[i].batch_size = static_cast<int>(jobs.size());
+  }
   if (results.ok()) {
     for (model::WindowResult& result : *results) outcomes.push_back(std::move(result));
   } else if (jobs.size() == 1) {
@@ -164,9 +171,14 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
   } else {
     // One request's error (or a batch too big for the device) must not fail
     // the other sessions: each window runs again on its own and keeps its
-    // own outcome.
-    for (const model::WindowRequest& request : requests) {
-      auto alone = model_->GenerateWindows(absl::MakeConstSpan(&request, 1), &timings);
+    // own outcome (and is charged its share of the failed call plus its own).
+    for (size_t i = 0; i < jobs.size(); ++i) {
+      const absl::Time alone_start = absl::Now();
+      auto alone = model_->GenerateWindows(absl::MakeConstSpan(&requests[i], 1), &timings);
+      const double alone_compute = absl::ToDoubleSeconds(absl::Now() - alone_start);
+      if (observer_ != nullptr) observer_->OnBatch(1, alone_compute);
+      stats[i].compute_seconds += alone_compute;
+      stats[i].batch_size = 1;
       if (alone.ok()) {
         outcomes.push_back(std::move(alone->front()));
       } else {
@@ -174,15 +186,9 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
       }
     }
   }
-  const double compute = absl::ToDoubleSeconds(absl::Now() - start);
-  if (observer_ != nullptr) observer_->OnBatch(static_cast<int>(jobs.size()), compute);
   for (size_t i = 0; i < jobs.size(); ++i) {
-    JobStats stats;
-    stats.queue_seconds = absl::ToDoubleSeconds(start - jobs[i].enqueued);
-    stats.compute_seconds = compute / static_cast<double>(jobs.size());
-    stats.batch_size = static_cast<int>(jobs.size());
-    if (observer_ != nullptr) observer_->OnQueueWait(stats.queue_seconds);
-    jobs[i].window_done(std::move(outcomes[i]), stats);
+    if (observer_ != nullptr) observer_->OnQueueWait(stats[i].queue_seconds);
+    jobs[i].window_done(std::move(outcomes[i]), stats[i]);
   }
 }
 

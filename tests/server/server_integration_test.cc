@@ -358,7 +358,8 @@ TEST_F(ServerIntegrationTest, ConcurrentUploadsShareTheServersUploadBudget) {
   while (app_->buffered_upload_bytes() < static_cast<int64_t>(file.size()) && absl::Now() < deadline) {
     absl::SleepFor(absl::Milliseconds(10));
   }
-  ASSERT_EQ(app_->buffered_upload_bytes(), static_cast<int64_t>(file.size()));
+  // Its buffer's capacity: grown by doubling, capped at max_upload_bytes.
+  ASSERT_EQ(app_->buffered_upload_bytes(), 768 << 10);
   const grpc::Status second = upload_whole();  // ... so a second one does not fit.
   EXPECT_EQ(second.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << second.error_message();
   EXPECT_THAT(second.error_message(), HasSubstr("max_total_upload_bytes"));

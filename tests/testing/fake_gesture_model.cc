@@ -36,7 +36,7 @@ FakeGestureModel::FakeGestureModel(const Options& options)
 
 absl::StatusOr<std::shared_ptr<const model::StyleCondition>> FakeGestureModel::EncodeStyle(
     const motion::MotionClip& clip) {
-  if (options_.style_latency > absl::ZeroDuration()) absl::SleepFor(options_.style_latency);
+  if (options_.style_gate != nullptr) options_.style_gate->WaitForNotification();
   absl::MutexLock lock(&log_->mu);
   ++log_->style_encodings;
   if (clip.num_frames < 4) return absl::InvalidArgumentError("style reference needs at least 4 frames");

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
 #include "absl/time/time.h"
 #include "core/model/gesture_model.h"
 #include "core/motion/smplx_layout.h"
@@ -32,7 +33,9 @@ class FakeGestureModel : public model::GestureModel {
     float jitter = 0.0f;  // Amplitude of per-frame noise on the body rotations.
     int num_speakers = 2;
     bool record_calls = true;  // Keep every request in log() (off for long streams).
-    absl::Duration style_latency = absl::ZeroDuration();  // Sleep per EncodeStyle.
+    // EncodeStyle waits until this is notified (when set): tests decide
+    // when a style reference finishes encoding. Must outlive the model.
+    absl::Notification* style_gate = nullptr;
     // Requests with this speaker index fail the call (INVALID_ARGUMENT), as
     // a request the real model rejects would; -1 = none.
     int refused_speaker_index = -1;

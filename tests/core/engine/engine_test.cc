@@ -11,6 +11,7 @@
 #include <random>
 #include <thread>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "core/audio/features.h"
@@ -126,6 +127,21 @@ struct EngineHarness {
   std::shared_ptr<FakeGestureModel::Log> log;
   std::unique_ptr<Engine> engine;
 };
+
+// Lets a FakeGestureModel's style encodings finish (once).
+void OpenGate(absl::Notification& gate) {
+  if (!gate.HasBeenNotified()) gate.Notify();
+}
+
+// Waits until the worker has taken every queued job; false after 30 s.
+bool WaitForEmptyQueue(Engine& engine) {
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (engine.queue_depth() > 0) {
+    if (absl::Now() > deadline) return false;
+    absl::SleepFor(absl::Milliseconds(1));
+  }
+  return true;
+}
 
 // Streams `bytes` in random chunk sizes (odd splits included) and ends.
 void StreamInChunks(Session& session, const std::string& bytes, std::mt19937& rng, size_t max_chunk = 9000) {
@@ -382,22 +398,25 @@ TEST(EngineTest, AStyleEncodedIntoAFullQueueEndsItsSessionWithTheError) {
   EngineOptions options;
   options.worker.max_queued_jobs = 1;
   options.worker.max_batch_size = 1;
+  absl::Notification style_gate;
   FakeGestureModel::Options fake;
-  fake.style_latency = absl::Milliseconds(300);
+  fake.style_gate = &style_gate;
   EngineHarness harness(fake, options);
+  absl::Cleanup open_gate = [&] { OpenGate(style_gate); };  // Before the worker joins, whatever fails.
   SessionOptions styled_options = harness.Options();
   styled_options.style_clip = motion::ZeroMotionClip(60);
   auto styled_sink = std::make_shared<RecordingSink>();
   auto other_sink = std::make_shared<RecordingSink>();
   auto styled = *harness.engine->OpenSession(styled_options, styled_sink);
-  absl::SleepFor(absl::Milliseconds(50));  // The worker is encoding the style ...
+  ASSERT_TRUE(WaitForEmptyQueue(*harness.engine));  // The worker is encoding the style ...
   const std::string audio = AsF32Bytes(TestAudio(5.0));
   bool pause = false;
   ASSERT_TRUE(styled->PushAudio(audio, &pause).ok());
   ASSERT_TRUE(styled->EndOfAudio().ok());  // ... after which this session has nobody to tell.
   auto other = *harness.engine->OpenSession(harness.Options(), other_sink);
   ASSERT_TRUE(other->PushAudio(audio, &pause).ok());  // Its window fills the queue.
-  ASSERT_TRUE(styled_sink->WaitDone(absl::Seconds(10))) << "the session closed without telling its sink";
+  OpenGate(style_gate);
+  ASSERT_TRUE(styled_sink->WaitDone(absl::Seconds(30))) << "the session closed without telling its sink";
   EXPECT_THAT(styled_sink->error(), StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue full")));
   ASSERT_TRUE(other->EndOfAudio().ok());
   ASSERT_TRUE(other_sink->WaitDone());
@@ -405,9 +424,11 @@ TEST(EngineTest, AStyleEncodedIntoAFullQueueEndsItsSessionWithTheError) {
 }
 
 TEST(EngineTest, AudioPausesWhileTheStyleIsStillBeingEncoded) {
+  absl::Notification style_gate;
   FakeGestureModel::Options fake;
-  fake.style_latency = absl::Milliseconds(300);
+  fake.style_gate = &style_gate;
   EngineHarness harness(fake);
+  absl::Cleanup open_gate = [&] { OpenGate(style_gate); };
   SessionOptions options = harness.Options();
   options.style_clip = motion::ZeroMotionClip(60);
   auto sink = std::make_shared<RecordingSink>();
@@ -417,6 +438,7 @@ TEST(EngineTest, AudioPausesWhileTheStyleIsStillBeingEncoded) {
   bool pause = false;
   ASSERT_TRUE(session->PushAudio(AsF32Bytes(TestAudio(35.0)), &pause).ok());
   EXPECT_TRUE(pause);
+  OpenGate(style_gate);
   ASSERT_TRUE(session->EndOfAudio().ok());
   ASSERT_TRUE(sink->WaitDone());
   EXPECT_TRUE(sink->finished()) << sink->error();
