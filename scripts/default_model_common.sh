@@ -23,9 +23,10 @@ recipe_train_flags=(
   --checkpoint_every=250
 )
 
-# Decoding settings of the shipped model over the preset's, chosen by
-# tune_decoding.sh on the validation split (docs/training.md, "Decoding").
-recipe_decoding=""
+# Decoding settings of the shipped model over the preset's, chosen on the
+# validation split by tune_decoding.sh and on two more validation models
+# (docs/training.md, "Decoding"): guidance 6 ties or beats the paper's 4.
+recipe_decoding="cmt_cfg_scale=6"
 
 # Both scripts' setup: the fixture files ($fixtures) they need, and
 # persona-train / persona-eval built in $build_dir through the build lock.
