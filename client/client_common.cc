@@ -28,6 +28,11 @@ absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel() {
   args.SetMaxReceiveMessageSize(64 << 20);
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 30000);
   const std::string ca = absl::GetFlag(FLAGS_tls_ca);
+  const bool has_cert = !absl::GetFlag(FLAGS_tls_cert).empty(), has_key = !absl::GetFlag(FLAGS_tls_key).empty();
+  if (has_cert != has_key) return absl::InvalidArgumentError("--tls_cert and --tls_key go together (mutual TLS)");
+  if (ca.empty() && has_cert) {
+    return absl::InvalidArgumentError("--tls_cert/--tls_key need --tls_ca (the server's root certificates)");
+  }
   if (ca.empty()) {
     return grpc::CreateCustomChannel(absl::GetFlag(FLAGS_server), grpc::InsecureChannelCredentials(), args);
   }

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <thread>
 
 #include "absl/flags/declare.h"
@@ -122,12 +123,23 @@ int RunGenerate() {
     std::fprintf(stderr, "%s: no such file or folder\n", input.c_str());
     return EXIT_FAILURE;
   }
-  fs::create_directories(out_dir, error);
   persona::v1::GenerationOptions options;
   if (absl::Status status = FillGenerationOptions(&options); !status.ok()) {
     std::fprintf(stderr, "%s\n", status.ToString().c_str());
     return 2;
   }
+  // Each output is named after its input's stem: two inputs that share one
+  // (talk.wav, talk.flac) would overwrite each other's result.
+  std::map<std::string, fs::path> by_stem;
+  for (const fs::path& file : files) {
+    auto [it, added] = by_stem.emplace(file.stem().string(), file);
+    if (!added) {
+      std::fprintf(stderr, "%s and %s would both write %s.npz; rename one\n", it->second.c_str(), file.c_str(),
+                   it->first.c_str());
+      return 2;
+    }
+  }
+  fs::create_directories(out_dir, error);
   // Resumable: outputs that exist and load are kept.
   std::vector<std::pair<fs::path, fs::path>> jobs;
   int skipped = 0;

@@ -2,7 +2,8 @@
 //
 //   persona-client health --server=HOST:PORT
 //
-// Subcommands are documented in docs/api.md.
+// Subcommands and their flags: README.md ("Run") and `persona-client --help`;
+// the RPCs they call: docs/api.md.
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -19,7 +20,7 @@ int main(int argc, char** argv) {
   std::vector<char*> positional = absl::ParseCommandLine(argc, argv);
   if (positional.size() != 2) {
     std::fprintf(stderr, "usage: %s\n", absl::ProgramUsageMessage().data());
-    return EXIT_FAILURE;
+    return 2;  // A usage error (commands.h).
   }
   return persona::client::RunCommand(positional[1]);
 }

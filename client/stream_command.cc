@@ -1,9 +1,11 @@
 // persona-client stream: a live session over StreamGestures.
 #include <grpcpp/grpcpp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <thread>
 
 #include "absl/flags/flag.h"
@@ -15,6 +17,8 @@
 #include "client/motion_output.h"
 #include "core/audio/audio_file.h"
 #include "core/audio/resampler.h"
+#include "core/motion/motion_clip.h"
+#include "core/util/file_io.h"
 #include "nlohmann/json.hpp"
 #include "proto/persona/v1/gesture_service.grpc.pb.h"
 
@@ -44,16 +48,22 @@ struct SendLog {
   }
 };
 
-std::string ToS16(const float* samples, size_t count) {
-  std::string bytes(count * 2, '\0');
+// f32le on the wire: the server decodes the file's own samples, as Generate
+// would, with no rounding to 16 bits and no clipping of float files.
+std::string ToF32le(const float* samples, size_t count) {
+  std::string bytes(count * 4, '\0');
   for (size_t i = 0; i < count; ++i) {
-    const float clamped = std::max(-1.0f, std::min(1.0f, samples[i]));
-    const int16_t value = static_cast<int16_t>(std::lrint(clamped * 32767.0f));
-    bytes[2 * i] = static_cast<char>(value & 0xff);
-    bytes[2 * i + 1] = static_cast<char>((value >> 8) & 0xff);
+    uint32_t bits;
+    std::memcpy(&bits, &samples[i], sizeof(bits));
+    for (int b = 0; b < 4; ++b) bytes[4 * i + b] = static_cast<char>((bits >> (8 * b)) & 0xff);
   }
   return bytes;
 }
+
+// The largest audio message the client sends; below the server's default
+// max_chunk_bytes (1 MiB).
+constexpr int64_t kMaxChunkBytes = 512 << 10;
+constexpr int kMaxServerChannels = 8;
 
 }  // namespace
 
@@ -62,6 +72,16 @@ int RunStream() {
   if (path.empty() || out_path.empty()) {
     std::fprintf(stderr, "stream needs --audio=FILE and --out=FILE.npz\n");
     return 2;
+  }
+  const int chunk_ms = absl::GetFlag(FLAGS_chunk_ms);
+  if (chunk_ms < 10 || chunk_ms > 5000) {
+    std::fprintf(stderr, "--chunk_ms must be in [10, 5000], got %d\n", chunk_ms);
+    return 2;
+  }
+  // Found out now, not after streaming the whole file.
+  if (absl::Status writable = CheckWritableFile(out_path); !writable.ok()) {
+    std::fprintf(stderr, "--out: %s\n", writable.ToString().c_str());
+    return EXIT_FAILURE;
   }
   auto audio_file = audio::ReadAudioFile(path);
   if (!audio_file.ok()) {
@@ -77,6 +97,8 @@ int RunStream() {
       return EXIT_FAILURE;
     }
     audio = audio::AudioBuffer{16000, 1, *std::move(resampled)};
+  } else if (audio.num_channels > kMaxServerChannels) {
+    audio = audio::AudioBuffer{audio.sample_rate_hz, 1, audio::Downmix(audio)};  // As the server would.
   }
   const int64_t total_frames = static_cast<int64_t>(audio.samples.size()) / audio.num_channels;
   const double duration = static_cast<double>(total_frames) / audio.sample_rate_hz;
@@ -84,7 +106,7 @@ int RunStream() {
   StreamGesturesRequest config_message;
   auto* config = config_message.mutable_config();
   config->mutable_audio()->set_sample_rate_hz(audio.sample_rate_hz);
-  config->mutable_audio()->set_encoding(persona::v1::AUDIO_ENCODING_PCM_S16LE);
+  config->mutable_audio()->set_encoding(persona::v1::AUDIO_ENCODING_PCM_F32LE);
   config->mutable_audio()->set_num_channels(audio.num_channels);
   if (absl::Status status = FillGenerationOptions(config->mutable_options()); !status.ok()) {
     std::fprintf(stderr, "%s\n", status.ToString().c_str());
@@ -108,7 +130,8 @@ int RunStream() {
 
   const bool fast = absl::GetFlag(FLAGS_as_fast_as_possible);
   const int64_t chunk_frames =
-      std::max<int64_t>(1, static_cast<int64_t>(audio.sample_rate_hz) * absl::GetFlag(FLAGS_chunk_ms) / 1000);
+      std::clamp<int64_t>(static_cast<int64_t>(audio.sample_rate_hz) * chunk_ms / 1000, 1,
+                          kMaxChunkBytes / (4 * static_cast<int64_t>(audio.num_channels)));
   SendLog sent;
   const absl::Time start = absl::Now();
   std::thread writer([&] {
@@ -121,7 +144,7 @@ int RunStream() {
         absl::SleepFor(start + absl::Seconds(static_cast<double>(first + count) / audio.sample_rate_hz) - absl::Now());
       }
       *chunk.mutable_audio()->mutable_data() =
-          ToS16(audio.samples.data() + first * audio.num_channels, static_cast<size_t>(count * audio.num_channels));
+          ToF32le(audio.samples.data() + first * audio.num_channels, static_cast<size_t>(count * audio.num_channels));
       {
         absl::MutexLock lock(&sent.mu);
         sent.chunks.emplace_back(first + count, absl::Now());
@@ -165,6 +188,15 @@ int RunStream() {
     std::fprintf(stderr, "stream failed: %s: %s\n", absl::StatusCodeToString(static_cast<absl::StatusCode>(
                                                          status.error_code())).c_str(),
                  status.error_message().c_str());
+    // Frames already received are not thrown away, but kept apart from a
+    // complete result.
+    if (output.frames() > 0 && data_status.ok()) {
+      const std::string partial = out_path + ".partial.npz";
+      if (motion::WriteBeat2Npz(partial, output.clip()).ok()) {
+        std::fprintf(stderr, "the %lld frames received are in %s\n", static_cast<long long>(output.frames()),
+                     partial.c_str());
+      }
+    }
     return EXIT_FAILURE;
   }
   if (!data_status.ok()) {

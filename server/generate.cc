@@ -1,6 +1,7 @@
 #include "server/generate.h"
 
 #include <algorithm>
+#include <optional>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -130,21 +131,23 @@ absl::Status GenerateStream::FeedSession() {
   }
   auto reader = audio::AudioBytesReader::Open(bytes, name);
   if (!reader.ok()) return absl::InvalidArgumentError(reader.status().message());
-  // Known from the header, before any decoding.
-  const double seconds = (*reader)->duration_seconds();
-  if (seconds > context_->options.max_stream_audio_seconds) {
-    return absl::OutOfRangeError(absl::StrCat(name, " is ", seconds, " s long; max_stream_audio_seconds is ",
+  // Known from the header, before any decoding, when the header says; the
+  // limits are checked on the decoded audio either way (below, and the
+  // session's max_stream_audio_seconds).
+  const std::optional<double> seconds = (*reader)->duration_seconds();
+  if (seconds && *seconds > context_->options.max_stream_audio_seconds) {
+    return absl::OutOfRangeError(absl::StrCat(name, " is ", *seconds, " s long; max_stream_audio_seconds is ",
                                               context_->options.max_stream_audio_seconds));
   }
-  if (npz && seconds > kMaxNpzAudioSeconds) {
-    return absl::OutOfRangeError(absl::StrCat(name, " is ", seconds, " s long; npz results are limited to ",
+  if (npz && seconds && *seconds > kMaxNpzAudioSeconds) {
+    return absl::OutOfRangeError(absl::StrCat(name, " is ", *seconds, " s long; npz results are limited to ",
                                               kMaxNpzAudioSeconds, " s, use RESULT_FORMAT_FRAMES"));
   }
   auto resampler = audio::StreamingResampler::Create((*reader)->sample_rate_hz(), audio::kSampleRateHz);
   if (!resampler.ok()) return resampler.status();
   const int64_t piece = (*reader)->sample_rate_hz() * kFeedSeconds;
-  // The header's length can be wrong: the npz bound (results are built in
-  // memory) is checked again on what the file decodes to.
+  // The header's length can be wrong or missing: the npz bound (results are
+  // built in memory) is checked again on what the file decodes to.
   const int64_t max_npz_samples = static_cast<int64_t>(kMaxNpzAudioSeconds * (*reader)->sample_rate_hz());
   int64_t decoded_samples = 0;
   std::vector<float> mono, resampled;
@@ -156,8 +159,7 @@ absl::Status GenerateStream::FeedSession() {
     decoded_samples += static_cast<int64_t>(mono.size());
     if (npz && decoded_samples > max_npz_samples) {
       return absl::OutOfRangeError(absl::StrCat(name, " decodes to more than ", kMaxNpzAudioSeconds,
-                                                " s (its header said ", seconds,
-                                                " s); npz results are limited to that, use RESULT_FORMAT_FRAMES"));
+                                                " s; npz results are limited to that, use RESULT_FORMAT_FRAMES"));
     }
     resampled.clear();
     if (mono.empty()) {

@@ -194,7 +194,8 @@ absl::StatusOr<std::unique_ptr<AudioBytesReader>> AudioBytesReader::Open(absl::s
   std::unique_ptr<AudioBytesReader> reader(new AudioBytesReader(std::move(state)));
   reader->sample_rate_hz_ = info.samplerate;
   reader->num_channels_ = info.channels;
-  reader->num_frames_ = info.frames;
+  // libsndfile reports an unknown length (FLAC STREAMINFO count 0) as SF_COUNT_MAX.
+  reader->num_frames_ = info.frames == SF_COUNT_MAX ? -1 : info.frames;
   return reader;
 }
 

@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -46,9 +47,14 @@ class AudioBytesReader {
 
   int sample_rate_hz() const { return sample_rate_hz_; }
   int num_channels() const { return num_channels_; }
-  // From the header: exact for PCM/FLAC, libsndfile's count for Ogg.
+  // From the header: exact for PCM/FLAC, libsndfile's count for Ogg; -1
+  // when the header does not say (a FLAC written to a pipe).
   int64_t num_frames() const { return num_frames_; }
-  double duration_seconds() const { return static_cast<double>(num_frames_) / sample_rate_hz_; }
+  // num_frames() in seconds; nullopt when unknown (decoding finds out).
+  std::optional<double> duration_seconds() const {
+    if (num_frames_ < 0) return std::nullopt;
+    return static_cast<double>(num_frames_) / sample_rate_hz_;
+  }
 
   // Decodes up to `max_frames` frames, downmixed to mono, into `mono`
   // (replacing its contents); an empty result means the end of the file.

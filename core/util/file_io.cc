@@ -68,6 +68,20 @@ absl::Status WriteStringToFile(const std::string& path,
   return absl::OkStatus();
 }
 
+absl::Status CheckWritableFile(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code error;
+  if (fs::is_directory(path, error)) return absl::InvalidArgumentError(absl::StrCat(path, ": is a directory"));
+  fs::path dir = fs::path(path).parent_path();
+  if (dir.empty()) dir = ".";
+  if (!fs::is_directory(dir, error)) return absl::NotFoundError(absl::StrCat(path, ": no directory ", dir.string()));
+  if (::access(dir.c_str(), W_OK) != 0) {
+    return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write into ", dir.string(), ": ",
+                                                    std::strerror(errno)));
+  }
+  return absl::OkStatus();
+}
+
 absl::string_view Basename(absl::string_view path) {
   const size_t slash = path.find_last_of('/');
   return slash == absl::string_view::npos ? path : path.substr(slash + 1);

@@ -22,6 +22,11 @@ absl::StatusOr<std::string> ReadFileToString(const std::string& path);
 absl::Status WriteStringToFile(const std::string& path,
                                absl::string_view contents);
 
+// OK when WriteStringToFile(path, ...) could create the file: `path` is not
+// a directory and its directory exists and is writable. Errors name the
+// path; checked before long work whose result goes there.
+absl::Status CheckWritableFile(const std::string& path);
+
 // The last component of `path` ("a/b/2_scott.npz" -> "2_scott.npz").
 absl::string_view Basename(absl::string_view path);
 

@@ -192,6 +192,10 @@ TEST_F(ClientTest, InfoAndHealthDescribeTheServer) {
 
 TEST_F(ClientTest, BadInputFailsWithAMessageNamingWhatIsWrong) {
   const std::string wav = WriteAudio("talk.wav", 1.0, 16000, 1);
+  // Two inputs whose results would share one output name.
+  std::filesystem::create_directories(dir_ + "/twins");
+  WriteAudio("twins/talk.wav", 1.0, 16000, 1);
+  WriteAudio("twins/talk.flac", 1.0, 16000, 1, audio::AudioFileFormat::kFlac);
   struct Case {
     std::vector<std::string> args;
     int exit_code;
@@ -209,6 +213,11 @@ TEST_F(ClientTest, BadInputFailsWithAMessageNamingWhatIsWrong) {
        1,
        "INVALID_ARGUMENT"},
       {{"generate", "--audio=" + dir_ + "/nowhere", "--out=" + dir_ + "/out"}, 1, "nowhere"},
+      {{"generate", "--audio=" + dir_ + "/twins", "--out=" + dir_ + "/twins_out"}, 2, "would both write talk.npz"},
+      // Found before streaming, not after.
+      {{"stream", "--audio=" + wav, "--out=" + dir_ + "/no/such/dir/x.npz"}, 1, "no directory"},
+      {{"stream", "--audio=" + wav, "--out=" + dir_ + "/x.npz", "--chunk_ms=0"}, 2, "--chunk_ms"},
+      {{"stream", "--audio=" + wav, "--out=" + dir_ + "/x.npz", "--tls_cert=" + wav}, 1, "--tls_key"},
       {{"dance"}, 2, "unknown command 'dance'"},
   };
   for (const Case& c : cases) {

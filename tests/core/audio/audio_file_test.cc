@@ -13,6 +13,7 @@
 namespace persona::audio {
 namespace {
 
+using ::persona::testing::IsOk;
 using ::persona::testing::StatusIs;
 using ::testing::HasSubstr;
 
@@ -81,6 +82,27 @@ TEST(AudioFileTest, EncodesAndDecodesEveryFormat) {
     EXPECT_LE(worst, tolerance) << static_cast<int>(format);
     EXPECT_NEAR(EstimateFrequency(back.samples, 16000), 440.0, 5.0);
   }
+}
+
+TEST(AudioFileTest, AFlacWithoutALengthInItsHeaderStillDecodes) {
+  // Streaming encoders (ffmpeg to a pipe) cannot seek back to fill in
+  // STREAMINFO's 36-bit total sample count and leave it 0, "unknown".
+  const AudioBuffer sine = Sine(16000, 1, 1.0, 440.0);
+  PERSONA_ASSERT_OK_AND_ASSIGN(std::string bytes, EncodeAudio(sine, AudioFileFormat::kFlac));
+  ASSERT_EQ(bytes.substr(0, 4), "fLaC");
+  // "fLaC", a 4-byte block header, then STREAMINFO: the count is the low
+  // nibble of its byte 13 and its bytes 14..17.
+  bytes[8 + 13] = static_cast<char>(bytes[8 + 13] & 0xf0);
+  for (int i = 14; i < 18; ++i) bytes[8 + i] = '\0';
+  PERSONA_ASSERT_OK_AND_ASSIGN(std::unique_ptr<AudioBytesReader> reader, AudioBytesReader::Open(bytes, "piped.flac"));
+  EXPECT_FALSE(reader->duration_seconds().has_value()) << *reader->duration_seconds();
+  std::vector<float> mono;
+  size_t total = 0;
+  do {
+    ASSERT_THAT(reader->ReadMono(4096, &mono), IsOk());
+    total += mono.size();
+  } while (!mono.empty());
+  EXPECT_EQ(total, sine.samples.size());
 }
 
 TEST(AudioFileTest, DownmixAveragesChannels) {
