@@ -263,7 +263,7 @@ class Trainer {
     // The model card sums up the whole run, so a resumed run reads back the
     // steps its log kept from the invocations before it.
     if (result_.resumed_from_step > 0) {
-      PERSONA_ASSIGN_OR_RETURN(run_steps_, ReadStepLogs(log_path));
+      PERSONA_ASSIGN_OR_RETURN(earlier_steps_, ReadStepLogs(log_path));
     }
     PERSONA_ASSIGN_OR_RETURN(bool stopped, RunStage1(checkpoint ? &*checkpoint : nullptr));
     if (!stopped) {
@@ -525,7 +525,6 @@ class Trainer {
                                               {"elapsed_s", absl::StrFormat("%.3f", log.elapsed_seconds)}};
     for (const auto& [column, value] : log.values) row[column] = Cell(value);
     PERSONA_RETURN_IF_ERROR(log_->Append(row));
-    run_steps_.push_back(log);
     result_.steps.push_back(std::move(log));
     return absl::OkStatus();
   }
@@ -978,8 +977,10 @@ class Trainer {
     std::string table = "| stage | value | mean |\n|---|---|---|\n";
     for (int stage : {1, 2}) {
       std::vector<const StepLog*> logs;
-      for (const StepLog& log : run_steps_) {
-        if (log.stage == stage) logs.push_back(&log);
+      for (const std::vector<StepLog>* steps : {&earlier_steps_, &result_.steps}) {
+        for (const StepLog& log : *steps) {
+          if (log.stage == stage) logs.push_back(&log);
+        }
       }
       if (logs.empty()) continue;
       const size_t tail = std::max<size_t>(1, logs.size() / 10);
@@ -1061,7 +1062,9 @@ class Trainer {
   int64_t global_step_ = 0;
   double elapsed_before_ = 0;
   TrainResult result_;
-  std::vector<StepLog> run_steps_;  // Every step of the run, those of earlier invocations included.
+  // The steps earlier invocations of a resumed run logged (result_.steps
+  // holds this one's): the model card sums up the whole run.
+  std::vector<StepLog> earlier_steps_;
 };
 
 }  // namespace
