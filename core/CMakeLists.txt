@@ -37,6 +37,7 @@ add_library(persona_model STATIC
   model/nn/layers.cc
   model/nn/persona_net.cc
   model/nn/rvq_vae.cc
+  model/nn/speech_face.cc
   model/nn/whisper_encoder.cc
   model/torch_gesture_model.cc
   model/torch_runtime.cc)
@@ -112,6 +113,7 @@ add_library(persona_engine STATIC
   engine/engine.cc
   engine/frame_assembler.cc
   engine/inference_worker.cc
+  engine/offline_stream.cc
   engine/overlap_add.cc
   engine/profile.cc
   engine/session.cc
@@ -124,10 +126,12 @@ add_library(persona::engine ALIAS persona_engine)
 # persona_train: the training pipeline and the evaluation metrics behind
 # persona-train and persona-eval (docs/training.md). With persona_model the
 # only library whose sources include libtorch; its public headers
-# trainer.h, evaluator.h, training_set.h, metrics.h, onsets.h, plots.h and
+# trainer.h, evaluator.h, training_set.h, metrics.h, listening_metrics.h,
+# onsets.h, plots.h and
 # progress.h are torch-free.
 add_library(persona_train STATIC
   train/evaluator.cc
+  train/listening_metrics.cc
   train/losses.cc
   train/metrics.cc
   train/onsets.cc

@@ -81,7 +81,7 @@ persona_add_tests(model_tests
   LIBS persona::model persona::audio)
 
 persona_add_tests(engine_tests
-  SOURCES core/engine/window_plan_test.cc core/engine/engine_test.cc
+  SOURCES core/engine/window_plan_test.cc core/engine/engine_test.cc core/engine/offline_stream_test.cc
   LIBS persona::engine persona_fake_model)
 
 persona_add_tests(motion_tests
@@ -134,6 +134,7 @@ add_subdirectory(deploy)
 persona_add_tests(train_tests
   SOURCES
     core/train/evaluator_test.cc
+    core/train/listening_metrics_test.cc
     core/train/metrics_test.cc
     core/train/trainer_test.cc
     core/train/training_set_test.cc

@@ -15,6 +15,11 @@ namespace {
 
 constexpr int kHalfWindow = kFftSize / 2;
 constexpr float kLogFloorRange = 8.0f;  // Whisper: max(log_spec, max - 8).
+constexpr float kSilenceEnergy = 1e-10f;  // Whisper's clamp of the mel energy ...
+constexpr float kSilenceLog10 = -10.0f;   // ... in log10.
+
+// Whisper's scaling of a clamped log10 mel value.
+float ScaledLogMel(float log10_value) { return (std::max(log10_value, kSilenceLog10) + 4.0f) / 4.0f; }
 
 ABSL_CONST_INIT absl::Mutex g_fftw_planner_mutex(absl::kConstInit);
 
@@ -185,7 +190,7 @@ void StreamingFeatureExtractor::ComputeMelFrame() {
     float energy = 0.0f;
     const MelBand& band = bands[m];
     for (size_t k = 0; k < band.weights.size(); ++k) energy += band.weights[k] * fft_->power[band.first_bin + k];
-    fft_->row[m] = std::log10(std::max(energy, 1e-10f));
+    fft_->row[m] = std::log10(std::max(energy, kSilenceEnergy));
     row_max = std::max(row_max, fft_->row[m]);
   }
   running_max_log10_ = std::max(running_max_log10_, row_max);
@@ -195,7 +200,7 @@ void StreamingFeatureExtractor::ComputeMelFrame() {
   mels_.resize(old_size + kNumMels);
   float* row = &mels_[old_size];
   for (int m = 0; m < kNumMels; ++m) {
-    row[m] = (std::max(fft_->row[m], floor) + 4.0f) / 4.0f;
+    row[m] = ScaledLogMel(std::max(fft_->row[m], floor));
     if (next_mel_ > 0) flux += std::max(0.0f, row[m] - previous_row_[m]);
     previous_row_[m] = row[m];
     row_sum_[m] += row[m];
@@ -220,6 +225,7 @@ void StreamingFeatureExtractor::FinalizeMotionFrame() {
     sum_squares += x * x;
   }
   out[kRmsFeature] = static_cast<float>(std::sqrt(sum_squares / static_cast<double>(end - begin)));
+  frame_floors_.push_back(ScaledLogMel(running_max_log10_ - kLogFloorRange));
   std::fill(row_sum_.begin(), row_sum_.end(), 0.0f);
   rows_in_frame_ = 0;
   max_flux_ = 0.0f;
@@ -272,7 +278,19 @@ void StreamingFeatureExtractor::DiscardFramesBefore(int64_t frame) {
   frame = std::min(frame, next_frame_);
   if (frame <= first_retained_frame_) return;
   frames_.erase(frames_.begin(), frames_.begin() + (frame - first_retained_frame_) * kFrameFeatureDims);
+  frame_floors_.erase(frame_floors_.begin(), frame_floors_.begin() + (frame - first_retained_frame_));
   first_retained_frame_ = frame;
+}
+
+std::vector<float> StreamingFeatureExtractor::SilenceFeaturesAt(int64_t t) const {
+  float floor = ScaledLogMel(kSilenceLog10);
+  if (!frame_floors_.empty()) {
+    const int64_t index = std::clamp<int64_t>(t - first_retained_frame_, 0, static_cast<int64_t>(frame_floors_.size()) - 1);
+    floor = frame_floors_[index];
+  }
+  std::vector<float> features(kFrameFeatureDims, 0.0f);
+  std::fill_n(features.begin(), kNumMels, floor);
+  return features;
 }
 
 void StreamingFeatureExtractor::DiscardMelFramesBefore(int64_t mel_frame) {

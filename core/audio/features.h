@@ -118,6 +118,14 @@ class StreamingFeatureExtractor {
   const float* Frame(int64_t t) const;
   // Drops retained frames before `frame` (no-op for frames already dropped).
   void DiscardFramesBefore(int64_t frame);
+  // The features digital silence gets at frame t of this stream: every
+  // log-mel band at the floor the extractor applied there (the running
+  // maximum - 8, as Whisper), no onset, no energy. Windows padded past the
+  // end of the audio (or before its start) with these look like the
+  // stream's own pauses, not like a stream silent from its start (whose
+  // floor sits 6-8 decades lower). t is clamped to the retained frames;
+  // before any frame, digital silence's own floor.
+  std::vector<float> SilenceFeaturesAt(int64_t t) const;
 
   // The same for the 100 Hz log-mel rows (kNumMels values each).
   int64_t num_mel_frames_ready() const { return next_mel_; }
@@ -160,6 +168,7 @@ class StreamingFeatureExtractor {
   std::vector<float> mels_;
   int64_t first_retained_mel_ = 0;
   std::vector<float> frames_;
+  std::vector<float> frame_floors_;  // Per retained frame, its log-mel floor (scaled like the features).
   int64_t first_retained_frame_ = 0;
 };
 

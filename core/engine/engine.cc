@@ -36,19 +36,14 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::Create(std::unique_ptr<model::Ge
   for (const StreamProfile& profile : BuiltInProfiles(model->config())) {
     PERSONA_RETURN_IF_ERROR(Annotate(profile.plan.Validate(), absl::StrCat("profile ", profile.name)));
   }
-  // Silence: the features of digital zeros, for pre-roll and end padding.
-  PERSONA_ASSIGN_OR_RETURN(audio::FrameFeatures silence, audio::ComputeFeatures(std::vector<float>(16000, 0.0f)));
-  std::vector<float> silence_row(silence.Frame(15), silence.Frame(15) + audio::kFrameFeatureDims);
   auto worker = std::make_unique<InferenceWorker>(std::move(model), options.worker, observer);
-  return std::unique_ptr<Engine>(new Engine(std::move(worker), options, observer, std::move(silence_row)));
+  return std::unique_ptr<Engine>(new Engine(std::move(worker), options, observer));
 }
 
-Engine::Engine(std::unique_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer,
-               std::vector<float> silence_features)
+Engine::Engine(std::unique_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer)
     : options_(options),
       observer_(observer),
       worker_(std::move(worker)),
-      silence_features_(std::move(silence_features)),
       profiles_(BuiltInProfiles(worker_->model_config())),
       registry_(std::make_shared<Registry>()) {}
 
@@ -96,7 +91,7 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
     if (observer != nullptr) observer->OnActiveSessions(remaining);
   };
   auto session = std::make_shared<Session>(id, std::move(options), options_.session, worker_.get(),
-                                           std::move(sink), observer_, silence_features_, on_closed);
+                                           std::move(sink), observer_, on_closed);
   {
     absl::MutexLock lock(&registry_->mu);
     registry_->open[id] = session;

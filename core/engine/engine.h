@@ -59,13 +59,11 @@ class Engine {
   const EngineOptions& options() const { return options_; }
 
  private:
-  Engine(std::unique_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer,
-         std::vector<float> silence_features);
+  Engine(std::unique_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer);
 
   const EngineOptions options_;
   EngineObserver* const observer_;
   const std::unique_ptr<InferenceWorker> worker_;
-  const std::vector<float> silence_features_;
   const std::vector<StreamProfile> profiles_;
   // Shared with the sessions' close callbacks, which may run after ~Engine.
   struct Registry {

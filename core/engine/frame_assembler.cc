@@ -10,38 +10,51 @@ namespace persona::engine {
 namespace {
 
 constexpr double kFrameRateHz = motion::kFrameRateHz;
-// Lower part: 9 joints x rot6d, then [dx, y, dz].
-constexpr int kTranslationOffset = 54;
+constexpr int kTranslationDelta[] = {motion::kTranslationFeatureOffset, motion::kTranslationFeatureOffset + 2};
+
+// A smooth ramp: 0 at 0, 1 at 1, flat at both ends.
+double SmoothStep(double x) {
+  x = std::clamp(x, 0.0, 1.0);
+  return x * x * (3 - 2 * x);
+}
 
 }  // namespace
 
-FrameAssembler::FrameAssembler(const PostprocessOptions& options)
-    : options_(options),
-      smoothed_(motion::kFrameFeatureDims, 0.0f) {
+FrameAssembler::FrameAssembler(const PostprocessOptions& options, std::vector<float> rest_pose)
+    : options_(options), rest_pose_(std::move(rest_pose)), smoothed_(motion::kFrameFeatureDims, 0.0f) {
   const double dt = 1.0 / kFrameRateHz;
   const double rc = 1.0 / (2.0 * M_PI * options.translation_highpass_hz);
   highpass_alpha_ = rc / (rc + dt);
   lowpass_beta_ = std::exp(-2.0 * M_PI * options.silence_lowpass_hz * dt);
-  fade_step_ = 1.0 / std::max(1.0, options.silence_fade_seconds * kFrameRateHz);
+  idle_in_step_ = 1.0 / std::max(1.0, options.idle_in_seconds * kFrameRateHz);
+  idle_out_step_ = 1.0 / std::max(1.0, options.idle_out_seconds * kFrameRateHz);
   onset_frames_ = static_cast<int64_t>(std::lround(options.silence_onset_seconds * kFrameRateHz));
+  if (rest_pose_.size() != static_cast<size_t>(motion::kFrameFeatureDims)) rest_pose_.clear();
 }
 
 OutputFrame FrameAssembler::Next(int64_t index, const float* features, float audio_rms) {
-  // Silence weight: ramps up after the onset delay, down as speech returns.
   silent_run_ = audio_rms < options_.silence_rms ? silent_run_ + 1 : 0;
-  silence_weight_ = silent_run_ > onset_frames_ ? std::min(1.0, silence_weight_ + fade_step_)
-                                                : std::max(0.0, silence_weight_ - fade_step_);
+  idle_weight_ = silent_run_ > onset_frames_ ? std::min(1.0, idle_weight_ + idle_in_step_)
+                                             : std::max(0.0, idle_weight_ - idle_out_step_);
+  const double settle = SmoothStep(idle_weight_);
   std::vector<float> frame(features, features + motion::kFrameFeatureDims);
+  if (settle > 0 && !rest_pose_.empty()) {
+    const double keep = 1.0 - options_.idle_depth * settle;
+    for (int d = 0; d < motion::kFrameFeatureDims; ++d) frame[d] = rest_pose_[d] + keep * (frame[d] - rest_pose_[d]);
+    // Horizontal translation deltas settle to standing still, not to the
+    // rest pose's mean step.
+    for (int d : kTranslationDelta) frame[d] = static_cast<float>(keep * features[d]);
+  }
   for (int d = 0; d < motion::kFrameFeatureDims; ++d) {
     smoothed_[d] = first_ ? frame[d]
                           : static_cast<float>(lowpass_beta_ * smoothed_[d] + (1 - lowpass_beta_) * frame[d]);
-    frame[d] = static_cast<float>((1 - silence_weight_) * frame[d] + silence_weight_ * smoothed_[d]);
+    frame[d] = static_cast<float>((1 - settle) * frame[d] + settle * smoothed_[d]);
   }
 
   OutputFrame out;
   out.index = index;
   motion::FeatureFrameToPose(frame.data(), out.poses.data(), out.expressions.data());
-  const float* translation = frame.data() + motion::PartOffset(motion::BodyPart::kLower) + kTranslationOffset;
+  const float* translation = frame.data() + motion::kTranslationFeatureOffset;
   if (first_) {
     position_x_ = 0;
     position_z_ = 0;

@@ -16,7 +16,10 @@ InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, con
       device_(model_->device()),
       precision_(model_->precision()),
       needs_mel_(model_->needs_mel()) {
-  for (int s = 0; s < config_.num_speakers(); ++s) speaker_betas_.push_back(model_->SpeakerBetas(s));
+  for (int s = 0; s < config_.num_speakers(); ++s) {
+    speaker_betas_.push_back(model_->SpeakerBetas(s));
+    rest_poses_.push_back(model_->RestPose(s));
+  }
   thread_ = std::thread([this] { Run(); });
 }
 

@@ -72,6 +72,7 @@ class InferenceWorker {
   bool needs_mel() const { return needs_mel_; }
   // `index` must be a valid speaker index (sessions are validated first).
   const std::vector<float>& speaker_betas(int index) const { return speaker_betas_[index]; }
+  const std::vector<float>& rest_pose(int index) const { return rest_poses_[index]; }
 
  private:
   struct Job {
@@ -98,6 +99,7 @@ class InferenceWorker {
   const std::string precision_;
   const bool needs_mel_;
   std::vector<std::vector<float>> speaker_betas_;
+  std::vector<std::vector<float>> rest_poses_;
 
   mutable absl::Mutex mu_;
   std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);

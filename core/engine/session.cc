@@ -28,22 +28,18 @@ uint64_t WindowSeed(uint64_t session_seed, int64_t window) {
 }  // namespace
 
 Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limits, InferenceWorker* worker,
-                 std::shared_ptr<FrameSink> sink, EngineObserver* observer, std::vector<float> silence_features,
-                 std::function<void(uint64_t)> on_closed)
+                 std::shared_ptr<FrameSink> sink, EngineObserver* observer, std::function<void(uint64_t)> on_closed)
     : id_(id),
       options_(std::move(options)),
       limits_(limits),
       worker_(worker),
       sink_(std::move(sink)),
       observer_(observer),
-      silence_features_(std::move(silence_features)),
-      // The 30 fps log-mel of silence is the mean of identical 100 Hz rows.
-      silence_log_mel_(silence_features_[0]),
       text_buckets_(worker_->model_config().text_buckets),
       on_closed_(std::move(on_closed)),
       decoder_(options_.audio.encoding, options_.audio.num_channels),
       overlap_add_(options_.profile.plan, motion::kFrameFeatureDims),
-      assembler_(PostprocessOptions{}) {}
+      assembler_(PostprocessOptions{}, worker_->rest_pose(options_.speaker_index)) {}
 
 Session::~Session() {
   // The last owner let go without ending the stream: free its slot.
@@ -244,9 +240,13 @@ absl::StatusOr<model::WindowRequest> Session::BuildRequestLocked(int64_t k) {
   request.seed = WindowSeed(options_.seed, k);
 
   request.audio_features.resize(static_cast<size_t>(frames) * audio::kFrameFeatureDims);
+  // Pre-roll and padding past the end: silence at the stream's own log-mel
+  // floor as of the window's last real frame (independent of chunking).
+  const int64_t last_real = (total_frames_ >= 0 ? std::min(start + frames, total_frames_) : start + frames) - 1;
+  const std::vector<float> silence = features_.SilenceFeaturesAt(last_real);
   for (int64_t i = 0; i < frames; ++i) {
     const int64_t t = start + i;
-    const float* row = silence_features_.data();  // Pre-roll and padding past the end.
+    const float* row = silence.data();
     if (t >= 0 && (total_frames_ < 0 || t < total_frames_)) {
       row = features_.Frame(t);
       if (row == nullptr) {
@@ -263,7 +263,8 @@ absl::StatusOr<model::WindowRequest> Session::BuildRequestLocked(int64_t k) {
     const int64_t preroll_rows =
         start < 0 ? -start * audio::kMelFrameRateHz / audio::kMotionFrameRateHz : 0;
     const int64_t first_mel = audio::FirstMelFrameOf(std::max<int64_t>(start, 0));
-    request.mel_frames.assign(static_cast<size_t>(mel_rows) * kMelBins, silence_log_mel_);
+    // Every band of a silent frame sits at the floor.
+    request.mel_frames.assign(static_cast<size_t>(mel_rows) * kMelBins, silence[0]);
     for (int64_t n = 0; n + preroll_rows < mel_rows && first_mel + n < features_.num_mel_frames_ready(); ++n) {
       const float* row = features_.MelFrame(first_mel + n);
       if (row == nullptr) {
@@ -290,6 +291,14 @@ absl::StatusOr<model::WindowRequest> Session::BuildRequestLocked(int64_t k) {
     for (int part = 0; part < motion::kNumBodyParts; ++part) {
       const auto& previous = previous_tokens_[part];
       request.locked_tokens[part].assign(previous.begin() + hop_tokens, previous.begin() + hop_tokens + locked);
+      // The prefix keeps its style too, so its motion does not change at
+      // the handover.
+      const auto& style = previous_style_tokens_[part];
+      if (!style.empty()) {
+        const size_t layers = style.size() / previous.size();
+        request.locked_style_tokens[part].assign(style.begin() + hop_tokens * layers,
+                                                 style.begin() + (hop_tokens + locked) * layers);
+      }
     }
   }
   return request;
@@ -373,6 +382,7 @@ void Session::OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result
       FailLocked(result.status(), /*notify_sink=*/true);
     } else {
       previous_tokens_ = result->content_tokens;
+      previous_style_tokens_ = result->style_tokens;
       overlap_add_.AddWindow(k, result->motion_features);
       ++next_window_;
       EmitFinalLocked();

@@ -77,7 +77,7 @@ class Session {
   // or cancellation.
   Session(uint64_t id, SessionOptions options, const SessionLimits& limits,
           InferenceWorker* worker, std::shared_ptr<FrameSink> sink, EngineObserver* observer,
-          std::vector<float> silence_features, std::function<void(uint64_t)> on_closed);
+          std::function<void(uint64_t)> on_closed);
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
   ~Session();
@@ -157,8 +157,6 @@ class Session {
   InferenceWorker* const worker_;
   const std::shared_ptr<FrameSink> sink_;
   EngineObserver* const observer_;  // Must outlive the session (the Engine's owner's).
-  const std::vector<float> silence_features_;  // Features of digital silence.
-  const float silence_log_mel_;                 // A log-mel value of digital silence.
   const int text_buckets_;
   std::function<void(uint64_t)> on_closed_;
   std::weak_ptr<Session> self_;
@@ -184,6 +182,7 @@ class Session {
   int64_t total_frames_ ABSL_GUARDED_BY(mu_) = -1;  // Known at end of audio.
   int64_t window_count_ ABSL_GUARDED_BY(mu_) = -1;
   std::array<std::vector<int32_t>, motion::kNumBodyParts> previous_tokens_ ABSL_GUARDED_BY(mu_);
+  std::array<std::vector<int32_t>, motion::kNumBodyParts> previous_style_tokens_ ABSL_GUARDED_BY(mu_);
   std::vector<WordTiming> words_ ABSL_GUARDED_BY(mu_);
 
   // Per-frame audio RMS from rms_first_frame_ on, for silence detection.

@@ -82,6 +82,7 @@ absl::Status ImportModuleState(nn::PersonaNet& net, const SafetensorsFile& file,
     auto it = file.tensors.find(name);
     if (it == file.tensors.end()) {
       if (nn::IsTrainingOnlyTensor(name) && !require_training_state) continue;
+      if (nn::IsOptionalTensor(name)) continue;
       return absl::InvalidArgumentError(absl::StrCat(source, ": missing tensor '", name, "' ",
                                                      ShapeText(tensor.sizes())));
     }
@@ -115,6 +116,11 @@ absl::StatusOr<nn::PersonaNet> LoadPersonaNet(const std::string& config_json,
   try {
     nn::PersonaNet net(config);
     PERSONA_RETURN_IF_ERROR(ImportState(net, file, /*require_training_state=*/false, source));
+    if (file.tensors.find("speaker_rest_pose") == file.tensors.end()) {
+      // Written before rest poses: every speaker rests at the mean pose.
+      torch::NoGradGuard no_grad;
+      net->speaker_rest_pose.copy_(net->normalizer_mean.unsqueeze(0).expand_as(net->speaker_rest_pose));
+    }
     net->eval();
     return net;
   } catch (const std::exception& e) {

@@ -90,6 +90,15 @@ torch::Tensor SemanticScore(const torch::Tensor& semantic_logits) {
   return ((top - 1.0 / classes) / (1.0 - 1.0 / classes)).clamp(0.0, 1.0);
 }
 
+torch::Tensor AllowedContentCodes(nn::RvqVaeImpl& rvq, const torch::Tensor& semantic_logits) {
+  const int64_t samples = semantic_logits.size(0), tokens = semantic_logits.size(1);
+  auto body = rvq.RegionMask(semantic_logits.reshape({samples * tokens, -1}))
+                  .view({1, samples, tokens, -1})
+                  .expand({nn::kNumParts - 1, samples, tokens, rvq.config().rvq.num_codes});
+  auto face = torch::ones({1, samples, tokens, rvq.config().rvq.num_codes}, body.options());
+  return torch::cat({body, face});
+}
+
 torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
                               const std::vector<at::Generator>& generators) {
   const int64_t vocabulary = logits.size(-1);
@@ -108,7 +117,7 @@ namespace {
 // 3.2.1; MoMask's generate() with locked tokens as in its edit()).
 torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const GenerationBatch& batch,
                             const torch::Tensor& speech, const torch::Tensor& semantic,
-                            const DecodeObserver& observer) {
+                            const torch::Tensor& allowed_codes, const DecodeObserver& observer) {
   const DecodingOptions& params = batch.params;
   auto locked_ids = torch::stack(batch.locked_tokens);  // (P, B, T)
   const int64_t parts = locked_ids.size(0), samples = locked_ids.size(1), tokens = locked_ids.size(2);
@@ -136,6 +145,7 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
       for (int64_t part = 0; part < parts; ++part) observer(static_cast<int>(part), step, ids[part], is_mask[part]);
     }
     auto logits = GuidedContentLogits(cmt, ids, speech, batch.speaker, params.cmt_cfg_scale);
+    if (allowed_codes.defined()) logits = logits.masked_fill(allowed_codes.logical_not(), -INFINITY);
     auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, batch.generators);
     ids = torch::where(is_mask, predicted, ids);
     // Confidence from the unfiltered guided distribution (as MoMask):
@@ -163,6 +173,13 @@ torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const Generati
     auto logits = GuidanceMix(both_logits.narrow(1, 0, samples), both_logits.narrow(1, samples, samples),
                               params.srt_cfg_scale);
     auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, batch.generators);
+    if (!batch.locked_style_tokens.empty()) {
+      // (P, B, T) of this layer: the locked prefix keeps its tokens.
+      std::vector<torch::Tensor> locked;
+      for (const torch::Tensor& part : batch.locked_style_tokens) locked.push_back(part.select(2, layer));
+      auto locked_layer = torch::stack(locked);
+      predicted = torch::where(locked_layer.ge(0), locked_layer, predicted);
+    }
     layers.push_back(predicted);
     history = srt.AddLayer(history, predicted, layer);
   }
@@ -219,10 +236,12 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   result.semantic_scores = SemanticScore(semantic_logits);
 
   auto cmt_speech = net_->CmtSpeech(batch.frame_features, speech);
+  torch::Tensor allowed;
+  if (batch.params.smoc_sampling) allowed = AllowedContentCodes(*rvq, semantic_logits);
   result.timings.speech_seconds = SecondsSince(start);
 
   start = Clock::now();
-  auto content = DecodeContent(*cmt_, batch, cmt_speech, result.semantic_scores, observer);
+  auto content = DecodeContent(*cmt_, batch, cmt_speech, result.semantic_scores, allowed, observer);
   for (int part = 0; part < nn::kNumParts; ++part) result.content_tokens.push_back(content[part]);
   result.timings.cmt_seconds = SecondsSince(start);
 
@@ -232,7 +251,8 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   result.timings.srt_seconds = SecondsSince(start);
 
   start = Clock::now();
-  result.features = DecodeTokens(net_, result.content_tokens, result.style_tokens, speech);
+  result.features = net_->WithSpeechFace(DecodeTokens(net_, result.content_tokens, result.style_tokens, speech),
+                                         batch.frame_features, batch.speaker);
   result.timings.decode_seconds = SecondsSince(start);
   return result;
 }

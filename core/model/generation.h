@@ -29,6 +29,8 @@ struct GenerationBatch {
   torch::Tensor global_style;    // (B, 3, srt latent)
   torch::Tensor has_style;       // (B) bool; false = unconditional style
   std::vector<torch::Tensor> locked_tokens;  // per part (B, T') long, -1 = free
+  // Per styled part (B, T', style layers) long, -1 = free; empty = none.
+  std::vector<torch::Tensor> locked_style_tokens;
   std::vector<at::Generator> generators;     // per sample, CPU
   DecodingOptions params;
 };
@@ -102,6 +104,11 @@ int64_t MaskedCount(int step, int steps, int64_t free_tokens);
 // noise from its own generator (B generators).
 torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
                              const std::vector<at::Generator>& generators);
+
+// With DecodingOptions::smoc_sampling, the codes each part's CMT may draw
+// (P, B, T', codes) bool: for the body parts the union of the SMoC regions
+// psi's logits (B, T', K) route each token to, for the face every code.
+torch::Tensor AllowedContentCodes(nn::RvqVaeImpl& rvq, const torch::Tensor& semantic_logits);
 
 // Normalised semantic score in [0, 1] from psi's logits (B, T', K):
 // (max softmax - 1/K) / (1 - 1/K). Low = semantically ambiguous.

@@ -43,6 +43,12 @@ struct WindowRequest {
   // Content tokens locked at the start of the window, per body part (the
   // sliding-window prefix). All parts lock the same number of tokens.
   std::array<std::vector<int32_t>, motion::kNumBodyParts> locked_tokens;
+  // Style tokens locked over the same prefix, per styled body part (upper,
+  // hands, lower; the face has none): locked_tokens[part].size() rows of
+  // num_style_layers tokens, row-major, or empty to draw the prefix's style
+  // afresh. Carrying them keeps the prefix's motion identical across the
+  // handover (paper Appendix B.3 re-draws them; docs/model.md).
+  std::array<std::vector<int32_t>, motion::kNumBodyParts> locked_style_tokens;
   DecodingOptions decoding;
   uint64_t seed = 0;
 };
@@ -52,6 +58,9 @@ struct WindowResult {
   std::vector<float> motion_features;
   // The window's content tokens per body part (tokens_per_window each).
   std::array<std::vector<int32_t>, motion::kNumBodyParts> content_tokens;
+  // Its style tokens per styled part: tokens_per_window rows of
+  // num_style_layers (empty for the face).
+  std::array<std::vector<int32_t>, motion::kNumBodyParts> style_tokens;
 };
 
 // Where a batch's time went, for metrics and persona-bench.
@@ -73,6 +82,9 @@ class GestureModel {
   virtual bool needs_mel() const = 0;
   // SMPL-X shape (300 betas) of speaker `index`; zeros when unknown.
   virtual std::vector<float> SpeakerBetas(int index) const = 0;
+  // The pose speaker `index` rests in (kFrameFeatureDims denormalised
+  // features), where the avatar settles in long silences.
+  virtual std::vector<float> RestPose(int index) const = 0;
 
   // Encodes a reference clip's style once per session. INVALID_ARGUMENT for
   // a clip too short (< 4 frames) or too long for the model.

@@ -39,6 +39,7 @@ void VisitRvq(Struct& c, Fn&& fn) {
   fn("num_phonemes", c.num_phonemes);
   fn("num_semantic_classes", c.num_semantic_classes);
   fn("dropout", c.dropout);
+  fn("upsample", c.upsample);
 }
 
 template <typename Struct, typename Fn>
@@ -70,6 +71,7 @@ void VisitGeneration(Struct& c, Fn&& fn) {
   fn("remask_alpha", c.remask_alpha);
   fn("remask_beta", c.remask_beta);
   fn("remask_random", c.remask_random);
+  fn("smoc_sampling", c.smoc_sampling);
 }
 
 template <typename Struct, typename Fn>
@@ -84,6 +86,9 @@ void VisitTop(Struct& c, Fn&& fn) {
   fn("cmt_speech", c.cmt_speech);
   fn("cmt_speech_dropout", c.cmt_speech_dropout);
   fn("cmt_speech_hidden", c.cmt_speech_hidden);
+  fn("face_path", c.face_path);
+  fn("face_path_hidden", c.face_path_hidden);
+  fn("face_path_dropout", c.face_path_dropout);
 }
 
 struct Writer {
@@ -117,7 +122,7 @@ struct Reader {
 bool DecodingOptions::operator==(const DecodingOptions& o) const {
   return steps == o.steps && cmt_cfg_scale == o.cmt_cfg_scale && srt_cfg_scale == o.srt_cfg_scale &&
          topk_filter == o.topk_filter && temperature == o.temperature && remask_alpha == o.remask_alpha &&
-         remask_beta == o.remask_beta && remask_random == o.remask_random;
+         remask_beta == o.remask_beta && remask_random == o.remask_random && smoc_sampling == o.smoc_sampling;
 }
 
 int ModelConfig::SpeakerIndex(const std::string& speaker_id) const {
@@ -151,7 +156,9 @@ ModelConfig SmallConfig() {
   config.cmt = TransformerConfig{96, 2, 4, 192, 0.1f};
   config.srt = TransformerConfig{96, 2, 4, 192, 0.1f};
   config.speech.hidden = 64;
+  config.rvq.upsample = "linear";
   config.cmt_speech = kCmtSpeechOwnEncoder;
+  config.face_path = kFacePathSpeech;
   // A smaller hashed vocabulary keeps the checkpoint under 16 MB.
   config.text_buckets = 1024;
   config.speakers = {{"1", "speaker1", false}};
@@ -176,6 +183,7 @@ absl::Status ValidateConfig(const ModelConfig& c) {
     return fail("rvq.active_regions", "must be in [1, num_semantic_regions]");
   }
   if (c.rvq.region_size() < 1) return fail("rvq.num_codes", "smaller than the region count");
+  if (c.rvq.upsample != "nearest" && c.rvq.upsample != "linear") return fail("rvq.upsample", "must be nearest or linear");
   if (c.rvq.code_dim % c.rvq.msaf_heads != 0) return fail("rvq.msaf_heads", "must divide code_dim");
   if (c.rvq.code_dim % c.rvq.cpa_heads != 0) return fail("rvq.cpa_heads", "must divide code_dim");
   for (const auto* t : {&c.cmt, &c.srt}) {
@@ -195,6 +203,11 @@ absl::Status ValidateConfig(const ModelConfig& c) {
     return fail("cmt_speech_dropout", "must be in [0, 1)");
   }
   if (c.cmt_speech_hidden < 1) return fail("cmt_speech_hidden", "must be >= 1");
+  if (c.face_path != kFacePathTokens && c.face_path != kFacePathSpeech) {
+    return fail("face_path", absl::StrCat("must be '", kFacePathTokens, "' or '", kFacePathSpeech, "'"));
+  }
+  if (c.face_path_hidden < 1) return fail("face_path_hidden", "must be >= 1");
+  if (!(c.face_path_dropout >= 0 && c.face_path_dropout < 1)) return fail("face_path_dropout", "must be in [0, 1)");
   if (c.speakers.empty()) return fail("speakers", "must list at least one speaker");
   if (c.SpeakerIndex(c.default_speaker_id) < 0) {
     return fail("default_speaker_id", "is not in speakers");
@@ -212,6 +225,7 @@ absl::Status ValidateDecoding(const DecodingOptions& d) {
   if (!(d.temperature > 0)) return fail("temperature", "must be > 0");
   if (!(d.remask_alpha >= 0) || !(d.remask_beta >= 0)) return fail("remask_alpha/beta", "must be >= 0");
   if (!(d.remask_random >= 0 && d.remask_random <= 1)) return fail("remask_random", "must be in [0, 1]");
+  if (d.smoc_sampling != 0 && d.smoc_sampling != 1) return fail("smoc_sampling", "must be 0 or 1");
   return absl::OkStatus();
 }
 
@@ -284,8 +298,11 @@ absl::StatusOr<ModelConfig> ConfigFromJson(const std::string& json_text) {
   auto base = PresetConfig(preset);
   if (!base.ok()) return base.status();
   ModelConfig config = *base;
-  // Configs written before cmt_speech existed were all trained this way.
+  // Configs written before cmt_speech / face_path existed were all trained
+  // this way.
   config.cmt_speech = kCmtSpeechRvqEncoder;
+  config.face_path = kFacePathTokens;
+  config.rvq.upsample = "nearest";
   absl::Status status;
   VisitTop(config, Reader{&in, "", &status});
   auto section = [&](const char* key, auto visit, auto& target) {

@@ -38,6 +38,10 @@ struct RvqConfig {
   int num_phonemes = 71;
   int num_semantic_classes = 5;
   float dropout = 0.2f;       // In the residual conv blocks.
+  // The decoder's x2 upsampling: "nearest" (MoMask) repeats each latent,
+  // a staircase at the token rate (7.5 Hz) the convolutions must learn to
+  // smooth away; "linear" interpolates between neighbouring latents.
+  std::string upsample = "nearest";
 
   // Entries per SMoC region: floor(num_codes / num_semantic_regions); the
   // remaining num_codes - K * region_size entries are never used for content.
@@ -79,6 +83,10 @@ struct DecodingOptions {
   float remask_alpha = 0.6f;  // Weight of the semantic score.
   float remask_beta = 0.4f;   // Weight of the prediction confidence.
   float remask_random = 0.2f; // r: share of re-masked tokens chosen at random.
+  // 1: the body parts' CMTs draw only codes of the SMoC regions psi routes
+  // the window's speech to (the codes the RVQ-VAE could have chosen for
+  // it; the training targets always are). 0: any code (the paper).
+  int smoc_sampling = 0;
 
   // Windows with equal options can share one model call.
   bool operator==(const DecodingOptions& other) const;
@@ -118,6 +126,16 @@ struct ModelConfig {
   // (docs/training.md).
   float cmt_speech_dropout = 0.3f;
   int cmt_speech_hidden = 32;  // Its conv channels.
+  // Where generated faces (jaw + expressions) come from. kFacePathTokens:
+  // the face CMT's tokens through the RVQ-VAE's face decoder (the paper).
+  // kFacePathSpeech: a regressor from the 30 fps speech features to the
+  // face, trained in stage 2 on the real jaw and expressions (lip sync at
+  // frame rate, a mouth that closes in silence; docs/model.md). The face
+  // tokens still inform the body through CPA either way. config.json files
+  // without the key predate it: tokens.
+  std::string face_path = "tokens";
+  int face_path_hidden = 64;         // Its conv channels.
+  float face_path_dropout = 0.2f;    // On its hidden features in training.
 
   int tokens_per_window() const { return window_frames >> rvq.down_t; }
   int downsample_factor() const { return 1 << rvq.down_t; }
@@ -128,6 +146,8 @@ struct ModelConfig {
 
 inline constexpr char kCmtSpeechRvqEncoder[] = "rvq_encoder";
 inline constexpr char kCmtSpeechOwnEncoder[] = "own_encoder";
+inline constexpr char kFacePathTokens[] = "tokens";
+inline constexpr char kFacePathSpeech[] = "speech";
 
 // Presets. Both carry one placeholder speaker until training sets the list.
 ModelConfig PaperConfig();

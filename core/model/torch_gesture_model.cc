@@ -68,6 +68,14 @@ class TorchGestureModel : public GestureModel {
       for (int64_t s = 0; s < betas.size(0); ++s) {
         betas_.emplace_back(betas[s].data_ptr<float>(), betas[s].data_ptr<float>() + betas.size(1));
       }
+      auto rest = net_->speaker_rest_pose.to(torch::kCPU, torch::kFloat32).contiguous();
+      auto mean = net_->normalizer_mean.to(torch::kCPU, torch::kFloat32).contiguous();
+      for (int64_t s = 0; s < rest.size(0); ++s) {
+        // An all-zero row (a model built in memory, never trained) is no
+        // pose: such a speaker rests at the mean.
+        const auto& row = rest[s].abs().sum().item<float>() > 0 ? rest[s] : mean;
+        rest_poses_.emplace_back(row.data_ptr<float>(), row.data_ptr<float>() + row.size(0));
+      }
       net_->eval();
       net_->to(device_);
       if (precision_ == "bf16") {
@@ -90,6 +98,9 @@ class TorchGestureModel : public GestureModel {
   bool needs_mel() const override { return config().speech.kind == "whisper_base"; }
   std::vector<float> SpeakerBetas(int index) const override {
     return index >= 0 && index < static_cast<int>(betas_.size()) ? betas_[index] : std::vector<float>();
+  }
+  std::vector<float> RestPose(int index) const override {
+    return index >= 0 && index < static_cast<int>(rest_poses_.size()) ? rest_poses_[index] : std::vector<float>();
   }
 
   absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(
@@ -176,6 +187,18 @@ class TorchGestureModel : public GestureModel {
                                                          c.rvq.num_codes, ")"));
         }
       }
+      const auto& style = request.locked_style_tokens[part];
+      const size_t expected = part < nn::kNumStyledParts ? locked * c.rvq.num_style_layers() : 0;
+      if (!style.empty() && style.size() != expected) {
+        return absl::InvalidArgumentError(absl::StrCat("locked_style_tokens[", part, "] has ", style.size(),
+                                                       " tokens, expected 0 or ", expected));
+      }
+      for (int32_t token : style) {
+        if (token < 0 || token >= c.rvq.num_codes) {
+          return absl::InvalidArgumentError(absl::StrCat("locked style token ", token, " out of range [0, ",
+                                                         c.rvq.num_codes, ")"));
+        }
+      }
     }
     if (request.style != nullptr && dynamic_cast<const TorchStyleCondition*>(request.style.get()) == nullptr) {
       return absl::InvalidArgumentError("style condition was not made by this model");
@@ -240,8 +263,11 @@ class TorchGestureModel : public GestureModel {
         mel_rows = std::max<int64_t>(mel_rows, requests[index].mel_frames.size() / kMelBins);
       }
       std::vector<torch::Tensor> mels;
-      std::vector<torch::Tensor> locked(motion::kNumBodyParts);
       std::vector<std::vector<torch::Tensor>> locked_rows(motion::kNumBodyParts);
+      std::vector<std::vector<torch::Tensor>> locked_style_rows(nn::kNumStyledParts);
+      const int64_t style_layers = c.rvq.num_style_layers();
+      bool any_locked_style = false;
+      for (size_t index : group) any_locked_style = any_locked_style || !requests[index].locked_style_tokens[0].empty();
       for (size_t index : group) {
         const WindowRequest& r = requests[index];
         features.push_back(torch::from_blob(const_cast<float*>(r.audio_features.data()),
@@ -273,6 +299,13 @@ class TorchGestureModel : public GestureModel {
           const auto& given = r.locked_tokens[part];
           for (size_t t = 0; t < given.size(); ++t) row[static_cast<int64_t>(t)] = given[t];
           locked_rows[part].push_back(row);
+          if (any_locked_style && part < nn::kNumStyledParts) {
+            auto style_row = torch::full({tokens, style_layers}, -1, torch::kLong);
+            const auto& style = r.locked_style_tokens[part];
+            auto* out = style_row.data_ptr<int64_t>();
+            for (size_t i = 0; i < style.size(); ++i) out[i] = style[i];
+            locked_style_rows[part].push_back(style_row);
+          }
         }
         input.generators.push_back(at::make_generator<at::CPUGeneratorImpl>(r.seed));
       }
@@ -286,14 +319,20 @@ class TorchGestureModel : public GestureModel {
       input.has_style = style_flags.to(device_);
       for (int part = 0; part < motion::kNumBodyParts; ++part) {
         input.locked_tokens.push_back(torch::stack(locked_rows[part]).to(device_));
+        if (any_locked_style && part < nn::kNumStyledParts) {
+          input.locked_style_tokens.push_back(torch::stack(locked_style_rows[part]).to(device_));
+        }
       }
       input.params = requests[group[0]].decoding;
 
       GenerationResult output = generator_->Generate(input);
       auto motion = output.features.to(torch::kCPU, torch::kFloat32).contiguous();
-      std::vector<torch::Tensor> content;
+      std::vector<torch::Tensor> content, style;
       for (const auto& part_tokens : output.content_tokens) {
         content.push_back(part_tokens.to(torch::kCPU, torch::kInt32).contiguous());
+      }
+      for (const auto& part_tokens : output.style_tokens) {
+        style.push_back(part_tokens.to(torch::kCPU, torch::kInt32).contiguous());
       }
       for (int64_t b = 0; b < batch; ++b) {
         WindowResult& result = (*results)[group[b]];
@@ -302,6 +341,10 @@ class TorchGestureModel : public GestureModel {
         for (int part = 0; part < motion::kNumBodyParts; ++part) {
           const int32_t* ids = content[part][b].data_ptr<int32_t>();
           result.content_tokens[part].assign(ids, ids + tokens);
+          if (part < nn::kNumStyledParts) {
+            const int32_t* style_ids = style[part][b].data_ptr<int32_t>();
+            result.style_tokens[part].assign(style_ids, style_ids + tokens * style_layers);
+          }
         }
       }
       timings->speech_seconds += output.timings.speech_seconds;
@@ -317,6 +360,7 @@ class TorchGestureModel : public GestureModel {
   nn::PersonaNet net_;
   std::unique_ptr<WindowGenerator> generator_;  // Built after placement and precision.
   std::vector<std::vector<float>> betas_;  // Per speaker, read once (CPU).
+  std::vector<std::vector<float>> rest_poses_;  // Per speaker, read once (CPU).
   torch::Device device_;
   std::string device_name_;
   std::string precision_;

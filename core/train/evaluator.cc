@@ -9,6 +9,7 @@
 #include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <limits>
 #include <optional>
 #include <set>
 
@@ -17,13 +18,15 @@
 #include "absl/strings/str_join.h"
 #include "core/audio/audio_file.h"
 #include "core/audio/features.h"
-#include "core/engine/overlap_add.h"
+#include "core/engine/engine.h"
+#include "core/engine/offline_stream.h"
 #include "core/engine/window_plan.h"
 #include "core/model/checkpoint.h"
 #include "core/model/nn/persona_net.h"
 #include "core/model/torch_device.h"
 #include "core/model/torch_gesture_model.h"
 #include "core/motion/smplx_layout.h"
+#include "core/train/listening_metrics.h"
 #include "core/train/plots.h"
 #include "core/util/file_io.h"
 #include "core/util/npy.h"
@@ -41,6 +44,13 @@ constexpr int kProbeStride = 20;
 constexpr int kProbeSteps = 300;
 constexpr double kProbeLearningRate = 0.01;
 constexpr char kCardSection[] = "## Held-out evaluation";
+// Listening measures (listening_metrics.h, docs/training.md).
+constexpr float kSilenceRms = 0.01f;          // Below it a frame is silent (-40 dBFS).
+constexpr int kLongSilenceFrames = 30;        // In-clip silences of at least 1 s ...
+constexpr int kSettleFrames = 15;             // ... counted from 0.5 s in.
+constexpr double kSilenceCaseSeconds = 10.0;  // The constructed silence case.
+constexpr int kSilenceCaseSettleFrames = 30;  // Its first second is not counted.
+constexpr int kJoinBandFrames = 8;            // Frames after a locked prefix (quality).
 const char* const kPartNames[] = {"upper", "hands", "lower", "face"};
 
 // Per-sequence inputs shared by every system under test.
@@ -52,6 +62,8 @@ struct Sequence {
   std::vector<float> audio;   // 16 kHz samples of the sequence.
   std::vector<float> truth_latents;  // Tokens x (4 code_dim).
   std::vector<float> truth_positions;
+  std::vector<float> rms;     // Per frame audio RMS.
+  std::vector<engine::WordTiming> words;  // From the TextGrid, if any.
 };
 
 // What one system produced for one sequence.
@@ -67,7 +79,14 @@ struct SystemMetrics {
   double bc_weight = 0;
   L1Diversity diversity;
   std::vector<float> latents;
+  // Listening measure -> one value per sequence, in sequence order (NaN:
+  // not defined for that sequence).
+  std::map<std::string, std::vector<double>> listening;
 };
+
+constexpr double kUndefined = std::numeric_limits<double>::quiet_NaN();
+double OrUndefined(const std::optional<double>& value) { return value ? *value : kUndefined; }
+absl::Span<const int> UpperJoints() { return motion::PartJoints(motion::BodyPart::kUpper); }
 
 // "baseline: mean pose" -> "mean pose".
 std::string ShortName(const std::string& row) {
@@ -110,10 +129,10 @@ class Evaluator {
     PERSONA_RETURN_IF_ERROR(Load());
     report_.model_dir = options_.model_dir;
     PERSONA_RETURN_IF_ERROR(PrepareSequences());
-    // Systems: reconstruction, generation runs, baselines.
-    SystemMetrics reconstruction, mean_pose;
+    // Systems: reconstruction, generation runs per profile, baselines.
+    SystemMetrics truth_metrics, reconstruction, mean_pose;
     std::vector<SystemMetrics> replays(kReplayOffsets);  // [0] is the baseline.
-    std::vector<SystemMetrics> generation(options_.generation_runs);
+    std::vector<SystemMetrics> generation(options_.generation_runs), low_latency(options_.generation_runs);
     L1Diversity truth_diversity;
     double truth_bc_sum = 0, truth_bc_weight = 0;
     for (Sequence& sequence : sequences_) {
@@ -122,14 +141,19 @@ class Evaluator {
         truth_bc_sum += *bc * Weight(sequence);
         truth_bc_weight += Weight(sequence);
       }
+      ScoreListening(sequence, sequence.truth, sequence.truth_positions, &truth_metrics);
       Score(sequence, Reconstruct(sequence), &reconstruction);
       Score(sequence, Encode(sequence, MeanPose(sequence)), &mean_pose);
       for (int k = 0; k < kReplayOffsets; ++k) {
         Score(sequence, Encode(sequence, Replay(sequence, k)), &replays[k]);
       }
-      for (int run = 0; run < options_.generation_runs; ++run) {
-        PERSONA_ASSIGN_OR_RETURN(motion::FeatureSequence generated, Generate(sequence, run));
-        Score(sequence, Encode(sequence, std::move(generated)), &generation[run]);
+      for (auto [profile, systems] : {std::pair{&quality_profile_, &generation}, std::pair{&low_latency_profile_, &low_latency}}) {
+        PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> runs,
+                                 GenerateRuns(sequence, *profile, sequence.audio, sequence.words));
+        for (int run = 0; run < options_.generation_runs; ++run) {
+          Score(sequence, Encode(sequence, motion::ClipToFeatures(runs[run])), &(*systems)[run]);
+        }
+        PERSONA_RETURN_IF_ERROR(ScoreSilenceCase(sequence, *profile, systems));
       }
     }
     std::vector<float> truth_latents;
@@ -137,7 +161,8 @@ class Evaluator {
 
     const std::optional<double> truth_bc =
         truth_bc_weight > 0 ? std::optional<double>(truth_bc_sum / truth_bc_weight) : std::nullopt;
-    EvalRow truth{kGroundTruthRow, {}};
+    EvalRow truth;
+    truth.name = kGroundTruthRow;
     for (const std::string& name : EvalMetricNames()) truth.metrics[name] = Missing("reference");
     truth.metrics["jrmse"] = truth.metrics["jrmse_upper"] = truth.metrics["jrmse_hands"] =
         truth.metrics["jrmse_lower"] = truth.metrics["jrmse_face"] = Value(0);
@@ -146,13 +171,16 @@ class Evaluator {
     truth.metrics["bc"] = truth_bc ? Value(*truth_bc) : Missing("no audio onsets");
     truth.metrics["nbc"] = truth_bc ? Value(1) : Missing("no BC");
     truth.metrics["l1div"] = Value(truth_diversity.Value());
+    SummariseListening({&truth_metrics}, &truth);
     report_.rows.push_back(truth);
     PERSONA_ASSIGN_OR_RETURN(EvalRow rec_row, Summarise(kReconstructionRow, {&reconstruction}, truth_latents, truth_bc));
     report_.rows.push_back(rec_row);
-    std::vector<const SystemMetrics*> runs;
-    for (const SystemMetrics& g : generation) runs.push_back(&g);
-    PERSONA_ASSIGN_OR_RETURN(EvalRow gen_row, Summarise(kGenerationRow, runs, truth_latents, truth_bc));
-    report_.rows.push_back(gen_row);
+    for (auto [name, systems] : {std::pair{kGenerationRow, &generation}, std::pair{kLowLatencyRow, &low_latency}}) {
+      std::vector<const SystemMetrics*> runs;
+      for (const SystemMetrics& g : *systems) runs.push_back(&g);
+      PERSONA_ASSIGN_OR_RETURN(EvalRow gen_row, Summarise(name, runs, truth_latents, truth_bc));
+      report_.rows.push_back(gen_row);
+    }
     PERSONA_ASSIGN_OR_RETURN(EvalRow mean_row, Summarise(kMeanPoseRow, {&mean_pose}, truth_latents, truth_bc));
     report_.rows.push_back(mean_row);
     PERSONA_ASSIGN_OR_RETURN(EvalRow replay_row, Summarise(kReplayRow, {&replays[0]}, truth_latents, truth_bc));
@@ -167,7 +195,6 @@ class Evaluator {
     return report_;
   }
 
- private:
   // ---------------------------------------------------------------- loading
 
   absl::Status Load() {
@@ -183,9 +210,18 @@ class Evaluator {
     net_->eval();
     model::ModelLoadOptions load;
     load.device = options_.device;
-    PERSONA_ASSIGN_OR_RETURN(served_, model::LoadGestureModel(options_.model_dir, load));
-    decoding_ = served_->config().generation;
+    PERSONA_ASSIGN_OR_RETURN(std::unique_ptr<model::GestureModel> served, model::LoadGestureModel(options_.model_dir, load));
+    decoding_ = served->config().generation;
     PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(options_.decoding_overrides, &decoding_));
+    // Generation runs through the serving engine, as a client's stream would.
+    engine::EngineOptions engine_options;
+    engine_options.max_sessions = 4 * std::max(1, options_.generation_runs);
+    PERSONA_ASSIGN_OR_RETURN(engine_, engine::Engine::Create(std::move(served), engine_options, nullptr));
+    PERSONA_ASSIGN_OR_RETURN(quality_profile_, engine_->Profile("quality"));
+    PERSONA_ASSIGN_OR_RETURN(low_latency_profile_, engine_->Profile("low_latency"));
+    for (engine::StreamProfile* profile : {&quality_profile_, &low_latency_profile_}) {
+      PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(options_.decoding_overrides, &profile->decoding));
+    }
     const model::ModelConfig config = net_->config();
     auto mean = net_->normalizer_mean.to(torch::kCPU).contiguous();
     auto std = net_->normalizer_std.to(torch::kCPU).contiguous();
@@ -257,11 +293,14 @@ class Evaluator {
                                             audio::MotionFrameStartSample(clip.begin_frame + clip.num_frames));
       sequence.audio.assign(samples.begin() + std::min<int64_t>(begin, end), samples.begin() + end);
       sequence.truth_positions = Positions(clip.features, clip);
+      sequence.rms = FrameRms(sequence.audio, sequence.frames);
+      sequence.words = WordTimings(clip);
       all_positions.insert(all_positions.end(), sequence.truth_positions.begin(), sequence.truth_positions.end());
       all_frames += sequence.frames;
       sequences_.push_back(std::move(sequence));
     }
     if (sequences_.empty()) return absl::InvalidArgumentError("no held-out sequence is long enough to evaluate");
+    PERSONA_RETURN_IF_ERROR(FitMouthReadout());
     if (mean_velocity_.empty()) {
       mean_velocity_ = MeanJointSpeeds(all_positions, all_frames, options_.bc.frame_rate_hz);
       for (float& v : mean_velocity_) v = std::max(v, 1e-6f);
@@ -271,6 +310,7 @@ class Evaluator {
     report_.notes.push_back(absl::StrCat("Generation decoding: ", model::DecodingToString(decoding_),
                                          options_.decoding_overrides.empty() ? " (the model's)" : " (overridden)"));
     for (Sequence& sequence : sequences_) {
+      report_.sequence_names.push_back(eval_data_->clips()[sequence.clip].id);
       report_.sequences += 1;
       report_.frames += sequence.frames;
       sequence.truth_latents = Encode(sequence, sequence.truth).latents;
@@ -281,6 +321,46 @@ class Evaluator {
   std::vector<float> Positions(const motion::FeatureSequence& features, const data::Beat2Clip& clip) const {
     motion::MotionClip motion = motion::FeaturesToClip(features, clip.origin, clip.motion.betas);
     return MetricJointPositions(motion, options_.bc.zero_global_orient);
+  }
+
+  // The clip's TextGrid words as timings from its first frame: runs of
+  // frames with the same word.
+  std::vector<engine::WordTiming> WordTimings(const data::Beat2Clip& clip) const {
+    std::vector<engine::WordTiming> words;
+    if (!clip.has_text) return words;
+    for (int t = 0; t < clip.num_frames;) {
+      const int32_t id = clip.word_ids[t];
+      int end = t + 1;
+      while (end < clip.num_frames && clip.word_ids[end] == id) ++end;
+      if (id > 0) {
+        words.push_back({eval_data_->vocabulary()[id], static_cast<double>(t) / motion::kFrameRateHz,
+                         static_cast<double>(end) / motion::kFrameRateHz});
+      }
+      t = end;
+    }
+    return words;
+  }
+
+  // The mouth read-out, fitted on the real training frames and their audio.
+  absl::Status FitMouthReadout() {
+    std::vector<motion::MotionClip> clips;
+    std::vector<std::vector<float>> rms;
+    for (const data::Beat2Clip& clip : train_data_->clips()) {
+      if (clip.motion.num_frames != clip.num_frames) continue;  // Raw motion not kept.
+      PERSONA_ASSIGN_OR_RETURN(std::vector<float> samples, audio::LoadMono16k(AudioPath(clip)));
+      const int64_t begin = std::min<int64_t>(audio::MotionFrameStartSample(clip.begin_frame), samples.size());
+      rms.push_back(FrameRms(absl::MakeConstSpan(samples).subspan(begin), clip.num_frames));
+      clips.push_back(clip.motion);
+    }
+    std::vector<const motion::MotionClip*> pointers;
+    for (const motion::MotionClip& clip : clips) pointers.push_back(&clip);
+    absl::StatusOr<MouthReadout> readout = MouthReadout::Fit(pointers, rms);
+    if (readout.ok()) {
+      mouth_readout_.emplace(std::move(*readout));
+    } else {
+      report_.notes.push_back(absl::StrCat("mouth read-out not available: ", readout.status().message()));
+    }
+    return absl::OkStatus();
   }
 
   double Weight(const Sequence& s) const { return std::max(0, s.frames - 2 * options_.bc.trim_frames); }
@@ -413,63 +493,133 @@ class Evaluator {
 
   // ----------------------------------------------------------- generation
 
-  std::vector<float> SilenceFeatures() {
-    if (silence_.empty()) {
-      auto silence = audio::ComputeFeatures(std::vector<float>(audio::kSampleRateHz, 0.0f));
-      // Frame 15 of one second of silence: past the edge effects, as the engine uses.
-      silence_.assign(silence->Frame(15), silence->Frame(15) + audio::kFrameFeatureDims);
+  // Runs of the served engine over `samples` with `profile`: one stream
+  // per run (its own seed), all at once so the worker batches them.
+  absl::StatusOr<std::vector<motion::MotionClip>> GenerateRuns(const Sequence& sequence,
+                                                               const engine::StreamProfile& profile,
+                                                               const std::vector<float>& samples,
+                                                               const std::vector<engine::WordTiming>& words) {
+    std::vector<engine::OfflineStream> streams(options_.generation_runs);
+    for (int run = 0; run < options_.generation_runs; ++run) {
+      streams[run].samples_16k = samples;
+      streams[run].words = words;
+      streams[run].speaker_index = sequence.model_speaker;
+      streams[run].profile = profile;
+      streams[run].seed = (options_.seed + 7919ULL * static_cast<uint64_t>(run)) * 1000003ULL +
+                          static_cast<uint64_t>(sequence.clip);
     }
-    return silence_;
+    PERSONA_ASSIGN_OR_RETURN(std::vector<std::vector<engine::OutputFrame>> outputs,
+                             engine::RunOfflineStreams(*engine_, streams));
+    std::vector<motion::MotionClip> clips;
+    for (const std::vector<engine::OutputFrame>& frames : outputs) {
+      motion::MotionClip clip = motion::ZeroMotionClip(static_cast<int>(frames.size()));
+      clip.betas = eval_data_->clips()[sequence.clip].motion.betas;
+      for (size_t t = 0; t < frames.size(); ++t) {
+        std::copy(frames[t].poses.begin(), frames[t].poses.end(), clip.poses.begin() + t * motion::kPoseDims);
+        std::copy(frames[t].expressions.begin(), frames[t].expressions.end(),
+                  clip.expressions.begin() + t * motion::kNumExpressions);
+        std::copy(frames[t].transl.begin(), frames[t].transl.end(), clip.trans.begin() + t * 3);
+      }
+      clips.push_back(std::move(clip));
+    }
+    return clips;
   }
 
-  // The served model over the sequence's audio with the engine's quality
-  // plan; each run has its own seeds.
-  absl::StatusOr<motion::FeatureSequence> Generate(const Sequence& sequence, int run) {
-    const TrainingClip& clip = eval_set_->clips()[sequence.clip];
-    const engine::WindowPlan plan = engine::QualityPlan();
-    const std::vector<float> silence = SilenceFeatures();
-    engine::OverlapAdd overlap(plan, kFeatureDims);
-    const int64_t windows = plan.WindowCount(sequence.frames);
-    std::array<std::vector<int32_t>, motion::kNumBodyParts> previous;
-    for (int64_t k = 0; k < windows; ++k) {
-      model::WindowRequest request;
-      request.speaker_index = sequence.model_speaker;
-      request.decoding = decoding_;
-      request.seed = (options_.seed + 7919ULL * static_cast<uint64_t>(run)) * 1000003ULL + static_cast<uint64_t>(k);
-      const int64_t start = plan.WindowStart(k);
-      request.audio_features.resize(static_cast<size_t>(plan.window_frames) * audio::kFrameFeatureDims);
-      for (int i = 0; i < plan.window_frames; ++i) {
-        const int64_t t = start + i;
-        const float* row = t >= 0 && t < sequence.frames ? clip.audio_features.data() + t * audio::kFrameFeatureDims
-                                                         : silence.data();
-        std::copy_n(row, audio::kFrameFeatureDims, request.audio_features.begin() + i * audio::kFrameFeatureDims);
+  // The constructed silence case: the sequence's audio with 10 s of digital
+  // silence inserted at its middle. Upper-body speed (and jaw speed) in the
+  // silence, from its second second on, over that in the speech frames.
+  absl::Status ScoreSilenceCase(const Sequence& sequence, const engine::StreamProfile& profile,
+                                std::vector<SystemMetrics>* runs) {
+    const int half = sequence.frames / 2;
+    const int64_t split = audio::MotionFrameStartSample(half);
+    const int silence_frames = static_cast<int>(kSilenceCaseSeconds * motion::kFrameRateHz);
+    std::vector<float> samples(sequence.audio.begin(), sequence.audio.begin() + std::min<int64_t>(split, sequence.audio.size()));
+    samples.resize(samples.size() + audio::MotionFrameStartSample(silence_frames), 0.0f);
+    samples.insert(samples.end(), sequence.audio.begin() + std::min<int64_t>(split, sequence.audio.size()), sequence.audio.end());
+    std::vector<engine::WordTiming> words;
+    for (engine::WordTiming word : sequence.words) {
+      if (word.start_seconds >= half / 30.0) {
+        word.start_seconds += kSilenceCaseSeconds;
+        word.end_seconds += kSilenceCaseSeconds;
       }
-      if (served_->needs_mel()) request.mel_frames = ClipMelRows(clip, static_cast<int>(start), plan.window_frames);
-      if (clip.has_text) {
-        request.word_ids.assign(plan.window_frames, 0);
-        for (int i = 0; i < plan.window_frames && start + i < sequence.frames; ++i) {
-          request.word_ids[i] = clip.word_ids[start + i];
-        }
-      }
-      if (k > 0) {
-        for (int part = 0; part < motion::kNumBodyParts; ++part) {
-          request.locked_tokens[part].assign(previous[part].begin() + plan.hop_tokens(),
-                                             previous[part].begin() + plan.hop_tokens() + plan.locked_prefix_tokens());
-        }
-      }
-      model::BatchTimings timings;
-      PERSONA_ASSIGN_OR_RETURN(std::vector<model::WindowResult> results,
-                               served_->GenerateWindows(absl::MakeConstSpan(&request, 1), &timings));
-      previous = results[0].content_tokens;
-      overlap.AddWindow(k, results[0].motion_features);
+      words.push_back(word);
     }
-    std::vector<float> frames;
-    overlap.PopFinal(sequence.frames, /*end_of_stream=*/true, &frames);
-    motion::FeatureSequence generated;
-    generated.num_frames = sequence.frames;
-    generated.values = std::move(frames);
-    generated.values.resize(static_cast<size_t>(sequence.frames) * kFeatureDims, 0.0f);
-    return generated;
+    PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> clips, GenerateRuns(sequence, profile, samples, words));
+    for (int run = 0; run < options_.generation_runs; ++run) {
+      const motion::MotionClip& clip = clips[run];
+      const int frames = clip.num_frames;
+      const std::vector<float> rms = FrameRms(samples, frames);
+      std::vector<uint8_t> silence(frames, 0), speech = SpeechFrames(rms, kSilenceRms);
+      for (int t = half; t < std::min(frames, half + silence_frames + kSettleFrames); ++t) {
+        speech[t] = 0;
+        if (t >= half + kSilenceCaseSettleFrames && t < half + silence_frames) silence[t] = 1;
+      }
+      const std::vector<float> positions = MetricJointPositions(clip, options_.bc.zero_global_orient);
+      const double speech_speed = MeanJointSpeed(positions, frames, UpperJoints(), motion::kFrameRateHz, speech);
+      const double silence_speed = MeanJointSpeed(positions, frames, UpperJoints(), motion::kFrameRateHz, silence);
+      (*runs)[run].listening["silence10_speed_ratio"].push_back(speech_speed > 0 ? silence_speed / speech_speed
+                                                                                  : kUndefined);
+      const std::vector<float> jaw = JawOpening(clip);
+      auto jaw_speed = [&](const std::vector<uint8_t>& mask) {
+        double sum = 0;
+        int count = 0;
+        for (int t = 0; t + 1 < frames; ++t) {
+          if (!mask[t]) continue;
+          sum += std::abs(jaw[t + 1] - jaw[t]) * motion::kFrameRateHz;
+          ++count;
+        }
+        return count > 0 ? sum / count : 0.0;
+      };
+      const double speech_jaw = jaw_speed(speech);
+      (*runs)[run].listening["silence10_jaw_ratio"].push_back(speech_jaw > 0 ? jaw_speed(silence) / speech_jaw
+                                                                              : kUndefined);
+    }
+    return absl::OkStatus();
+  }
+
+  // Frames where window k >= 1 of `plan` hands over: the kJoinBandFrames
+  // frames after its locked prefix, or, with `crossfade`, its crossfade.
+  std::vector<uint8_t> JoinBand(const engine::WindowPlan& plan, bool crossfade, int frames) const {
+    std::vector<uint8_t> band(frames, 0);
+    for (int64_t k = 1; plan.WindowStart(k) < frames; ++k) {
+      const int64_t prefix_end = plan.WindowStart(k) + static_cast<int64_t>(plan.locked_prefix_tokens()) * plan.downsample;
+      const int64_t begin = crossfade ? plan.ContributionBegin(k) : prefix_end;
+      const int64_t end = crossfade ? plan.ContributionBegin(k) + plan.crossfade_frames : prefix_end + kJoinBandFrames;
+      for (int64_t t = std::max<int64_t>(begin, 0); t < std::min<int64_t>(end, frames); ++t) band[t] = 1;
+    }
+    return band;
+  }
+
+  // The listening measures of one system's output for one sequence.
+  void ScoreListening(const Sequence& sequence, const motion::FeatureSequence& features,
+                      const std::vector<float>& positions, SystemMetrics* metrics) {
+    const data::Beat2Clip& source = eval_data_->clips()[sequence.clip];
+    const motion::MotionClip clip = motion::FeaturesToClip(features, source.origin, source.motion.betas);
+    const int frames = sequence.frames;
+    auto& m = metrics->listening;
+    m["jaw_rms_r"].push_back(OrUndefined(PearsonR(JawOpening(clip), sequence.rms)));
+    m["mouth_r"].push_back(mouth_readout_ ? OrUndefined(PearsonR(mouth_readout_->Apply(clip), sequence.rms)) : kUndefined);
+    std::optional<BeatAlignment> beats =
+        BeatAlignmentGain(positions, frames, sequence.audio, mean_velocity_, options_.bc);
+    m["beat_gain"].push_back(beats ? beats->gain : kUndefined);
+    m["jitter_upper"].push_back(OrUndefined(Jitter(positions, frames, UpperJoints(), motion::kFrameRateHz)));
+    m["jitter_hands"].push_back(OrUndefined(Jitter(positions, frames, motion::PartJoints(motion::BodyPart::kHands), motion::kFrameRateHz)));
+    m["jitter_lower"].push_back(OrUndefined(Jitter(positions, frames, motion::PartJoints(motion::BodyPart::kLower), motion::kFrameRateHz)));
+    m["wrist_3_8hz"].push_back(OrUndefined(WristBandPowerShare(positions, frames, motion::kFrameRateHz)));
+    m["join_quality"].push_back(OrUndefined(BandAccelerationRatio(positions, frames, UpperJoints(),
+                                                                  motion::kFrameRateHz,
+                                                                  JoinBand(quality_profile_.plan, false, frames), 0, frames)));
+    m["join_low_latency"].push_back(OrUndefined(BandAccelerationRatio(
+        positions, frames, UpperJoints(), motion::kFrameRateHz, JoinBand(low_latency_profile_.plan, true, frames),
+        0, frames)));
+    const std::vector<uint8_t> silence = LongSilenceFrames(sequence.rms, kSilenceRms, kLongSilenceFrames, kSettleFrames);
+    const double speech_speed = MeanJointSpeed(positions, frames, UpperJoints(), motion::kFrameRateHz,
+                                               SpeechFrames(sequence.rms, kSilenceRms));
+    const bool any_silence = std::find(silence.begin(), silence.end(), 1) != silence.end();
+    m["silence_speed_ratio"].push_back(
+        any_silence && speech_speed > 0
+            ? MeanJointSpeed(positions, frames, UpperJoints(), motion::kFrameRateHz, silence) / speech_speed
+            : kUndefined);
   }
 
   // -------------------------------------------------------------- scoring
@@ -493,13 +643,15 @@ class Evaluator {
     }
     metrics->diversity.Add(positions, sequence.frames);
     metrics->latents.insert(metrics->latents.end(), output.latents.begin(), output.latents.end());
+    ScoreListening(sequence, output.features, positions, metrics);
   }
 
   // One row from one or more runs: JRMSE mean/std over chunks of all runs,
   // the other metrics mean/std over runs.
   absl::StatusOr<EvalRow> Summarise(const std::string& name, const std::vector<const SystemMetrics*>& runs,
                                     const std::vector<float>& truth_latents, std::optional<double> truth_bc) {
-    EvalRow row{name, {}};
+    EvalRow row;
+    row.name = name;
     const char* const jrmse_names[5] = {"jrmse_upper", "jrmse_hands", "jrmse_lower", "jrmse_face", "jrmse"};
     for (int p = 0; p < 5; ++p) {
       std::vector<double> all;
@@ -538,7 +690,39 @@ class Evaluator {
     put("bc", bc, "no audio onsets");
     put("nbc", nbc, "no ground-truth BC");
     put("l1div", div, "");
+    SummariseListening(runs, &row);
     return row;
+  }
+
+  // Listening measures of a row: per sequence the mean and std over runs;
+  // overall, per run the frame-weighted mean over the sequences where the
+  // measure is defined, then mean and std over runs.
+  void SummariseListening(const std::vector<const SystemMetrics*>& runs, EvalRow* row) const {
+    row->listening_by_sequence.assign(sequences_.size(), {});
+    for (const std::string& name : ListeningMetricNames()) {
+      std::vector<double> overall;
+      std::vector<std::vector<double>> by_sequence(sequences_.size());
+      for (const SystemMetrics* run : runs) {
+        auto found = run->listening.find(name);
+        if (found == run->listening.end()) continue;
+        double sum = 0, weight = 0;
+        for (size_t i = 0; i < found->second.size() && i < sequences_.size(); ++i) {
+          const double value = found->second[i];
+          if (!std::isfinite(value)) continue;
+          by_sequence[i].push_back(value);
+          sum += value * sequences_[i].frames;
+          weight += sequences_[i].frames;
+        }
+        if (weight > 0) overall.push_back(sum / weight);
+      }
+      auto value_of = [](const std::vector<double>& values) {
+        if (values.empty()) return Missing("not defined");
+        auto [mean, std] = MeanStd(values);
+        return Value(mean, std);
+      };
+      row->listening[name] = value_of(overall);
+      for (size_t i = 0; i < sequences_.size(); ++i) row->listening_by_sequence[i][name] = value_of(by_sequence[i]);
+    }
   }
 
   void Compare() {
@@ -739,7 +923,9 @@ class Evaluator {
   EvalOptions options_;
   torch::Device device_{torch::kCPU};
   PersonaNet net_{nullptr};
-  std::unique_ptr<model::GestureModel> served_;
+  std::unique_ptr<engine::Engine> engine_;
+  engine::StreamProfile quality_profile_, low_latency_profile_;
+  std::optional<MouthReadout> mouth_readout_;
   model::DecodingOptions decoding_;  // The model's, with the overrides applied.
   std::optional<motion::Normalizer> normalizer_;
   model::ModelConfig data_config_;
@@ -748,7 +934,6 @@ class Evaluator {
   std::vector<Sequence> sequences_;
   std::vector<float> mean_velocity_;
   std::string mean_velocity_source_;
-  std::vector<float> silence_;
   EvalReport report_;
 };
 
@@ -769,6 +954,14 @@ const std::vector<std::string>& EvalMetricNames() {
 const std::vector<std::string>& PartFgdNames() {
   static const std::vector<std::string>* const names =
       new std::vector<std::string>{"fgd_upper", "fgd_hands", "fgd_lower", "fgd_face"};
+  return *names;
+}
+
+const std::vector<std::string>& ListeningMetricNames() {
+  static const std::vector<std::string>* const names = new std::vector<std::string>{
+      "jaw_rms_r",        "mouth_r",          "beat_gain",           "jitter_upper",          "jitter_hands",
+      "jitter_lower",     "wrist_3_8hz",      "join_quality",        "join_low_latency",      "silence_speed_ratio",
+      "silence10_speed_ratio", "silence10_jaw_ratio"};
   return *names;
 }
 
@@ -821,6 +1014,37 @@ std::string EvalReport::Markdown() const {
                     "minimises squared error by construction, and motion with the truth's variance but its own "
                     "timing scores about twice the truth's variance.\n\n");
   }
+  auto listening_table = [&](const std::string& title, int sequence) {
+    absl::StrAppend(&md, title, "\n\n| system | ", absl::StrJoin(ListeningMetricNames(), " | "), " |\n|---|");
+    for (size_t i = 0; i < ListeningMetricNames().size(); ++i) absl::StrAppend(&md, "---|");
+    absl::StrAppend(&md, "\n");
+    for (const EvalRow& row : rows) {
+      if (row.name == kReplayOffsetsRow) continue;
+      absl::StrAppend(&md, "| ", row.name, " |");
+      for (const std::string& metric : ListeningMetricNames()) {
+        const auto& values = sequence < 0 ? row.listening : row.listening_by_sequence.at(sequence);
+        auto found = values.find(metric);
+        absl::StrAppend(&md, " ", found == values.end() ? "n/a" : Format(found->second, true), " |");
+      }
+      absl::StrAppend(&md, "\n");
+    }
+    absl::StrAppend(&md, "\n");
+  };
+  listening_table("Listening measures, all held-out sequences (frame-weighted mean over sequences):", -1);
+  for (size_t i = 0; i < sequence_names.size(); ++i) {
+    listening_table(absl::StrCat("Listening measures, ", sequence_names[i], ":"), static_cast<int>(i));
+  }
+  absl::StrAppend(&md,
+                  "jaw_rms_r: Pearson r of the jaw opening with the audio RMS per frame; mouth_r: r of a linear "
+                  "read-out of the RMS from the expressions and jaw (least squares on the real training frames) "
+                  "with the RMS; beat_gain: BC minus the mean BC over circular onset shifts of 1 s or more; "
+                  "jitter_*: mean |acceleration| / mean speed of the part's joints (1/s); wrist_3_8hz: share of "
+                  "the wrists' velocity power in 3-8 Hz; join_quality / join_low_latency: upper-body |acceleration| "
+                  "on the frames where the profile's windows hand over (quality: the 8 frames after each locked "
+                  "prefix; low_latency: each crossfade) over that elsewhere; silence_speed_ratio: upper-body speed "
+                  "in silences of at least 1 s (from 0.5 s in) over that in speech; silence10_*: the sequence's "
+                  "audio with 10 s of digital silence inserted at its middle, upper-body (jaw) speed in seconds "
+                  "2-10 of it over that in speech. Generation: ± is the std over runs.\n\n");
   absl::StrAppend(&md, "Disentanglement probe (speaker accuracy of a linear classifier): ");
   if (!probe.applicable) {
     absl::StrAppend(&md, "not applicable: ", probe.reason, ".\n");
@@ -849,6 +1073,10 @@ std::string EvalReport::Csv() const {
       absl::StrAppend(&csv, row.name, ",", metric, ",", value.available ? 1 : 0, ",",
                       absl::StrFormat("%.9g", value.mean), ",", absl::StrFormat("%.9g", value.std), "\n");
     }
+    for (const auto& [metric, value] : row.listening) {
+      absl::StrAppend(&csv, row.name, ",", metric, ",", value.available ? 1 : 0, ",",
+                      absl::StrFormat("%.9g", value.mean), ",", absl::StrFormat("%.9g", value.std), "\n");
+    }
   }
   return csv;
 }
@@ -865,6 +1093,18 @@ std::string EvalReport::Json() const {
                                       : json{{"available", false}, {"note", value.note}};
     }
     out["rows"][row.name] = metrics;
+    auto listening_json = [](const std::map<std::string, MetricValue>& values) {
+      json result;
+      for (const auto& [name, value] : values) {
+        result[name] = value.available ? json{{"mean", value.mean}, {"std", value.std}}
+                                       : json{{"available", false}, {"note", value.note}};
+      }
+      return result;
+    };
+    out["listening"][row.name]["all"] = listening_json(row.listening);
+    for (size_t i = 0; i < row.listening_by_sequence.size() && i < sequence_names.size(); ++i) {
+      out["listening"][row.name][sequence_names[i]] = listening_json(row.listening_by_sequence[i]);
+    }
   }
   out["comparisons"] = comparisons;
   out["notes"] = notes;

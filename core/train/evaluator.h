@@ -2,10 +2,14 @@
 // model directory on held-out BEAT2 data, next to the ground truth and two
 // trivial baselines measured the same way:
 //   * RVQ-VAE reconstruction: JRMSE per part and weighted, NBC;
-//   * generation through the served model (GestureModel, the engine's
-//     quality window plan: W 128, S 96, an 8-token locked prefix, Hann
-//     overlap-add), several seeded runs: FGD on the RVQ-VAE encoder's
-//     concatenated part latents, BC, L1 diversity, JRMSE against the truth;
+//   * generation through the serving engine (a Session per run, as a
+//     client's stream: the quality profile's W 128, S 96, 8-token locked
+//     prefix and Hann overlap-add, then post-processing; and the
+//     low_latency profile), several seeded runs: FGD on the RVQ-VAE
+//     encoder's concatenated part latents, BC, L1 diversity, JRMSE against
+//     the truth;
+//   * for every row the listening measures (lip sync, beat alignment gain,
+//     jitter, join visibility, rest in silence) per sequence and overall;
 //   * baselines: the training data's mean pose held still, and the first
 //     training clip replayed from its start;
 //   * the disentanglement probe: linear classifiers predicting the speaker
@@ -60,9 +64,21 @@ const std::vector<std::string>& PartFgdNames();
 // Whether a larger value of the metric is better.
 bool HigherIsBetter(const std::string& metric);
 
+// The listening measures (listening_metrics.h; docs/training.md), in table
+// order: jaw_rms_r, mouth_r, beat_gain, jitter_upper, jitter_hands,
+// jitter_lower, wrist_3_8hz, join_quality, join_low_latency,
+// silence_speed_ratio (long silences inside the clips, where there are
+// any), silence10_speed_ratio and silence10_jaw_ratio (generation only: the
+// clip's audio with 10 s of digital silence inserted at its middle).
+const std::vector<std::string>& ListeningMetricNames();
+
 struct EvalRow {
   std::string name;  // "ground truth", "RVQ-VAE reconstruction", ...
   std::map<std::string, MetricValue> metrics;
+  // Listening measures overall and per held-out sequence (EvalReport's
+  // sequence order).
+  std::map<std::string, MetricValue> listening;
+  std::vector<std::map<std::string, MetricValue>> listening_by_sequence;
 };
 
 // Speaker accuracy of a linear probe per latent kind and part.
@@ -79,6 +95,7 @@ struct EvalReport {
   std::string model_dir;
   int sequences = 0;
   int frames = 0;
+  std::vector<std::string> sequence_names;  // Held-out clip ids.
   std::vector<EvalRow> rows;
   ProbeResult probe;
   // Per metric, which baselines the generation (and reconstruction) beat.
@@ -94,7 +111,8 @@ struct EvalReport {
 // Row names.
 inline constexpr char kGroundTruthRow[] = "ground truth";
 inline constexpr char kReconstructionRow[] = "RVQ-VAE reconstruction";
-inline constexpr char kGenerationRow[] = "generation";
+inline constexpr char kGenerationRow[] = "generation";  // The quality profile.
+inline constexpr char kLowLatencyRow[] = "generation, low_latency profile";
 inline constexpr char kMeanPoseRow[] = "baseline: mean pose";
 inline constexpr char kReplayRow[] = "baseline: training clip replay";
 // Not a baseline: the replay from kReplayOffsets evenly spaced start frames

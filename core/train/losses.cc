@@ -89,6 +89,9 @@ ReconstructionLosses ComputeReconstructionLosses(const torch::Tensor& predicted,
   auto velocity_predicted = space_predicted.narrow(1, 1, frames - 1) - space_predicted.narrow(1, 0, frames - 1);
   auto velocity_target = space_target.narrow(1, 1, frames - 1) - space_target.narrow(1, 0, frames - 1);
   losses.velocity = F::l1_loss(velocity_predicted, velocity_target);
+  auto acceleration_predicted = velocity_predicted.narrow(1, 1, frames - 2) - velocity_predicted.narrow(1, 0, frames - 2);
+  auto acceleration_target = velocity_target.narrow(1, 1, frames - 2) - velocity_target.narrow(1, 0, frames - 2);
+  losses.acceleration = F::l1_loss(acceleration_predicted, acceleration_target);
   return losses;
 }
 

@@ -30,11 +30,15 @@ torch::Tensor GeodesicAngle(const torch::Tensor& a, const torch::Tensor& b);
 //  * l1_other: mean L1 over the non-rotation dims (lower's translation
 //    features, the 100 expressions), normalised;
 //  * velocity: mean L1 between first-order frame differences of the same
-//    "loss space" (denormalised rot6d, normalised other dims).
+//    "loss space" (denormalised rot6d, normalised other dims);
+//  * acceleration: the same for second-order differences (not in the
+//    paper: it penalises the frame-to-frame wobble a conv decoder adds at
+//    the token rate, which the velocity term barely sees).
 struct ReconstructionLosses {
   torch::Tensor geodesic;
   torch::Tensor l1_other;
   torch::Tensor velocity;
+  torch::Tensor acceleration;
 };
 ReconstructionLosses ComputeReconstructionLosses(const torch::Tensor& predicted, const torch::Tensor& target,
                                                  const torch::Tensor& mean, const torch::Tensor& std);

@@ -115,9 +115,9 @@ double AlignmentScore(absl::Span<const double> motion_beat_seconds, absl::Span<c
   return sum / static_cast<double>(audio_beat_seconds.size());
 }
 
-std::optional<double> BeatConsistency(absl::Span<const float> positions, int frames,
-                                      absl::Span<const float> audio_16k, absl::Span<const float> mean_velocity,
-                                      const BeatConsistencyOptions& options) {
+std::optional<BeatEvents> FindBeatEvents(absl::Span<const float> positions, int frames,
+                                         absl::Span<const float> audio_16k, absl::Span<const float> mean_velocity,
+                                         const BeatConsistencyOptions& options) {
   const int begin = options.trim_frames, end = frames - options.trim_frames;
   if (end - begin <= 2 * options.extrema_order) return std::nullopt;
   const double samples_per_frame = static_cast<double>(options.sample_rate_hz) / options.frame_rate_hz;
@@ -127,22 +127,36 @@ std::optional<double> BeatConsistency(absl::Span<const float> positions, int fra
   if (audio_length - 2 * audio_offset <= 0) return std::nullopt;
   OnsetOptions onset_options;
   onset_options.sample_rate_hz = options.sample_rate_hz;
-  const std::vector<double> onsets =
-      DetectOnsets(audio_16k.subspan(audio_offset, audio_length - 2 * audio_offset), onset_options);
-  if (onsets.empty()) return std::nullopt;
+  BeatEvents events;
+  events.onsets = DetectOnsets(audio_16k.subspan(audio_offset, audio_length - 2 * audio_offset), onset_options);
+  if (events.onsets.empty()) return std::nullopt;
+  events.duration_seconds = static_cast<double>(end - begin) / options.frame_rate_hz;
 
   const std::vector<float> speeds = NormalisedJointSpeeds(positions, frames, mean_velocity, options.frame_rate_hz);
   std::vector<float> joint_speed(frames);
-  double total = 0;
   for (int joint : options.joints) {
     for (int t = 0; t < frames; ++t) joint_speed[t] = speeds[static_cast<size_t>(t) * kJoints + joint];
-    std::vector<double> beats;
+    std::vector<double>& beats = events.motion_beats.emplace_back();
     for (int frame : VelocityMinima(joint_speed, begin, end, options.extrema_order, options.velocity_threshold)) {
       beats.push_back(static_cast<double>(frame) / options.frame_rate_hz);
     }
-    total += AlignmentScore(beats, onsets, options.sigma_seconds);
   }
-  return total / static_cast<double>(options.joints.size());
+  return events;
+}
+
+double ScoreBeats(const BeatEvents& events, absl::Span<const double> onsets, double sigma_seconds) {
+  if (events.motion_beats.empty()) return 0.0;
+  double total = 0;
+  for (const std::vector<double>& beats : events.motion_beats) total += AlignmentScore(beats, onsets, sigma_seconds);
+  return total / static_cast<double>(events.motion_beats.size());
+}
+
+std::optional<double> BeatConsistency(absl::Span<const float> positions, int frames,
+                                      absl::Span<const float> audio_16k, absl::Span<const float> mean_velocity,
+                                      const BeatConsistencyOptions& options) {
+  std::optional<BeatEvents> events = FindBeatEvents(positions, frames, audio_16k, mean_velocity, options);
+  if (!events) return std::nullopt;
+  return ScoreBeats(*events, events->onsets, options.sigma_seconds);
 }
 
 void L1Diversity::Add(absl::Span<const float> positions, int frames) {

@@ -83,6 +83,21 @@ std::vector<float> MeanJointSpeeds(absl::Span<const float> positions, int frames
 double AlignmentScore(absl::Span<const double> motion_beat_seconds, absl::Span<const double> audio_beat_seconds,
                       double sigma_seconds);
 
+// What BC compares: per joint of options.joints the motion beats, and the
+// audio onsets, in seconds from the start of the trimmed span, which lasts
+// duration_seconds. A value type.
+struct BeatEvents {
+  std::vector<std::vector<double>> motion_beats;
+  std::vector<double> onsets;
+  double duration_seconds = 0;
+};
+// Nothing when the trimmed sequence is empty or its audio has no onset.
+std::optional<BeatEvents> FindBeatEvents(absl::Span<const float> positions, int frames,
+                                         absl::Span<const float> audio_16k, absl::Span<const float> mean_velocity,
+                                         const BeatConsistencyOptions& options);
+// The mean over joints of AlignmentScore(motion beats, onsets).
+double ScoreBeats(const BeatEvents& events, absl::Span<const double> onsets, double sigma_seconds);
+
 // BC of one sequence: joint positions (frames x 55 x 3), its audio (16 kHz,
 // sample 0 at frame 0). Nothing when the trimmed sequence is empty or its
 // audio has no onset.

@@ -49,6 +49,24 @@ constexpr int kCheckpointFormatVersion = 1;
 constexpr double kDefaultStylePrefix = 0.375;
 constexpr int kCacheChunk = 32;  // Windows per frozen-RVQ pass when caching tokens.
 constexpr uint64_t kTrainerSeedSalt = 0x5eed0f7a1e5ULL;
+// Which parameters weight decay applies to (TrainOptions::weight_decay).
+constexpr char kWeightDecayScope[] = "weight matrices outside the speech path";
+// Parameter name prefixes (RVQ-VAE modules) exempt from weight decay: they
+// learn only through the speech path.
+constexpr const char* kUndecayedModules[] = {"speech.", "speech_whisper.", "text.", "semantic.", "msaf.", "phonemes."};
+
+}  // namespace
+
+bool WeightDecayApplies(const std::string& name, int64_t dims) {
+  if (dims < 2) return false;  // Biases, norm gains, gates' scalars.
+  if (name.find("embed") != std::string::npos || name.find("query") != std::string::npos) return false;
+  for (const char* prefix : kUndecayedModules) {
+    if (name.rfind(prefix, 0) == 0) return false;
+  }
+  return true;
+}
+
+namespace {
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
@@ -144,12 +162,24 @@ std::string EffectiveCmtSpeech(const TrainOptions& o) {
   return preset.ok() ? preset->cmt_speech : std::string();
 }
 
+// The face path the run builds: the flag, else the preset's.
+std::string EffectiveFacePath(const TrainOptions& o) {
+  if (!o.face_path.empty()) return o.face_path;
+  absl::StatusOr<model::ModelConfig> preset = model::PresetConfig(o.preset);
+  return preset.ok() ? preset->face_path : std::string();
+}
+
 // The values that fingerprint keys added since a checkpoint was written had
 // when it was: every earlier run trained stage 1 itself and its CMTs read
 // the RVQ-VAE's speech encoder.
 const std::map<std::string, json>& OlderCheckpointDefaults() {
   static const auto* defaults = new std::map<std::string, json>{
-      {"stage1_from", ""}, {"cmt_speech", model::kCmtSpeechRvqEncoder}};
+      {"stage1_from", ""},
+      {"cmt_speech", model::kCmtSpeechRvqEncoder},
+      {"acceleration_weight", 0.0},
+      {"weight_decay_scope", "all parameters"},
+      {"face_path", model::kFacePathTokens},
+      {"face_jaw_weight", 5.0}};
   return *defaults;
 }
 
@@ -184,6 +214,8 @@ json OptionsFingerprint(const TrainOptions& o) {
           {"lr_decay", o.lr_decay},
           {"rec_weight", o.rec_weight},
           {"velocity_weight", o.velocity_weight},
+          {"acceleration_weight", o.acceleration_weight},
+          {"weight_decay_scope", kWeightDecayScope},
           {"commit_weight", o.commit_weight},
           {"semantic_weight", o.semantic_weight},
           {"contrastive_weight", o.contrastive_weight},
@@ -194,7 +226,9 @@ json OptionsFingerprint(const TrainOptions& o) {
           {"style_prefix_max", o.style_prefix_max},
           {"whisper_weights", o.whisper_weights},
           {"stage1_from", o.stage1_from},
-          {"cmt_speech", EffectiveCmtSpeech(o)}};
+          {"cmt_speech", EffectiveCmtSpeech(o)},
+          {"face_path", EffectiveFacePath(o)},
+          {"face_jaw_weight", o.face_jaw_weight}};
 }
 
 absl::Status ValidateOptions(const TrainOptions& o) {
@@ -297,6 +331,7 @@ class Trainer {
     config_.default_speaker_id = config_.speakers.front().id;
     if (!options_.whisper_weights.empty()) config_.speech.kind = "whisper_base";
     if (!options_.cmt_speech.empty()) config_.cmt_speech = options_.cmt_speech;
+    if (!options_.face_path.empty()) config_.face_path = options_.face_path;
     PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(options_.decoding_overrides, &config_.generation));
     PERSONA_RETURN_IF_ERROR(model::ValidateConfig(config_));
 
@@ -328,6 +363,7 @@ class Trainer {
         const int64_t count = std::min<int64_t>(static_cast<int64_t>(betas.size()), net_->speaker_betas.size(1));
         net_->speaker_betas[speaker].narrow(0, 0, count).copy_(torch::tensor(betas).narrow(0, 0, count));
       }
+      FillRestPoses();
     }
     if (!options_.whisper_weights.empty()) {
       PERSONA_ASSIGN_OR_RETURN(model::SafetensorsFile whisper, model::ReadSafetensorsFile(options_.whisper_weights));
@@ -348,11 +384,15 @@ class Trainer {
     };
     add("geodesic + L1 reconstruction", options_.rec_weight > 0, absl::StrCat("weight ", options_.rec_weight));
     add("L1 velocity", options_.velocity_weight > 0, absl::StrCat("weight ", options_.velocity_weight));
+    add("L1 acceleration (not in the paper)", options_.acceleration_weight > 0,
+        options_.acceleration_weight > 0 ? absl::StrCat("weight ", options_.acceleration_weight) : "off");
     add("commitment (every RVQ layer)", options_.commit_weight > 0, absl::StrCat("weight ", options_.commit_weight));
     semantic_on_ = c.semantic_loss() && options_.semantic_weight > 0;
     add("semantic multi-label BCE (psi)", semantic_on_,
-        c.semantic_loss() ? absl::StrCat(c.clips_with_sem, " of ", c.num_clips, " clips have sem labels")
-                          : absl::StrCat("off: no sem files (0 of ", c.num_clips, " clips)"));
+        c.clips_with_sem == c.num_clips
+            ? absl::StrCat(c.clips_with_sem, " of ", c.num_clips, " clips have sem labels")
+            : absl::StrCat(c.clips_with_sem, " of ", c.num_clips, " clips have sem labels; the others teach psi ",
+                           kActivityClasses, " motion-activity classes (a proxy: quintiles of the upper body's speed)"));
     contrastive_on_ = c.contrastive_loss() && options_.contrastive_weight > 0;
     add("InfoNCE on style latents", contrastive_on_,
         c.contrastive_loss()
@@ -364,6 +404,9 @@ class Trainer {
                          : absl::StrCat("off: no TextGrid phones (0 of ", c.num_clips, " clips)"));
     add("CMT masked-token CE (4 parts)", true, "semantic-aware masking, CFG dropout 0.2");
     add("SRT residual-token CE (3 parts)", true, "target layer uniform, CFG dropout 0.1");
+    const bool speech_face = EffectiveFacePath(options_) == model::kFacePathSpeech;
+    add("speech-driven face L1 + velocity (not in the paper)", speech_face,
+        speech_face ? absl::StrCat("jaw weight ", options_.face_jaw_weight) : "off: the face comes from its tokens");
     words_on_ = c.clips_with_text > 0;
   }
 
@@ -610,10 +653,30 @@ class Trainer {
     for (torch::Tensor& p : parameters) p.mutable_grad() = torch::Tensor();
   }
 
-  torch::optim::AdamOptions AdamFor(double lr) const {
+  torch::optim::AdamOptions AdamFor(double lr, double weight_decay) const {
     return torch::optim::AdamOptions(lr)
         .betas(std::make_tuple(options_.beta1, options_.beta2))
-        .weight_decay(options_.weight_decay);
+        .weight_decay(weight_decay);
+  }
+
+  // An Adam over `parameters` with weight decay on those Decays() allows
+  // (names relative to the module `prefix` names, e.g. "rvq.").
+  std::unique_ptr<torch::optim::Adam> MakeAdam(const std::vector<torch::Tensor>& parameters, double lr,
+                                               const std::string& prefix) const {
+    std::vector<torch::Tensor> decayed, undecayed;
+    for (const torch::Tensor& p : parameters) {
+      const std::string& name = parameter_names_.at(p.unsafeGetTensorImpl());
+      const std::string local = name.rfind(prefix, 0) == 0 ? name.substr(prefix.size()) : name;
+      (WeightDecayApplies(local, p.dim()) ? decayed : undecayed).push_back(p);
+    }
+    std::vector<torch::optim::OptimizerParamGroup> groups;
+    if (!decayed.empty()) {
+      groups.emplace_back(decayed, std::make_unique<torch::optim::AdamOptions>(AdamFor(lr, options_.weight_decay)));
+    }
+    if (!undecayed.empty()) {
+      groups.emplace_back(undecayed, std::make_unique<torch::optim::AdamOptions>(AdamFor(lr, 0.0)));
+    }
+    return std::make_unique<torch::optim::Adam>(std::move(groups), AdamFor(lr, options_.weight_decay));
   }
 
   static void SetLearningRate(torch::optim::Adam& optimizer, double lr) {
@@ -625,7 +688,7 @@ class Trainer {
     if (global_step_ >= total) return false;
     net_->train();
     stage1_parameters_ = Stage1Parameters();
-    stage1_optimizer_ = std::make_unique<torch::optim::Adam>(stage1_parameters_, AdamFor(options_.stage1_lr));
+    stage1_optimizer_ = MakeAdam(stage1_parameters_, options_.stage1_lr, "rvq.");
     if (checkpoint != nullptr && global_step_ > 0) {
       PERSONA_RETURN_IF_ERROR(checkpoint->RestoreOptimizer("stage1", *stage1_optimizer_, parameter_names_));
     }
@@ -654,6 +717,10 @@ class Trainer {
     log.step = step;
     torch::Tensor total = options_.rec_weight * (rec.geodesic + rec.l1_other) +
                           options_.velocity_weight * rec.velocity + options_.commit_weight * out.commit_loss;
+    if (options_.acceleration_weight > 0) {
+      total = total + options_.acceleration_weight * rec.acceleration;
+      log.values["acceleration"] = rec.acceleration.item<double>();
+    }
     log.values["rec_geodesic"] = rec.geodesic.item<double>();
     log.values["rec_l1"] = rec.l1_other.item<double>();
     log.values["velocity"] = rec.velocity.item<double>();
@@ -736,14 +803,16 @@ class Trainer {
     }
     // The CMTs' own speech encoder trains with them, clipped on its own.
     if (net_->cmt_speech_encoder()) cmt_parameters_.push_back(net_->cmt_speech_encoder()->parameters());
+    // So does the speech-driven face path.
+    if (net_->speech_face()) cmt_parameters_.push_back(net_->speech_face()->parameters());
     for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
       srt_parameters_.push_back(net_->srt(part)->parameters());
     }
     std::vector<torch::Tensor> all_cmt, all_srt;
     for (const auto& p : cmt_parameters_) all_cmt.insert(all_cmt.end(), p.begin(), p.end());
     for (const auto& p : srt_parameters_) all_srt.insert(all_srt.end(), p.begin(), p.end());
-    cmt_optimizer_ = std::make_unique<torch::optim::Adam>(all_cmt, AdamFor(options_.cmt_lr));
-    srt_optimizer_ = std::make_unique<torch::optim::Adam>(all_srt, AdamFor(options_.srt_lr));
+    cmt_optimizer_ = MakeAdam(all_cmt, options_.cmt_lr, "");
+    srt_optimizer_ = MakeAdam(all_srt, options_.srt_lr, "");
     stage1_optimizer_.reset();
     const int64_t first = options_.stage1_steps;
     const int64_t total = options_.stage2_steps;
@@ -753,6 +822,7 @@ class Trainer {
     }
     for (int part = 0; part < model::nn::kNumParts; ++part) net_->cmt(part)->train();
     if (net_->cmt_speech_encoder()) net_->cmt_speech_encoder()->train();
+    if (net_->speech_face()) net_->speech_face()->train();
     for (int part = 0; part < model::nn::kNumStyledParts; ++part) net_->srt(part)->train();
     ProgressBar bar("stage 2 CMT+SRT", total, global_step_ - first, options_.progress);
     for (int64_t step = global_step_ - first + 1; step <= total; ++step) {
@@ -771,6 +841,35 @@ class Trainer {
   double DecayedRate(double base, int64_t step, int64_t total, double at) const {
     return step - 1 >= static_cast<int64_t>(std::floor(at * static_cast<double>(total))) ? base * options_.lr_decay
                                                                                          : base;
+  }
+
+  // The normalised face features (B, W, face dims) of `windows`.
+  torch::Tensor WindowFace(const std::vector<int64_t>& windows) const {
+    const int64_t frames = set_->window_frames();
+    auto face = torch::empty({static_cast<int64_t>(windows.size()), frames, motion::kFaceDims});
+    for (size_t b = 0; b < windows.size(); ++b) {
+      const WindowRef& ref = set_->windows()[windows[b]];
+      const TrainingClip& clip = set_->clips()[ref.clip];
+      float* out = face[static_cast<int64_t>(b)].data_ptr<float>();
+      for (int64_t t = 0; t < frames; ++t) {
+        std::copy_n(clip.features.data() + static_cast<size_t>(ref.start + t) * motion::kFrameFeatureDims +
+                        motion::kFaceOffset,
+                    motion::kFaceDims, out + t * motion::kFaceDims);
+      }
+    }
+    return face.to(device_);
+  }
+
+  // TrainOptions::face_jaw_weight: weighted L1 of the face features and of
+  // their frame differences.
+  torch::Tensor FaceLoss(const torch::Tensor& predicted, const torch::Tensor& target) const {
+    auto weight = torch::ones({motion::kFaceDims}, predicted.options());
+    weight.narrow(0, 0, motion::kRot6dDims).fill_(options_.face_jaw_weight);
+    weight = weight / weight.mean();
+    const int64_t frames = predicted.size(1);
+    auto velocity = [frames](const torch::Tensor& x) { return x.narrow(1, 1, frames - 1) - x.narrow(1, 0, frames - 1); };
+    return ((predicted - target).abs() * weight).mean() +
+           options_.velocity_weight * ((velocity(predicted) - velocity(target)).abs() * weight).mean();
   }
 
   StepLog Stage2Step(int64_t step) {
@@ -844,11 +943,17 @@ class Trainer {
       srt_accuracy += loss.accuracy;
     }
 
+    torch::Tensor face_total;
+    if (net_->speech_face()) {
+      face_total = FaceLoss(net_->speech_face()->forward(WindowAudio(windows), speakers), WindowFace(windows));
+      log.values["face_loss"] = face_total.item<double>();
+    }
+
     std::vector<torch::Tensor> all;
     for (const auto& p : cmt_parameters_) all.insert(all.end(), p.begin(), p.end());
     for (const auto& p : srt_parameters_) all.insert(all.end(), p.begin(), p.end());
     ClearGradients(all);
-    (cmt_total + srt_total).backward();
+    (face_total.defined() ? cmt_total + srt_total + face_total : cmt_total + srt_total).backward();
     // Each transformer is its own network (paper: one per part): clip each.
     for (auto& p : cmt_parameters_) torch::nn::utils::clip_grad_norm_(p, options_.grad_clip);
     for (auto& p : srt_parameters_) torch::nn::utils::clip_grad_norm_(p, options_.grad_clip);
@@ -872,6 +977,32 @@ class Trainer {
   }
 
   // ---------------------------------------------------------------- export
+
+  // Each speaker's rest pose: the mean (denormalised) features of its
+  // calmest fifth of frames (activity class 0); the mean pose for a speaker
+  // without frames.
+  void FillRestPoses() {
+    const int64_t dims = motion::kFrameFeatureDims;
+    std::vector<std::vector<double>> sums(config_.speakers.size(), std::vector<double>(dims, 0.0));
+    std::vector<int64_t> counts(config_.speakers.size(), 0);
+    for (const TrainingClip& clip : set_->clips()) {
+      for (int t = 0; t < clip.num_frames && t < static_cast<int>(clip.activity_class.size()); ++t) {
+        if (clip.activity_class[t] != 0) continue;
+        const float* row = clip.features.data() + static_cast<size_t>(t) * dims;
+        for (int64_t d = 0; d < dims; ++d) sums[clip.speaker_index][d] += row[d];
+        ++counts[clip.speaker_index];
+      }
+    }
+    for (size_t s = 0; s < sums.size(); ++s) {
+      auto rest = torch::zeros({dims});
+      if (counts[s] > 0) {
+        std::vector<float> mean(dims);
+        for (int64_t d = 0; d < dims; ++d) mean[d] = static_cast<float>(sums[s][d] / counts[s]);
+        rest = torch::tensor(mean);
+      }
+      net_->speaker_rest_pose[static_cast<int64_t>(s)].copy_(net_->Denormalize(rest.to(net_->normalizer_mean.device())));
+    }
+  }
 
   // Each speaker's default style: the global style token of every training
   // window's style prefix, averaged.
@@ -956,15 +1087,19 @@ class Trainer {
     if (!semantic_on_ || !phoneme_on_) {
       absl::StrAppend(&card, "- ");
       if (!semantic_on_) {
-        absl::StrAppend(&card, "Without sem labels psi (the semantic predictor) is untrained: SMoC's routing and "
-                               "the semantic remasking score follow an untrained function of the speech, not gesture "
-                               "semantics.");
+        absl::StrAppend(&card, "psi (the semantic predictor) is untrained: SMoC's routing and the semantic "
+                               "remasking score follow an untrained function of the speech.");
       }
       if (!semantic_on_ && !phoneme_on_) absl::StrAppend(&card, " ");
       if (!phoneme_on_) {
         absl::StrAppend(&card, "Without TextGrids there is no phoneme supervision and the text embedding is untrained.");
       }
       absl::StrAppend(&card, "\n");
+    }
+    if (semantic_on_ && c.clips_with_sem < c.num_clips) {
+      absl::StrAppend(&card, "- Without BEAT sem labels psi learns motion-activity classes from the speech, not "
+                             "gesture semantics: SMoC's regions and the remasking score follow how much the speaker "
+                             "moves, not what the gesture means.\n");
     }
     if (!contrastive_on_) {
       absl::StrAppend(&card, "- With one speaker the contrastive loss cannot run, so content and style are not "
@@ -1072,8 +1207,8 @@ class Trainer {
 const std::vector<std::string>& TrainLogColumns() {
   static const std::vector<std::string>* const columns = new std::vector<std::string>{
       "stage",    "step",     "global_step", "elapsed_s", "lr",       "loss",     "rec_geodesic",
-      "rec_l1",   "velocity", "commit",      "semantic",  "contrastive", "phoneme", "perplexity",
-      "cmt_loss", "cmt_acc",  "srt_loss",    "srt_acc",   "srt_lr"};
+      "rec_l1",   "velocity", "acceleration", "commit",   "semantic",  "contrastive", "phoneme", "perplexity",
+      "cmt_loss", "cmt_acc",  "srt_loss",    "srt_acc",   "srt_lr", "face_loss"};
   return *columns;
 }
 

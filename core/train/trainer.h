@@ -49,6 +49,11 @@ struct TrainOptions {
   double stage1_lr = 2e-4;
   double cmt_lr = 2e-4;
   double srt_lr = 8e-4;
+  // Adam's (L2) weight decay, on weight matrices only: biases, norm gains,
+  // embeddings and the modules fed only through the speech path (speech
+  // encoders, text, psi, MSAF, phoneme predictor) are exempt. Under Adam an
+  // L2 term on a parameter with almost no gradient shrinks it by the
+  // learning rate every step, which silenced MSAF's gated branch.
   double weight_decay = 1e-4;
   double beta1 = 0.9;
   double beta2 = 0.99;
@@ -61,6 +66,8 @@ struct TrainOptions {
   // commitment weight is MoMask's).
   double rec_weight = 1.0;
   double velocity_weight = 1.0;
+  // Not in the paper: L1 of second differences (losses.h). 0 = off.
+  double acceleration_weight = 0.0;
   double commit_weight = 0.02;
   double semantic_weight = 1.0;
   double contrastive_weight = 1.0;
@@ -83,6 +90,11 @@ struct TrainOptions {
   // statistics must be this run's.
   std::string stage1_from;
   std::string cmt_speech;  // model::ModelConfig::cmt_speech; empty = the preset's.
+  std::string face_path;   // model::ModelConfig::face_path; empty = the preset's.
+  // The speech-driven face path's loss (stage 2): L1 of the normalised face
+  // features, the jaw's 6 dims weighted by jaw_weight, plus velocity_weight
+  // times the L1 of their frame differences.
+  double face_jaw_weight = 5.0;
   std::string whisper_weights;  // Converted Whisper-base safetensors: use and freeze that encoder.
   // "key=value,..." over the preset's decoding settings, written into the
   // exported config.json as the model's defaults (model::ApplyDecodingOverrides).
@@ -119,6 +131,13 @@ struct TrainResult {
 
 // The CSV columns of <out>/train_log.csv, in order.
 const std::vector<std::string>& TrainLogColumns();
+
+// TrainOptions::weight_decay's scope: whether it applies to the parameter at
+// `name` (its path inside the RVQ-VAE, a CMT or an SRT, e.g.
+// "msaf.gates.0.weight") with `dims` dimensions. Not to biases and norm
+// gains (dims < 2), embeddings and learned queries, nor to the RVQ-VAE
+// modules fed only through the speech path.
+bool WeightDecayApplies(const std::string& name, int64_t dims);
 
 // Trains (or resumes) the run in options.out_dir. INVALID_ARGUMENT for bad
 // options or data; FAILED_PRECONDITION when resuming with options that

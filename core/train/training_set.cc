@@ -9,6 +9,7 @@
 #include "core/audio/features.h"
 #include "core/data/phonemes.h"
 #include "core/model/gesture_model.h"
+#include "core/motion/skeleton.h"
 #include "core/motion/smplx_layout.h"
 #include "core/util/status_macros.h"
 
@@ -16,6 +17,45 @@ namespace persona::train {
 namespace {
 
 constexpr int kMelBins = audio::kNumMels;
+
+// Per frame, the mean joint speed (m/s) of the upper body and hands, pelvis
+// at the origin, smoothed by a centred moving average.
+std::vector<float> ActivityOf(const data::Beat2Clip& source) {
+  motion::MotionClip clip = source.motion.num_frames == source.num_frames
+                                ? source.motion
+                                : motion::FeaturesToClip(source.features, source.origin, source.motion.betas);
+  std::fill(clip.trans.begin(), clip.trans.end(), 0.0);
+  const std::vector<float> positions = motion::SmplxSkeleton::Default().ForwardKinematics(clip);
+  std::vector<int> joints(motion::PartJoints(motion::BodyPart::kUpper).begin(),
+                          motion::PartJoints(motion::BodyPart::kUpper).end());
+  for (int joint : motion::PartJoints(motion::BodyPart::kHands)) joints.push_back(joint);
+  const int frames = clip.num_frames;
+  std::vector<float> speed(frames, 0.0f);
+  for (int t = 0; t < frames; ++t) {
+    const int next = std::min(t + 1, frames - 1), previous = std::max(t - 1, 0);
+    if (next == previous) continue;
+    double sum = 0;
+    for (int joint : joints) {
+      double norm = 0;
+      for (int c = 0; c < 3; ++c) {
+        const double d = positions[(static_cast<size_t>(next) * motion::kNumJoints + joint) * 3 + c] -
+                         positions[(static_cast<size_t>(previous) * motion::kNumJoints + joint) * 3 + c];
+        norm += d * d;
+      }
+      sum += std::sqrt(norm) * motion::kFrameRateHz / (next - previous);
+    }
+    speed[t] = static_cast<float>(sum / joints.size());
+  }
+  std::vector<float> smoothed(frames, 0.0f);
+  const int half = kActivitySmoothingFrames / 2;
+  for (int t = 0; t < frames; ++t) {
+    double sum = 0;
+    int count = 0;
+    for (int u = std::max(0, t - half); u <= std::min(frames - 1, t + half); ++u, ++count) sum += speed[u];
+    smoothed[t] = static_cast<float>(sum / std::max(count, 1));
+  }
+  return smoothed;
+}
 
 }  // namespace
 
@@ -129,6 +169,7 @@ absl::StatusOr<TrainingSet> TrainingSet::Build(const data::Beat2Dataset& dataset
   set.windows_of_speaker_.resize(config.speakers.size());
   const std::vector<std::string>& vocabulary = dataset.vocabulary();
   std::vector<bool> speaker_seen(config.speakers.size(), false);
+  std::vector<std::vector<float>> activity;  // Per clip and frame.
   for (const data::Beat2Clip& source : dataset.clips()) {
     const int speaker_index = config.SpeakerIndex(absl::StrCat(source.speaker_id));
     if (speaker_index < 0) {
@@ -159,6 +200,7 @@ absl::StatusOr<TrainingSet> TrainingSet::Build(const data::Beat2Dataset& dataset
     clip.phones = source.phones;
     clip.sem_category = source.sem_category;
     clip.sem_intensity = source.sem_intensity;
+    activity.push_back(ActivityOf(source));
 
     ++set.coverage_.num_clips;
     if (clip.has_text) ++set.coverage_.clips_with_text;
@@ -176,6 +218,26 @@ absl::StatusOr<TrainingSet> TrainingSet::Build(const data::Beat2Dataset& dataset
     set.clips_.push_back(std::move(clip));
   }
   set.coverage_.num_speakers = static_cast<int>(std::count(speaker_seen.begin(), speaker_seen.end(), true));
+  // Activity classes: quintiles over each speaker's frames.
+  for (size_t speaker = 0; speaker < config.speakers.size(); ++speaker) {
+    std::vector<float> all;
+    for (size_t c = 0; c < set.clips_.size(); ++c) {
+      if (set.clips_[c].speaker_index == static_cast<int>(speaker)) all.insert(all.end(), activity[c].begin(), activity[c].end());
+    }
+    if (all.empty()) continue;
+    std::sort(all.begin(), all.end());
+    std::vector<float> bounds;
+    for (int k = 1; k < kActivityClasses; ++k) bounds.push_back(all[all.size() * k / kActivityClasses]);
+    for (size_t c = 0; c < set.clips_.size(); ++c) {
+      TrainingClip& clip = set.clips_[c];
+      if (clip.speaker_index != static_cast<int>(speaker)) continue;
+      clip.activity_class.resize(clip.num_frames);
+      for (int t = 0; t < clip.num_frames; ++t) {
+        clip.activity_class[t] = static_cast<int8_t>(std::upper_bound(bounds.begin(), bounds.end(), activity[c][t]) -
+                                                     bounds.begin());
+      }
+    }
+  }
   if (require_windows && set.windows_.empty()) {
     return absl::InvalidArgumentError(absl::StrCat("no clip has the ", set.window_frames_,
                                                    " frames of one training window"));
@@ -226,6 +288,14 @@ TokenLabels TrainingSet::Labels(int window, int num_semantic_classes) const {
         intensity += clip.sem_intensity[f];
       }
       labels.intensity[k] = intensity / static_cast<float>(downsample_);
+    } else if (!clip.activity_class.empty()) {
+      double sum = 0;
+      for (int f = first; f < first + downsample_; ++f) sum += clip.activity_class[f];
+      const int category = std::clamp(static_cast<int>(std::lround(sum / downsample_)), 0, kActivityClasses - 1);
+      if (category < num_semantic_classes) {
+        labels.semantic_targets[static_cast<size_t>(k) * num_semantic_classes + category] = 1.0f;
+        labels.semantic_valid[k] = 1;
+      }
     }
   }
   return labels;

@@ -68,7 +68,10 @@ struct LabelCoverage {
   int clips_with_sem = 0;      // sem file found.
   int num_speakers = 0;
   bool phoneme_loss() const { return clips_with_phones > 0; }
-  bool semantic_loss() const { return clips_with_sem > 0; }
+  // psi learns the sem categories where a clip has them, otherwise the
+  // motion-activity classes (TrainingClip::activity_class), so its routing
+  // and the speech encoder it reads always have a training signal.
+  bool semantic_loss() const { return num_clips > 0; }
   // InfoNCE needs same-speaker positives and other-speaker negatives.
   bool contrastive_loss() const { return num_speakers >= 2; }
 };
@@ -90,7 +93,16 @@ struct TrainingClip {
   std::vector<int16_t> phones;        // Per frame, -1 = none.
   std::vector<int8_t> sem_category;   // Per frame, -1 = none.
   std::vector<float> sem_intensity;   // Per frame, 0 where none.
+  // Per frame the motion-activity class in [0, kActivityClasses): the
+  // quintile, among all frames of the clip's speaker in this set, of the
+  // upper body's and hands' mean joint speed (forward kinematics, smoothed
+  // over kActivitySmoothingFrames). 0 is the calmest fifth. What psi learns
+  // for clips without sem labels (a proxy, named so in the model card).
+  std::vector<int8_t> activity_class;
 };
+
+inline constexpr int kActivityClasses = 5;
+inline constexpr int kActivitySmoothingFrames = 9;
 
 // A training window: `frames` frames of clip `clip` from `start`.
 struct WindowRef {
@@ -102,8 +114,11 @@ struct WindowRef {
 // A value type.
 struct TokenLabels {
   std::vector<int64_t> phones;          // Most frequent phone of the token's frames, -1 = none.
-  std::vector<float> semantic_targets;  // tokens x classes, multi-hot of the categories present.
-  std::vector<uint8_t> semantic_valid;  // Per token: 1 when any frame has a category.
+  // tokens x classes, multi-hot of the sem categories present or, for a clip
+  // without sem labels, one-hot of the token's activity class (the class of
+  // the mean activity of its frames' classes, rounded).
+  std::vector<float> semantic_targets;
+  std::vector<uint8_t> semantic_valid;  // Per token: 1 when it has a target.
   std::vector<float> intensity;         // Mean sem intensity of the token's frames.
 };
 

@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "core/audio/features.h"
+#include "core/motion/body_parts.h"
 #include "core/motion/smplx_layout.h"
 
 namespace persona::testing {
@@ -32,6 +33,13 @@ FakeGestureModel::FakeGestureModel(const Options& options)
     config_.speakers.push_back({std::to_string(i + 1), "speaker" + std::to_string(i + 1), false});
   }
   config_.default_speaker_id = "1";
+}
+
+std::vector<float> FakeGestureModel::RestPose(int index) const {
+  std::vector<float> features(motion::kFrameFeatureDims, 0.0f);
+  motion::PoseToFeatureFrame(std::vector<float>(motion::kPoseDims, 0.0f).data(),
+                             std::vector<float>(motion::kNumExpressions, 0.0f).data(), features.data());
+  return features;
 }
 
 absl::StatusOr<std::shared_ptr<const model::StyleCondition>> FakeGestureModel::EncodeStyle(
@@ -104,6 +112,16 @@ absl::StatusOr<std::vector<model::WindowResult>> FakeGestureModel::GenerateWindo
         const float* audio = request.audio_features.data() + j * 4 * audio::kFrameFeatureDims;
         const uint32_t h = HashBytes(audio, 4 * audio::kFrameFeatureDims * sizeof(float)) + part;
         ids.push_back(static_cast<int32_t>(h % static_cast<uint32_t>(config_.rvq.num_codes)));
+      }
+      if (part == motion::kNumBodyParts - 1) continue;  // The face has no style layers.
+      std::vector<int32_t>& style = result.style_tokens[part];
+      style = request.locked_style_tokens[part];
+      const int layers = config_.rvq.num_style_layers();
+      for (int j = static_cast<int>(style.size()) / layers; j < tokens; ++j) {
+        for (int l = 0; l < layers; ++l) {
+          style.push_back(static_cast<int32_t>((static_cast<uint32_t>(ids[j]) * 31u + l + 7u * part) %
+                                               static_cast<uint32_t>(config_.rvq.num_codes)));
+        }
       }
     }
     results.push_back(std::move(result));

@@ -7,7 +7,8 @@
 // log-mel mean, height 1 m, no translation. Overlapping windows therefore
 // agree and overlap-add is invisible, which lets tests check alignment.
 // Content tokens echo the locked prefix, then (hash of the token's audio)
-// mod codes. With jitter, motion gets per-frame pseudo-random noise.
+// mod codes; style tokens likewise echo their locked prefix, then follow
+// from the content token. With jitter, motion gets per-frame pseudo-random noise.
 //
 // Thread-safe (the engine calls from its worker; tests read the log).
 #ifndef PERSONA_TESTS_TESTING_FAKE_GESTURE_MODEL_H_
@@ -56,6 +57,8 @@ class FakeGestureModel : public model::GestureModel {
   std::vector<float> SpeakerBetas(int index) const override {
     return std::vector<float>(motion::kNumBetas, 0.01f * static_cast<float>(index + 1));
   }
+  // The identity rotation everywhere, a closed jaw and no expression.
+  std::vector<float> RestPose(int index) const override;
   absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyle(
       const motion::MotionClip& clip) override;
   absl::StatusOr<std::vector<model::WindowResult>> GenerateWindows(

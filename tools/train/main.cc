@@ -37,6 +37,11 @@ ABSL_FLAG(double, stage1_lr, 2e-4, "RVQ-VAE learning rate");
 ABSL_FLAG(double, cmt_lr, 2e-4, "Content Masked Transformer learning rate");
 ABSL_FLAG(double, srt_lr, 8e-4, "Style Residual Transformer learning rate");
 ABSL_FLAG(double, commit_weight, 0.02, "Weight of the commitment loss");
+ABSL_FLAG(std::string, face_path, "",
+          "Generated faces from 'tokens' (the paper) or 'speech' (a regressor from the speech features); "
+          "default the preset's");
+ABSL_FLAG(double, acceleration_weight, 0.0,
+          "Weight of the L1 acceleration loss in stage 1 (not in the paper; 0 = off)");
 ABSL_FLAG(uint64_t, seed, 1, "Random seed (model init, data order, masking, dropout)");
 ABSL_FLAG(int, threads, 0, "libtorch intra-op threads (0 = all cores)");
 ABSL_FLAG(int, blas_threads, 1,
@@ -112,6 +117,8 @@ int main(int argc, char** argv) {
   options.cmt_lr = absl::GetFlag(FLAGS_cmt_lr);
   options.srt_lr = absl::GetFlag(FLAGS_srt_lr);
   options.commit_weight = absl::GetFlag(FLAGS_commit_weight);
+  options.acceleration_weight = absl::GetFlag(FLAGS_acceleration_weight);
+  options.face_path = absl::GetFlag(FLAGS_face_path);
   options.seed = absl::GetFlag(FLAGS_seed);
   options.device = absl::GetFlag(FLAGS_device);
   options.out_dir = absl::GetFlag(FLAGS_out);

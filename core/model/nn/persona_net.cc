@@ -32,15 +32,32 @@ PersonaNetImpl::PersonaNetImpl(const ModelConfig& config) : config_(config) {
         "cmt_speech", ConvSpeechEncoder(audio::kFrameFeatureDims, config.cmt_speech_hidden, config.rvq.code_dim,
                                         config.rvq.down_t, config.cmt_speech_dropout));
   }
+  if (config.face_path == kFacePathSpeech) {
+    speech_face_ = register_module(
+        "speech_face", SpeechToFace(audio::kFrameFeatureDims, config.face_path_hidden, motion::kFaceDims,
+                                    config.num_speakers(), config.face_path_dropout));
+  }
   normalizer_mean = register_buffer("normalizer_mean", torch::zeros({motion::kFrameFeatureDims}));
   normalizer_std = register_buffer("normalizer_std", torch::ones({motion::kFrameFeatureDims}));
   speaker_betas = register_buffer("speaker_betas", torch::zeros({config.num_speakers(), motion::kNumBetas}));
+  speaker_rest_pose =
+      register_buffer("speaker_rest_pose", torch::zeros({config.num_speakers(), motion::kFrameFeatureDims}));
   default_style = register_buffer(
       "default_style", torch::zeros({config.num_speakers(), kNumStyledParts, config.srt.latent_dim}));
 }
 
 torch::Tensor PersonaNetImpl::CmtSpeech(const torch::Tensor& frame_features, const torch::Tensor& rvq_speech) {
   return cmt_speech_ ? cmt_speech_->forward(frame_features) : rvq_speech;
+}
+
+torch::Tensor PersonaNetImpl::WithSpeechFace(const torch::Tensor& features, const torch::Tensor& frame_features,
+                                             const torch::Tensor& speaker) {
+  if (!speech_face_) return features;
+  const auto dtype = speech_face_->parameters().front().scalar_type();
+  auto face = speech_face_->forward(frame_features.to(dtype), speaker).to(normalizer_std.scalar_type()) *
+                  normalizer_std.narrow(0, motion::kFaceOffset, motion::kFaceDims) +
+              normalizer_mean.narrow(0, motion::kFaceOffset, motion::kFaceDims);
+  return torch::cat({features.narrow(-1, 0, motion::kFaceOffset), face.to(features.dtype())}, -1);
 }
 
 std::vector<torch::Tensor> PersonaNetImpl::SplitParts(const torch::Tensor& features) const {
@@ -67,7 +84,9 @@ torch::Tensor PersonaNetImpl::Denormalize(const torch::Tensor& features) const {
 
 bool IsTrainingOnlyTensor(const std::string& name) {
   return absl::EndsWith(name, ".code_sum") || absl::EndsWith(name, ".code_count") ||
-         absl::EndsWith(name, ".initialized");
+         absl::EndsWith(name, ".initialized") || absl::StartsWith(name, "rvq.phonemes.");
 }
+
+bool IsOptionalTensor(const std::string& name) { return name == "speaker_rest_pose"; }
 
 }  // namespace persona::model::nn

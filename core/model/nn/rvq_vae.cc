@@ -108,8 +108,13 @@ MotionDecoderImpl::MotionDecoderImpl(int64_t out_dim, const RvqConfig& config) {
   net_->push_back(torch::nn::ReLU());
   for (int i = 0; i < config.down_t; ++i) {
     AppendResnet(net_, config);
-    net_->push_back(torch::nn::Upsample(
-        torch::nn::UpsampleOptions().scale_factor(std::vector<double>{2.0}).mode(torch::kNearest)));
+    auto upsample = torch::nn::UpsampleOptions().scale_factor(std::vector<double>{2.0});
+    if (config.upsample == "linear") {
+      upsample.mode(torch::kLinear).align_corners(false);
+    } else {
+      upsample.mode(torch::kNearest);
+    }
+    net_->push_back(torch::nn::Upsample(upsample));
     net_->push_back(Conv(config.width, config.width, 3, 1, 1));
   }
   net_->push_back(Conv(config.width, config.width, 3, 1, 1));

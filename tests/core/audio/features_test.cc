@@ -165,6 +165,30 @@ TEST(FeaturesTest, DiscardingKeepsIndicesAbsolute) {
                          offline.MelFrame(last_mel)));
 }
 
+TEST(FeaturesTest, SilenceFeaturesSitAtTheStreamsOwnFloorNotAtDigitalSilenceFromTheStart) {
+  StreamingFeatureExtractor extractor;
+  // Before any audio: digital silence's own floor, (-10 + 4) / 4.
+  std::vector<float> before = extractor.SilenceFeaturesAt(0);
+  ASSERT_EQ(before.size(), static_cast<size_t>(kFrameFeatureDims));
+  EXPECT_FLOAT_EQ(before[0], -1.5f);
+  // After speech, a digital pause gets the in-stream floor (running max - 8),
+  // and SilenceFeaturesAt gives exactly what such a pause's frames hold.
+  std::vector<float> audio = Speechish(kSampleRateHz, 4);
+  audio.resize(audio.size() + kSampleRateHz, 0.0f);
+  extractor.Push(audio);
+  extractor.Finish();
+  const int64_t pause_frame = extractor.num_frames_ready() - 5;
+  const std::vector<float> floor = extractor.SilenceFeaturesAt(pause_frame);
+  const float* pause = extractor.Frame(pause_frame);
+  for (int m = 0; m < kNumMels; ++m) EXPECT_FLOAT_EQ(floor[m], pause[m]) << m;
+  EXPECT_GT(floor[0], -1.0f);
+  EXPECT_EQ(floor[kOnsetFeature], 0.0f);
+  EXPECT_EQ(floor[kRmsFeature], 0.0f);
+  // Past the last frame it stays at the last frame's floor.
+  EXPECT_EQ(extractor.SilenceFeaturesAt(extractor.num_frames_ready() + 100), extractor.SilenceFeaturesAt(
+                                                                                extractor.num_frames_ready() - 1));
+}
+
 TEST(FeaturesTest, RmsAndLogMelOfKnownSignals) {
   // A 0.5-amplitude 1 kHz sine: RMS 0.5 / sqrt(2) in every full frame, and
   // the loudest mel band is the one around 1 kHz.

@@ -203,7 +203,7 @@ TEST(EngineTest, EachFrameComesFromItsOwnAudio) {
   }
 }
 
-TEST(EngineTest, WindowsLockThePreviousWindowsLastTokens) {
+TEST(EngineTest, WindowsLockThePreviousWindowsLastContentAndStyleTokens) {
   EngineHarness harness;
   for (const std::string profile : {"quality", "low_latency"}) {
     {
@@ -236,6 +236,17 @@ TEST(EngineTest, WindowsLockThePreviousWindowsLastTokens) {
         std::vector<int32_t> expected(tokens.begin() + plan.hop_tokens(),
                                       tokens.begin() + plan.hop_tokens() + plan.locked_prefix_tokens());
         ASSERT_EQ(windows[k].locked_tokens[part], expected) << profile << " window " << k << " part " << part;
+        // The prefix's style tokens travel with it (rows of style layers).
+        const auto& style = (*previous)[0].style_tokens[part];
+        const size_t layers = style.size() / tokens.size();
+        if (part == motion::kNumBodyParts - 1) {
+          EXPECT_TRUE(windows[k].locked_style_tokens[part].empty());
+          continue;
+        }
+        ASSERT_GT(layers, 0u);
+        std::vector<int32_t> expected_style(style.begin() + plan.hop_tokens() * layers,
+                                            style.begin() + (plan.hop_tokens() + plan.locked_prefix_tokens()) * layers);
+        ASSERT_EQ(windows[k].locked_style_tokens[part], expected_style) << profile << " window " << k << " part " << part;
       }
       EXPECT_NE(windows[k].seed, windows[k - 1].seed);
     }
@@ -539,30 +550,42 @@ TEST(EngineTest, StyleReferenceIsEncodedOncePerSession) {
   EXPECT_GE(windows, 4u);
 }
 
-TEST(EngineTest, SilenceSettlesJitterWithoutFreezing) {
+TEST(EngineTest, InLongSilenceTheAvatarSettlesTowardsItsRestPoseWithoutFreezingAndComesBack) {
   FakeGestureModel::Options fake;
   fake.jitter = 0.05f;
   EngineHarness harness(fake);
   std::vector<float> audio = TestAudio(6.0);
-  audio.resize(audio.size() + 16000 * 6, 0.0f);  // Then six seconds of silence.
+  audio.resize(audio.size() + 16000 * 6, 0.0f);  // Then six seconds of silence ...
+  const std::vector<float> more = TestAudio(3.0);
+  audio.insert(audio.end(), more.begin(), more.end());  // ... and speech again.
   auto sink = std::make_shared<RecordingSink>();
   auto session = *harness.engine->OpenSession(harness.Options(), sink);
   std::mt19937 rng(2);
   StreamInChunks(*session, AsF32Bytes(audio), rng);
   ASSERT_TRUE(sink->WaitDone());
   const auto frames = sink->frames();
-  ASSERT_EQ(frames.size(), 360u);
-  // Mean absolute frame-to-frame change of the upper body, speech vs silence.
-  auto jitter = [&](int from, int to) {
+  ASSERT_EQ(frames.size(), 450u);
+  // Mean absolute frame-to-frame change of the upper body, and its mean
+  // distance from the rest pose (the fake's: every rotation zero).
+  auto speed = [&](int from, int to) {
     double total = 0;
     for (int t = from + 1; t < to; ++t) {
       for (int d = 9; d < 66; ++d) total += std::abs(frames[t].poses[d] - frames[t - 1].poses[d]);
     }
     return total / (to - from - 1);
   };
-  const double speaking = jitter(30, 170), silent = jitter(240, 360);
-  EXPECT_LT(silent, speaking * 0.5) << "the avatar keeps jittering in silence";
-  EXPECT_GT(silent, 0.0) << "the avatar froze";
+  auto offset = [&](int from, int to) {
+    double total = 0;
+    for (int t = from; t < to; ++t) {
+      for (int d = 9; d < 66; ++d) total += std::abs(frames[t].poses[d]);
+    }
+    return total / (to - from);
+  };
+  const double speaking = speed(30, 170), settled = speed(240, 360), again = speed(375, 450);
+  EXPECT_LT(settled, speaking * 0.3) << "the avatar keeps moving in silence";
+  EXPECT_GT(settled, 0.0) << "the avatar froze";
+  EXPECT_GT(again, speaking * 0.7) << "the avatar did not come back with the speech";
+  EXPECT_LT(offset(240, 360), 0.3 * offset(30, 170)) << "the avatar did not settle towards its rest pose";
 }
 
 TEST(EngineTest, BadAudioGetsPreciseErrors) {

@@ -138,6 +138,74 @@ TEST_F(GenerationTest, LockedTokensNeverChangeAcrossDecodingSteps) {
   }
 }
 
+TEST_F(GenerationTest, LockedStyleTokensKeepThePrefixsStyleAndTheRestIsDrawn) {
+  torch::InferenceMode guard;
+  const int locked = 8;
+  const ModelConfig& c = net_->config();
+  GenerationBatch batch = RandomBatch(net_, 2, locked, 12);
+  const int64_t tokens = c.tokens_per_window(), layers = c.rvq.num_style_layers();
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    auto style = torch::full({2, tokens, layers}, -1, torch::kLong);
+    style.narrow(1, 0, locked).copy_(torch::randint(0, c.rvq.num_codes, {2, locked, layers}, torch::kLong));
+    batch.locked_style_tokens.push_back(style);
+  }
+  GenerationResult result = Generate(net_, batch);
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    const auto& style = result.style_tokens[part];
+    ASSERT_EQ(style.sizes(), (std::vector<int64_t>{2, tokens, layers}));
+    EXPECT_TRUE(style.narrow(1, 0, locked).equal(batch.locked_style_tokens[part].narrow(1, 0, locked))) << part;
+    EXPECT_TRUE(style.ge(0).all().item<bool>());
+  }
+  // Without locking, the prefix's style is drawn afresh (and differs).
+  batch.locked_style_tokens.clear();
+  GenerationResult free = Generate(net_, batch);
+  bool differs = false;
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    differs = differs || !free.style_tokens[part].narrow(1, 0, locked).equal(result.style_tokens[part].narrow(1, 0, locked));
+  }
+  EXPECT_TRUE(differs);
+}
+
+TEST_F(GenerationTest, SmocSamplingDrawsBodyCodesOnlyFromTheRegionsPsiRoutesTheSpeechTo) {
+  torch::InferenceMode guard;
+  GenerationBatch batch = RandomBatch(net_, 3, 0, 13);
+  batch.params.smoc_sampling = 1;
+  GenerationResult result = Generate(net_, batch);
+  auto& rvq = net_->rvq();
+  auto speech = rvq->EncodeSpeech(batch.frame_features, batch.mel);
+  auto logits = rvq->SemanticLogits(speech, rvq->EncodeText(batch.word_ids, 3, speech.size(1)));
+  auto allowed = AllowedContentCodes(*rvq, logits);  // (P, B, T, codes)
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    auto chosen = allowed[part].gather(-1, result.content_tokens[part].unsqueeze(-1)).squeeze(-1);
+    EXPECT_TRUE(chosen.all().item<bool>()) << "part " << part << " drew a code outside its regions";
+  }
+  EXPECT_TRUE(allowed[nn::kFacePart].all().item<bool>()) << "the face has no SMoC routing";
+  EXPECT_FALSE(allowed[0].all().item<bool>());
+}
+
+TEST_F(GenerationTest, TheSpeechFacePathSetsTheFaceFromTheAudioAndLeavesTheBody) {
+  torch::InferenceMode guard;
+  ASSERT_EQ(net_->config().face_path, kFacePathSpeech);
+  ASSERT_TRUE(net_->speech_face());
+  GenerationBatch batch = RandomBatch(net_, 2, 0, 14);
+  GenerationResult result = Generate(net_, batch);
+  auto expected = net_->speech_face()->forward(batch.frame_features, batch.speaker) *
+                      net_->normalizer_std.narrow(0, motion::kFaceOffset, motion::kFaceDims) +
+                  net_->normalizer_mean.narrow(0, motion::kFaceOffset, motion::kFaceDims);
+  EXPECT_TRUE(torch::allclose(result.features.narrow(-1, motion::kFaceOffset, motion::kFaceDims), expected, 1e-5, 1e-5));
+  // Other audio: another face; the body follows its tokens alone.
+  GenerationBatch louder = batch;
+  louder.frame_features = batch.frame_features + 1.0;
+  auto face = net_->WithSpeechFace(result.features, louder.frame_features, batch.speaker);
+  EXPECT_FALSE(torch::allclose(face.narrow(-1, motion::kFaceOffset, motion::kFaceDims),
+                               result.features.narrow(-1, motion::kFaceOffset, motion::kFaceDims)));
+  EXPECT_TRUE(torch::equal(face.narrow(-1, 0, motion::kFaceOffset), result.features.narrow(-1, 0, motion::kFaceOffset)));
+
+  ModelConfig tokens = testing::TinyConfig();
+  tokens.face_path = kFacePathTokens;
+  EXPECT_FALSE(nn::PersonaNet(tokens)->speech_face()) << "no face path when faces come from tokens";
+}
+
 TEST_F(GenerationTest, RemaskedTokenCountFollowsTheCosineSchedule) {
   torch::InferenceMode guard;
   const int locked = 5;

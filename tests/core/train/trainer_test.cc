@@ -154,18 +154,20 @@ TEST_F(TrainerTest, MissingLabelsAndOneSpeakerSwitchLossesOffAndSayWhy) {
   ASSERT_THAT(result, IsOk());
   std::map<std::string, const LossSwitch*> by_name;
   for (const LossSwitch& loss : result->losses) by_name[loss.name] = &loss;
-  EXPECT_FALSE(by_name.at("semantic multi-label BCE (psi)")->on);
-  EXPECT_THAT(by_name.at("semantic multi-label BCE (psi)")->reason, HasSubstr("no sem files"));
+  // Without sem labels psi learns the motion-activity classes.
+  EXPECT_TRUE(by_name.at("semantic multi-label BCE (psi)")->on);
+  EXPECT_THAT(by_name.at("semantic multi-label BCE (psi)")->reason, HasSubstr("motion-activity classes"));
   EXPECT_FALSE(by_name.at("phoneme CE on content latents")->on);
   EXPECT_THAT(by_name.at("phoneme CE on content latents")->reason, HasSubstr("no TextGrid"));
   EXPECT_FALSE(by_name.at("InfoNCE on style latents")->on);
   EXPECT_THAT(by_name.at("InfoNCE on style latents")->reason, HasSubstr("one speaker"));
   for (const StepLog& log : result->steps) {
-    EXPECT_EQ(log.values.count("semantic") + log.values.count("phoneme") + log.values.count("contrastive"), 0u);
+    EXPECT_EQ(log.values.count("phoneme") + log.values.count("contrastive"), 0u);
+    EXPECT_EQ(log.values.count("semantic"), log.stage == 1 ? 1u : 0u);
   }
   absl::StatusOr<std::string> card = ReadFileToString(result->model_dir + "/MODEL_CARD.md");
   ASSERT_THAT(card, IsOk());
-  EXPECT_THAT(*card, HasSubstr("off: no sem files"));
+  EXPECT_THAT(*card, HasSubstr("psi learns motion-activity classes"));
   EXPECT_THAT(*card, HasSubstr("## Limits"));
 }
 
@@ -425,6 +427,22 @@ TEST_F(TrainerTest, RunDirectoryHoldsConfigLogAndModel) {
   for (const char* file : {"config.json", "model.safetensors", "MODEL_CARD.md"}) {
     EXPECT_TRUE(fs::exists(result.model_dir + "/" + file)) << file;
   }
+}
+
+TEST(WeightDecayTest, AppliesToWeightMatricesOutsideTheSpeechPathOnly) {
+  EXPECT_TRUE(WeightDecayApplies("upper_decoder.net.0.weight", 3));
+  EXPECT_TRUE(WeightDecayApplies("cpa.layers.0.attention.in_proj_weight", 2));
+  EXPECT_TRUE(WeightDecayApplies("transformer.layers.0.ff1.weight", 2));
+  EXPECT_FALSE(WeightDecayApplies("upper_decoder.net.0.bias", 1));
+  EXPECT_FALSE(WeightDecayApplies("cpa.layers.0.norm1.weight", 1));
+  // The modules MSAF's closed gate starves: Adam's L2 term would shrink
+  // them by the learning rate every step.
+  for (const char* name : {"msaf.gates.0.weight", "msaf.cross_attention.1.q.weight", "speech.net.0.weight",
+                           "semantic.conv.weight", "text.embedding.weight", "phonemes.input.weight"}) {
+    EXPECT_FALSE(WeightDecayApplies(name, 2)) << name;
+  }
+  EXPECT_FALSE(WeightDecayApplies("token_embedding.weight", 2));
+  EXPECT_FALSE(WeightDecayApplies("style_query", 3));
 }
 
 TEST(TrainerOptionsTest, RejectsSourcesWithoutHeldOutData) {

@@ -143,10 +143,60 @@ TEST_F(TrainingSetTest, NormalisesWindowsAndReducesLabelsToTokens) {
       any_valid = any_valid || labels.semantic_valid[k];
     }
     (clip.has_sem ? with_sem : without_sem) += 1;
-    EXPECT_EQ(any_valid, clip.has_sem);
+    if (clip.has_sem) {
+      EXPECT_TRUE(any_valid);
+    } else {
+      // Without sem labels every token is one motion-activity class.
+      for (int k = 0; k < 32; ++k) {
+        float hot = 0;
+        for (int c = 0; c < 5; ++c) hot += labels.semantic_targets[k * 5 + c];
+        EXPECT_EQ(hot, 1.0f);
+        EXPECT_EQ(labels.semantic_valid[k], 1);
+      }
+    }
   }
   EXPECT_GT(with_sem, 0);
   EXPECT_GT(without_sem, 0);
+}
+
+TEST_F(TrainingSetTest, ActivityClassesAreEachSpeakersSpeedQuintiles) {
+  absl::StatusOr<data::Beat2Dataset> train = OpenDataset(Source(), false);
+  ASSERT_THAT(train, IsOk());
+  absl::StatusOr<motion::Normalizer> normalizer = NormalizerFromData(*train);
+  ASSERT_THAT(normalizer, IsOk());
+  model::ModelConfig config = model::SmallConfig();
+  config.speakers = SpeakersOf(*train);
+  config.default_speaker_id = config.speakers[0].id;
+  absl::StatusOr<TrainingSet> set = TrainingSet::Create(*train, *normalizer, config, 20);
+  ASSERT_THAT(set, IsOk());
+  for (int speaker = 0; speaker < 2; ++speaker) {
+    std::vector<int> counts(kActivityClasses, 0);
+    int frames = 0;
+    for (const TrainingClip& clip : set->clips()) {
+      if (clip.speaker_index != speaker) continue;
+      ASSERT_EQ(clip.activity_class.size(), static_cast<size_t>(clip.num_frames));
+      for (int8_t c : clip.activity_class) ++counts[c];
+      frames += clip.num_frames;
+    }
+    for (int c = 0; c < kActivityClasses; ++c) EXPECT_NEAR(counts[c], frames / 5.0, frames * 0.02) << speaker << " " << c;
+  }
+  // A class is how fast the upper body moves: compare the mean frame-to-frame
+  // change of the upper body's features in the calmest and busiest classes.
+  double change[2] = {0, 0};
+  int count[2] = {0, 0};
+  for (const TrainingClip& clip : set->clips()) {
+    for (int t = 1; t < clip.num_frames; ++t) {
+      const int c = clip.activity_class[t];
+      if (c != 0 && c != kActivityClasses - 1) continue;
+      double d = 0;
+      for (int k = 0; k < 78; ++k) {
+        d += std::abs(clip.features[static_cast<size_t>(t) * 421 + k] - clip.features[static_cast<size_t>(t - 1) * 421 + k]);
+      }
+      change[c == 0 ? 0 : 1] += d;
+      count[c == 0 ? 0 : 1] += 1;
+    }
+  }
+  EXPECT_LT(change[0] / count[0], 0.7 * change[1] / count[1]);
 }
 
 TEST_F(TrainingSetTest, UnknownSpeakersAndShortClipsAreErrors) {
