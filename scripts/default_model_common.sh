@@ -1,5 +1,5 @@
 # The default model's training recipe and setup, sourced by train_default_model.sh
-# (the shipped model, trained on the first 80 % of the clip) and
+# (the shipped model, trained on the first 80 % of each clip) and
 # tune_decoding.sh (a validation model on the first 60 %, which chooses the
 # decoding settings). docs/training.md, "The default model", explains each
 # choice: the paper's losses, optimizer and learning rates except the
@@ -20,28 +20,48 @@ lock="${PERSONA_BUILD_LOCK:-/tmp/persona-build.lock}"
 recipe_seed=1
 recipe_train_flags=(
   --preset=small --stage1_steps=1500 --stage2_steps=2000 --batch=32 --cmt_lr=1e-3 --seed=$recipe_seed
-  --checkpoint_every=250
+  --acceleration_weight=2 --checkpoint_every=250
 )
 
 # Decoding settings of the shipped model over the preset's, chosen on the
-# validation split by tune_decoding.sh and on two more validation models
-# (docs/training.md, "Decoding"): guidance 6 ties or beats the paper's 4.
-recipe_decoding="cmt_cfg_scale=6"
+# validation split (docs/training.md, "Decoding", "Smooth motion"):
+# guidance 6 ties or beats the paper's 4; smoothing sigma 2 frames brings the
+# generated motion's jitter and 3-8 Hz wrist power to the real capture's.
+recipe_decoding="cmt_cfg_scale=6,smoothing_frames=2"
 
-# Both scripts' setup: the fixture files ($fixtures) they need, and
+# The real clips of speaker 2 (scott) with motion, audio and MFA TextGrids.
+# 2_scott_0_2_2's motion is aligned with its audio at lag 0: its jaw follows
+# the TextGrid's vowels at lag 0 in every 10 s stretch, as 2_scott_0_1_1's
+# does (docs/training.md, "Data"; Beat2AlignmentTest).
+recipe_clips=(2_scott_0_1_1 2_scott_0_2_2)
+
+# Both scripts' setup: the fixture files ($fixtures) they need, a BEAT2
+# directory of the recipe's clips ($data_dir: links into the fixtures and a
+# split csv listing them for training; the tail of each is held out), and
 # persona-train / persona-eval built in $build_dir through the build lock.
 # Works from the repository root with paths relative to it, so the model
-# card's recorded command holds no machine's absolute paths. Sets $clip (the
-# clip's path without extension).
+# card's recorded command holds no machine's absolute paths.
 default_model_prepare() {
   cd "$root"
   fixtures="$(realpath -m --relative-to=. "$fixtures")"
   build_dir="$(realpath -m --relative-to=. "$build_dir")"
   run_dir="$(realpath -m --relative-to=. "$run_dir")"
-  clip="$fixtures/2_scott_0_1_1"
-  local file
-  for file in "$clip.npz" "$clip.wav" "$fixtures/beatx_2_330_mean.npy" "$fixtures/mean_vel_smplxflame_30.npy"; do
+  data_dir="$build_dir/default_model_data"
+  local file clip
+  for file in "$fixtures/beatx_2_330_mean.npy" "$fixtures/mean_vel_smplxflame_30.npy"; do
     [[ -f "$file" ]] || { echo "missing fixture $file (set PERSONA_FIXTURES)" >&2; exit 1; }
+  done
+  rm -rf "$data_dir"
+  mkdir -p "$data_dir/smplxflame_30" "$data_dir/wave16k" "$data_dir/textgrid"
+  echo "id,type" > "$data_dir/train_test_split.csv"
+  for clip in "${recipe_clips[@]}"; do
+    for file in "$fixtures/$clip.npz" "$fixtures/$clip.wav" "$fixtures/$clip.TextGrid"; do
+      [[ -f "$file" ]] || { echo "missing fixture $file (set PERSONA_FIXTURES)" >&2; exit 1; }
+    done
+    ln -s "$(realpath "$fixtures/$clip.npz")" "$data_dir/smplxflame_30/$clip.npz"
+    ln -s "$(realpath "$fixtures/$clip.wav")" "$data_dir/wave16k/$clip.wav"
+    ln -s "$(realpath "$fixtures/$clip.TextGrid")" "$data_dir/textgrid/$clip.TextGrid"
+    echo "$clip,train" >> "$data_dir/train_test_split.csv"
   done
   if [[ ! -f "$build_dir/build.ninja" ]]; then
     flock "$lock" cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release

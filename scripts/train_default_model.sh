@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Reproduces models/default/: the `small` preset trained on the one real
-# BEAT2 clip 2_scott_0_1_1 (first 80 %), evaluated on its held-out last 20 %
-# against the mean-pose and training-replay baselines (docs/training.md).
+# Reproduces models/default/: the `small` preset trained on the real BEAT2
+# clips of speaker scott (the first 80 % of 2_scott_0_1_1 and 2_scott_0_2_2,
+# with their TextGrids), evaluated on their held-out last 20 % against the
+# mean-pose and training-replay baselines, and on 2_scott_0_1_1's tail alone
+# (the figure earlier models reported) (docs/training.md).
 #
 #   scripts/train_default_model.sh                  # build, train, evaluate, install
 #   scripts/train_default_model.sh --resume         # continue an interrupted run
@@ -38,18 +40,25 @@ if (( train )); then
     rm -rf "$run_dir"
   fi
   nice -n 10 "$build_dir/bin/persona-train" \
-    --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 --stats="$fixtures" \
+    --data="$data_dir" --train_fraction=0.8 --stats="$fixtures" \
     --name=persona-small-scott "${recipe_train_flags[@]}" --decoding="$recipe_decoding" \
     --threads="$threads" --out="$run_dir" "${resume[@]}"
 fi
 
 nice -n 10 "$build_dir/bin/persona-eval" \
-  --model="$run_dir/model" --motion="$clip.npz" --audio="$clip.wav" --train_fraction=0.8 \
+  --model="$run_dir/model" --data="$data_dir" --train_fraction=0.8 \
   --mean_vel="$fixtures/mean_vel_smplxflame_30.npy" --runs=5 --seed=$recipe_seed --threads="$threads" \
   --train_log="$run_dir/train_log.csv" --out="$run_dir/eval" --update_model_card
+# The 2_scott_0_1_1 tail alone, with that clip's training head as the
+# baselines' data: the figures models before this recipe reported.
+clip="$fixtures/2_scott_0_1_1"
+nice -n 10 "$build_dir/bin/persona-eval" \
+  --model="$run_dir/model" --motion="$clip.npz" --audio="$clip.wav" --textgrid="$clip.TextGrid" \
+  --train_fraction=0.8 --mean_vel="$fixtures/mean_vel_smplxflame_30.npy" --runs=5 --seed=$recipe_seed \
+  --threads="$threads" --out="$run_dir/eval_2_scott_0_1_1"
 
 size=$(stat -c %s "$run_dir/model/model.safetensors")
-if (( size > 16 * 1024 * 1024 )); then
+if (( size > 16000000 )); then
   echo "model.safetensors is $size bytes, over the 16 MB budget" >&2
   exit 1
 fi
@@ -59,4 +68,6 @@ cp "$run_dir/model/config.json" "$run_dir/model/model.safetensors" "$run_dir/mod
 cp "$run_dir/run_config.json" "$run_dir/train_log.csv" "$out_dir/"
 cp "$run_dir/eval/eval.md" "$run_dir/eval/eval.csv" "$run_dir/eval/eval.json" \
    "$run_dir/eval/part_errors.png" "$run_dir/eval/training_curves.png" "$out_dir/eval/"
+mkdir -p "$out_dir/eval/2_scott_0_1_1"
+cp "$run_dir/eval_2_scott_0_1_1/eval.md" "$run_dir/eval_2_scott_0_1_1/eval.json" "$out_dir/eval/2_scott_0_1_1/"
 echo "models/default written in $(( $(date +%s) - start )) s (build, train, evaluate)" >&2

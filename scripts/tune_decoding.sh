@@ -34,7 +34,7 @@ default_model_prepare
 if (( train )); then
   rm -rf "$run_dir"
   nice -n 10 "$build_dir/bin/persona-train" \
-    --motion="$clip.npz" --audio="$clip.wav" --train_fraction=$train_fraction --stats="$fixtures" \
+    --data="$data_dir" --train_fraction=$train_fraction --stats="$fixtures" \
     --name=persona-small-scott-validation "${recipe_train_flags[@]}" \
     --threads="$threads" --out="$run_dir"
 fi
@@ -61,7 +61,7 @@ for order in "${remask_orders[@]}"; do
         decoding="$order,cmt_cfg_scale=$guidance,temperature=$temperature,steps=$steps"
         out="$run_dir/sweep/${decoding//[,=]/_}"
         nice -n 10 "$build_dir/bin/persona-eval" \
-          --model="$run_dir/model" --motion="$clip.npz" --audio="$clip.wav" \
+          --model="$run_dir/model" --data="$data_dir" \
           --train_fraction=$train_fraction --held_out_end=$held_out_end \
           --mean_vel="$fixtures/mean_vel_smplxflame_30.npy" --runs="$runs" --seed="$recipe_seed" \
           --threads="$threads" --decoding="$decoding" --out="$out" > /dev/null

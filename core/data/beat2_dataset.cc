@@ -64,7 +64,7 @@ std::string Beat2LoadReport::Summary() const {
   add("skipped, no motion npz", missing_motion);
   add("skipped, no audio", missing_audio);
   add("no TextGrid, text losses off", missing_textgrid);
-  add("no sem file, semantic losses off", missing_sem);
+  add("no sem file, no gesture categories", missing_sem);
   add("TextGrid without a phones tier", textgrid_without_phones);
   if (frames_trimmed > 0) absl::StrAppend(&out, "; ", frames_trimmed, " frames trimmed to the shorter of motion/audio");
   if (unknown_phone_frames > 0) absl::StrAppend(&out, "; ", unknown_phone_frames, " frames with unknown phone labels");

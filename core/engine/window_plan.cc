@@ -58,7 +58,7 @@ double WindowPlan::AlgorithmicLatencySeconds() const {
 
 WindowPlan QualityPlan() { return WindowPlan{128, 96, 32, 0, 4}; }
 
-WindowPlan LowLatencyPlan() { return WindowPlan{128, 16, 8, 112, 4}; }
+WindowPlan LowLatencyPlan() { return WindowPlan{128, 16, 12, 112, 4}; }
 
 double ShiftedHann(int64_t n, int64_t length) {
   return 0.5 * (1.0 - std::cos(2.0 * M_PI * static_cast<double>(n + 1) / static_cast<double>(length + 1)));

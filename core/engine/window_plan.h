@@ -13,11 +13,12 @@
 // P = 0 (so every window contributes fully, K = ceil((T - W) / S) + 1).
 // The low-latency profile puts the new frames at the end of the window: a
 // pre-roll P = W - S of silence before the audio, a long locked prefix of
-// (W - S) / downsample tokens, a short hop and an 8-frame crossfade. The
+// (W - S) / downsample tokens, a short hop and a 12-frame crossfade. The
 // crossfade is what hides the decoder's right edge: a window's last frames
 // are decoded without right context, so they are blended into the next
-// window's version of them (with a 4-frame crossfade every hop showed as a
-// lurch: acceleration in the band 1.6-1.9x elsewhere; with 8, 1.08).
+// window's version of them (a 4-frame crossfade showed as a lurch every
+// hop: acceleration in the band 1.6-1.9x elsewhere; 12 frames: 1.03-1.06,
+// docs/training.md "Smooth motion").
 //
 // Value type; thread-safe.
 #ifndef PERSONA_CORE_ENGINE_WINDOW_PLAN_H_
@@ -55,7 +56,7 @@ struct WindowPlan {
   double Envelope(int64_t k, int64_t t) const;
   // The longest a frame waits for audio before it is final: from the frame's
   // own time to the end of the window that finalises it, in seconds at
-  // 30 fps (quality 4.27 s, low-latency 0.80 s), before compute time.
+  // 30 fps (quality 4.27 s, low-latency 0.93 s), before compute time.
   double AlgorithmicLatencySeconds() const;
 };
 

@@ -1,6 +1,7 @@
 #include "core/model/generation.h"
 
 #include "core/model/nn/grouped.h"
+#include "core/motion/smplx_layout.h"
 
 #include <chrono>
 #include <cmath>
@@ -188,6 +189,27 @@ torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const Generati
 
 }  // namespace
 
+torch::Tensor SmoothBody(const torch::Tensor& features, double sigma_frames) {
+  if (sigma_frames <= 0) return features;
+  const int64_t radius = static_cast<int64_t>(std::ceil(3 * sigma_frames));
+  std::vector<float> taps;
+  double sum = 0;
+  for (int64_t i = -radius; i <= radius; ++i) {
+    taps.push_back(static_cast<float>(std::exp(-0.5 * i * i / (sigma_frames * sigma_frames))));
+    sum += taps.back();
+  }
+  for (float& tap : taps) tap = static_cast<float>(tap / sum);
+  const int64_t body = motion::kFaceOffset;
+  auto x = features.narrow(-1, 0, body).transpose(1, 2);  // (B, body, W)
+  const int64_t batch = x.size(0), frames = x.size(2);
+  auto padded = torch::nn::functional::pad(
+      x.reshape({batch * body, 1, frames}),
+      torch::nn::functional::PadFuncOptions({radius, radius}).mode(torch::kReplicate));
+  auto kernel = torch::tensor(taps, features.options()).view({1, 1, -1});
+  auto smoothed = torch::conv1d(padded, kernel).view({batch, body, frames}).transpose(1, 2);
+  return torch::cat({smoothed, features.narrow(-1, body, features.size(-1) - body)}, -1);
+}
+
 torch::Tensor DecodeTokens(nn::PersonaNet& net, const std::vector<torch::Tensor>& content_tokens,
                            const std::vector<torch::Tensor>& style_tokens, const torch::Tensor& speech) {
   auto& rvq = net->rvq();
@@ -251,8 +273,9 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   result.timings.srt_seconds = SecondsSince(start);
 
   start = Clock::now();
-  result.features = net_->WithSpeechFace(DecodeTokens(net_, result.content_tokens, result.style_tokens, speech),
-                                         batch.frame_features, batch.speaker);
+  result.features = net_->WithSpeechFace(
+      SmoothBody(DecodeTokens(net_, result.content_tokens, result.style_tokens, speech), batch.params.smoothing_frames),
+      batch.frame_features, batch.speaker);
   result.timings.decode_seconds = SecondsSince(start);
   return result;
 }

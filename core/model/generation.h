@@ -119,6 +119,11 @@ torch::Tensor SemanticScore(const torch::Tensor& semantic_logits);
 // (1, srt latent).
 torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features);
 
+// `features` (B, W, 421) with the body parts (everything before the face)
+// smoothed along time by a Gaussian of `sigma_frames` (edges replicated);
+// unchanged for sigma 0 (DecodingOptions::smoothing_frames).
+torch::Tensor SmoothBody(const torch::Tensor& features, double sigma_frames);
+
 // Motion features (B, W, 421), denormalised, from tokens.
 torch::Tensor DecodeTokens(nn::PersonaNet& net, const std::vector<torch::Tensor>& content_tokens,
                            const std::vector<torch::Tensor>& style_tokens, const torch::Tensor& speech);

@@ -72,6 +72,7 @@ void VisitGeneration(Struct& c, Fn&& fn) {
   fn("remask_beta", c.remask_beta);
   fn("remask_random", c.remask_random);
   fn("smoc_sampling", c.smoc_sampling);
+  fn("smoothing_frames", c.smoothing_frames);
 }
 
 template <typename Struct, typename Fn>
@@ -122,7 +123,8 @@ struct Reader {
 bool DecodingOptions::operator==(const DecodingOptions& o) const {
   return steps == o.steps && cmt_cfg_scale == o.cmt_cfg_scale && srt_cfg_scale == o.srt_cfg_scale &&
          topk_filter == o.topk_filter && temperature == o.temperature && remask_alpha == o.remask_alpha &&
-         remask_beta == o.remask_beta && remask_random == o.remask_random && smoc_sampling == o.smoc_sampling;
+         remask_beta == o.remask_beta && remask_random == o.remask_random && smoc_sampling == o.smoc_sampling &&
+         smoothing_frames == o.smoothing_frames;
 }
 
 int ModelConfig::SpeakerIndex(const std::string& speaker_id) const {
@@ -155,12 +157,15 @@ ModelConfig SmallConfig() {
   config.rvq.phoneme_hidden = 48;
   config.cmt = TransformerConfig{96, 2, 4, 192, 0.1f};
   config.srt = TransformerConfig{96, 2, 4, 192, 0.1f};
-  config.speech.hidden = 64;
+  // 48 channels (64 before the face path): with the CMTs' own encoder the
+  // RVQ-VAE's speech features feed only psi and MSAF, and the checkpoint
+  // stays under 16 MB with the face path.
+  config.speech.hidden = 48;
   config.rvq.upsample = "linear";
   config.cmt_speech = kCmtSpeechOwnEncoder;
   config.face_path = kFacePathSpeech;
   // A smaller hashed vocabulary keeps the checkpoint under 16 MB.
-  config.text_buckets = 1024;
+  config.text_buckets = 512;
   config.speakers = {{"1", "speaker1", false}};
   config.default_speaker_id = "1";
   return config;
@@ -226,6 +231,7 @@ absl::Status ValidateDecoding(const DecodingOptions& d) {
   if (!(d.remask_alpha >= 0) || !(d.remask_beta >= 0)) return fail("remask_alpha/beta", "must be >= 0");
   if (!(d.remask_random >= 0 && d.remask_random <= 1)) return fail("remask_random", "must be in [0, 1]");
   if (d.smoc_sampling != 0 && d.smoc_sampling != 1) return fail("smoc_sampling", "must be 0 or 1");
+  if (!(d.smoothing_frames >= 0 && d.smoothing_frames <= 8)) return fail("smoothing_frames", "must be in [0, 8]");
   return absl::OkStatus();
 }
 

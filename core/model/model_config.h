@@ -87,6 +87,12 @@ struct DecodingOptions {
   // the window's speech to (the codes the RVQ-VAE could have chosen for
   // it; the training targets always are). 0: any code (the paper).
   int smoc_sampling = 0;
+  // Standard deviation (frames) of a Gaussian applied along time to each
+  // decoded window's body features (not the face), 0 = none. The conv
+  // decoder leaves a wobble at the content-token rate (7.5 Hz) that real
+  // motion lacks (under 2 % of its wrist velocity power lies above 3 Hz):
+  // sigma 1 keeps 92 % of a 2 Hz movement and 29 % of 7.5 Hz.
+  float smoothing_frames = 0.0f;
 
   // Windows with equal options can share one model call.
   bool operator==(const DecodingOptions& other) const;

@@ -142,7 +142,12 @@ class Evaluator {
         truth_bc_weight += Weight(sequence);
       }
       ScoreListening(sequence, sequence.truth, sequence.truth_positions, &truth_metrics);
-      Score(sequence, Reconstruct(sequence), &reconstruction);
+      SystemOutput reconstructed = Reconstruct(sequence);
+      PERSONA_RETURN_IF_ERROR(WriteGenerated(
+          sequence, "reconstruction",
+          motion::FeaturesToClip(reconstructed.features, eval_data_->clips()[sequence.clip].origin,
+                                 eval_data_->clips()[sequence.clip].motion.betas)));
+      Score(sequence, reconstructed, &reconstruction);
       Score(sequence, Encode(sequence, MeanPose(sequence)), &mean_pose);
       for (int k = 0; k < kReplayOffsets; ++k) {
         Score(sequence, Encode(sequence, Replay(sequence, k)), &replays[k]);
@@ -150,6 +155,7 @@ class Evaluator {
       for (auto [profile, systems] : {std::pair{&quality_profile_, &generation}, std::pair{&low_latency_profile_, &low_latency}}) {
         PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> runs,
                                  GenerateRuns(sequence, *profile, sequence.audio, sequence.words));
+        PERSONA_RETURN_IF_ERROR(WriteGenerated(sequence, profile->name, runs.front()));
         for (int run = 0; run < options_.generation_runs; ++run) {
           Score(sequence, Encode(sequence, motion::ClipToFeatures(runs[run])), &(*systems)[run]);
         }
@@ -190,6 +196,7 @@ class Evaluator {
     PERSONA_ASSIGN_OR_RETURN(EvalRow offsets_row, Summarise(kReplayOffsetsRow, offsets, truth_latents, truth_bc));
     report_.rows.push_back(offsets_row);
     Compare();
+    PsiDiagnostic();
     PERSONA_RETURN_IF_ERROR(RunProbe());
     PERSONA_RETURN_IF_ERROR(WriteOutputs());
     return report_;
@@ -525,6 +532,19 @@ class Evaluator {
     return clips;
   }
 
+  // With an output directory, a system's motion as a BEAT2 npz
+  // (generated/<clip>_<system>.npz: the reconstruction, and each profile's
+  // first generation run), to look at beside the truth.
+  absl::Status WriteGenerated(const Sequence& sequence, const std::string& profile, const motion::MotionClip& clip) {
+    if (options_.out_dir.empty()) return absl::OkStatus();
+    const fs::path dir = fs::path(options_.out_dir) / "generated";
+    std::error_code error;
+    fs::create_directories(dir, error);
+    if (error) return absl::PermissionDeniedError(absl::StrCat(dir.string(), ": ", error.message()));
+    return motion::WriteBeat2Npz(
+        (dir / absl::StrCat(eval_data_->clips()[sequence.clip].id, "_", profile, ".npz")).string(), clip);
+  }
+
   // The constructed silence case: the sequence's audio with 10 s of digital
   // silence inserted at its middle. Upper-body speed (and jaw speed) in the
   // silence, from its second second on, over that in the speech frames.
@@ -758,6 +778,54 @@ class Evaluator {
         report_.comparisons.push_back(line);
       }
     }
+  }
+
+  // What psi makes of the held-out speech: its accuracy on the tokens'
+  // classes (sem categories or motion-activity classes), with and without
+  // the transcript, and how often each SMoC region is among the top two.
+  void PsiDiagnostic() {
+    torch::NoGradGuard no_grad;
+    const TrainingSet& set = *eval_set_;
+    if (set.windows().empty() || net_->config().speech.kind == "whisper_base") return;
+    const int window = set.window_frames();
+    const int classes = net_->config().rvq.num_semantic_classes;
+    auto& rvq = net_->rvq();
+    int64_t correct[2] = {0, 0}, total = 0;
+    std::vector<int64_t> reached(net_->config().rvq.num_semantic_regions, 0);
+    for (size_t w = 0; w < set.windows().size(); ++w) {
+      const WindowRef& ref = set.windows()[w];
+      const TrainingClip& clip = set.clips()[ref.clip];
+      auto audio = FromFloats(clip.audio_features.data() + static_cast<size_t>(ref.start) * audio::kFrameFeatureDims,
+                              {1, window, audio::kFrameFeatureDims}).to(device_);
+      auto words = torch::zeros({1, window}, torch::kLong);
+      for (int t = 0; t < window; ++t) words[0][t] = clip.word_ids[ref.start + t];
+      auto speech = rvq->EncodeSpeech(audio, {});
+      const TokenLabels labels = set.Labels(static_cast<int>(w), classes);
+      for (int with_text = 0; with_text < 2; ++with_text) {
+        auto text = with_text && clip.has_text ? rvq->EncodeText(words.to(device_), 1, speech.size(1))
+                                               : rvq->EncodeText({}, 1, speech.size(1));
+        auto logits = rvq->SemanticLogits(speech, text).squeeze(0).to(torch::kCPU);
+        auto predicted = logits.argmax(-1);
+        for (int64_t k = 0; k < logits.size(0); ++k) {
+          if (!labels.semantic_valid[k]) continue;
+          if (labels.semantic_targets[k * classes + predicted[k].item<int64_t>()] > 0) ++correct[with_text];
+          if (with_text == 0) {
+            ++total;
+            auto top = std::get<1>(logits[k].topk(net_->config().rvq.active_regions));
+            for (int64_t i = 0; i < top.numel(); ++i) ++reached[top[i].item<int64_t>()];
+          }
+        }
+      }
+    }
+    if (total == 0) return;
+    std::vector<std::string> shares;
+    for (int64_t count : reached) shares.push_back(absl::StrFormat("%.2f", static_cast<double>(count) / total));
+    report_.notes.push_back(absl::StrCat(
+        "psi on the held-out speech: class accuracy ", absl::StrFormat("%.3f", static_cast<double>(correct[0]) / total),
+        " without the transcript, ", absl::StrFormat("%.3f", static_cast<double>(correct[1]) / total),
+        " with it (chance ", absl::StrFormat("%.2f", 1.0 / classes), ", ", total,
+        " tokens); share of tokens routed to each SMoC region (top ", net_->config().rvq.active_regions, "): ",
+        absl::StrJoin(shares, ", ")));
   }
 
   // ------------------------------------------------------------------ probe

@@ -179,7 +179,8 @@ const std::map<std::string, json>& OlderCheckpointDefaults() {
       {"acceleration_weight", 0.0},
       {"weight_decay_scope", "all parameters"},
       {"face_path", model::kFacePathTokens},
-      {"face_jaw_weight", 5.0}};
+      {"face_jaw_weight", 5.0},
+      {"text_dropout", 0.0}};
   return *defaults;
 }
 
@@ -228,7 +229,8 @@ json OptionsFingerprint(const TrainOptions& o) {
           {"stage1_from", o.stage1_from},
           {"cmt_speech", EffectiveCmtSpeech(o)},
           {"face_path", EffectiveFacePath(o)},
-          {"face_jaw_weight", o.face_jaw_weight}};
+          {"face_jaw_weight", o.face_jaw_weight},
+          {"text_dropout", o.text_dropout}};
 }
 
 absl::Status ValidateOptions(const TrainOptions& o) {
@@ -248,6 +250,8 @@ absl::Status ValidateOptions(const TrainOptions& o) {
     return absl::InvalidArgumentError("mask_random_share must be in [0, 1]");
   }
   if (o.keep_checkpoints < 1) return absl::InvalidArgumentError("keep_checkpoints must be >= 1");
+  if (!(o.text_dropout >= 0 && o.text_dropout <= 1)) return absl::InvalidArgumentError("text_dropout must be in [0, 1]");
+  if (o.acceleration_weight < 0) return absl::InvalidArgumentError("acceleration_weight must be >= 0");
   if (!o.stage1_from.empty() && o.stop_after_step > 0 && o.stop_after_step <= o.stage1_steps) {
     return absl::InvalidArgumentError(absl::StrCat("stop_after_step ", o.stop_after_step,
                                                    " lies in stage 1, which --stage1_from skips (stage 2 starts at ",
@@ -574,17 +578,25 @@ class Trainer {
 
   // ---------------------------------------------------------------- stage 1
 
-  // The frame audio features (B, W, F) of `windows`, on the device.
-  torch::Tensor WindowAudio(const std::vector<int64_t>& windows) const {
+  // Columns [first, first + count) of a per-frame array of the training
+  // clips (rows of `row_dims` values) over `windows`: (B, W, count), on the
+  // device.
+  torch::Tensor WindowRows(const std::vector<int64_t>& windows, std::vector<float> TrainingClip::*array,
+                           int64_t row_dims, int64_t first, int64_t count) const {
     const int64_t frames = set_->window_frames();
-    auto audio = torch::empty({static_cast<int64_t>(windows.size()), frames, audio::kFrameFeatureDims});
+    auto rows = torch::empty({static_cast<int64_t>(windows.size()), frames, count});
     for (size_t b = 0; b < windows.size(); ++b) {
       const WindowRef& ref = set_->windows()[windows[b]];
-      const TrainingClip& clip = set_->clips()[ref.clip];
-      std::copy_n(clip.audio_features.data() + static_cast<size_t>(ref.start) * audio::kFrameFeatureDims,
-                  frames * audio::kFrameFeatureDims, audio[static_cast<int64_t>(b)].data_ptr<float>());
+      const float* source = (set_->clips()[ref.clip].*array).data() + static_cast<size_t>(ref.start) * row_dims;
+      float* out = rows[static_cast<int64_t>(b)].data_ptr<float>();
+      for (int64_t t = 0; t < frames; ++t) std::copy_n(source + t * row_dims + first, count, out + t * count);
     }
-    return audio.to(device_);
+    return rows.to(device_);
+  }
+
+  // The frame audio features (B, W, F) of `windows`, on the device.
+  torch::Tensor WindowAudio(const std::vector<int64_t>& windows) const {
+    return WindowRows(windows, &TrainingClip::audio_features, audio::kFrameFeatureDims, 0, audio::kFrameFeatureDims);
   }
 
   Stage1Batch MakeStage1Batch(const std::vector<int64_t>& windows) {
@@ -708,6 +720,11 @@ class Trainer {
   StepLog Stage1Step(int64_t step) {
     auto& rvq = net_->rvq();
     Stage1Batch batch = MakeStage1Batch(sampler1_->Next(options_.batch, generator_));
+    if (batch.words.defined() && options_.text_dropout > 0) {
+      // Whole windows without their transcript, as a client that sends none.
+      auto keep = torch::rand({batch.words.size(0), 1}, generator_).ge(options_.text_dropout).to(device_);
+      batch.words = batch.words * keep.to(batch.words.dtype());
+    }
     model::nn::RvqForward out =
         rvq->forward(net_->SplitParts(batch.features), batch.audio, batch.mel, batch.words, batch.intensity);
     ReconstructionLosses rec = ComputeReconstructionLosses(net_->JoinParts(out.reconstruction), batch.features,
@@ -845,19 +862,8 @@ class Trainer {
 
   // The normalised face features (B, W, face dims) of `windows`.
   torch::Tensor WindowFace(const std::vector<int64_t>& windows) const {
-    const int64_t frames = set_->window_frames();
-    auto face = torch::empty({static_cast<int64_t>(windows.size()), frames, motion::kFaceDims});
-    for (size_t b = 0; b < windows.size(); ++b) {
-      const WindowRef& ref = set_->windows()[windows[b]];
-      const TrainingClip& clip = set_->clips()[ref.clip];
-      float* out = face[static_cast<int64_t>(b)].data_ptr<float>();
-      for (int64_t t = 0; t < frames; ++t) {
-        std::copy_n(clip.features.data() + static_cast<size_t>(ref.start + t) * motion::kFrameFeatureDims +
-                        motion::kFaceOffset,
-                    motion::kFaceDims, out + t * motion::kFaceDims);
-      }
-    }
-    return face.to(device_);
+    return WindowRows(windows, &TrainingClip::features, motion::kFrameFeatureDims, motion::kFaceOffset,
+                      motion::kFaceDims);
   }
 
   // TrainOptions::face_jaw_weight: weighted L1 of the face features and of
@@ -1063,6 +1069,9 @@ class Trainer {
                     "| stage 2 (CMT + SRT) steps | ", o.stage2_steps, " |\n",
                     "| CMT speech input | ", CmtSpeechText(config), " |\n",
                     "| batch | ", o.batch, " windows |\n",
+                    words_on_ ? absl::StrCat("| words (text embedding) | from the TextGrids; each stage-1 window without "
+                                             "them with probability ", o.text_dropout, " |\n")
+                              : std::string(),
                     "| learning rates | RVQ-VAE ", o.stage1_lr, ", CMT ", o.cmt_lr, " (x", o.lr_decay, " at ",
                     absl::StrFormat("%.0f", 100 * o.cmt_decay_at), " %), SRT ", o.srt_lr, " (x", o.lr_decay, " at ",
                     absl::StrFormat("%.0f", 100 * o.srt_decay_at), " %) |\n",

@@ -95,6 +95,10 @@ struct TrainOptions {
   // features, the jaw's 6 dims weighted by jaw_weight, plus velocity_weight
   // times the L1 of their frame differences.
   double face_jaw_weight = 5.0;
+  // Share of stage-1 windows trained without their words (id 0, "no word"):
+  // clients need not send a transcript, and psi must not lean on the
+  // words of the training speech alone.
+  double text_dropout = 0.5;
   std::string whisper_weights;  // Converted Whisper-base safetensors: use and freeze that encoder.
   // "key=value,..." over the preset's decoding settings, written into the
   // exported config.json as the model's defaults (model::ApplyDecodingOverrides).

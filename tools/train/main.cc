@@ -40,6 +40,7 @@ ABSL_FLAG(double, commit_weight, 0.02, "Weight of the commitment loss");
 ABSL_FLAG(std::string, face_path, "",
           "Generated faces from 'tokens' (the paper) or 'speech' (a regressor from the speech features); "
           "default the preset's");
+ABSL_FLAG(double, text_dropout, 0.5, "Share of stage-1 windows trained without their transcript's words");
 ABSL_FLAG(double, acceleration_weight, 0.0,
           "Weight of the L1 acceleration loss in stage 1 (not in the paper; 0 = off)");
 ABSL_FLAG(uint64_t, seed, 1, "Random seed (model init, data order, masking, dropout)");
@@ -119,6 +120,7 @@ int main(int argc, char** argv) {
   options.commit_weight = absl::GetFlag(FLAGS_commit_weight);
   options.acceleration_weight = absl::GetFlag(FLAGS_acceleration_weight);
   options.face_path = absl::GetFlag(FLAGS_face_path);
+  options.text_dropout = absl::GetFlag(FLAGS_text_dropout);
   options.seed = absl::GetFlag(FLAGS_seed);
   options.device = absl::GetFlag(FLAGS_device);
   options.out_dir = absl::GetFlag(FLAGS_out);

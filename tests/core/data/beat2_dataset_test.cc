@@ -306,5 +306,61 @@ TEST(Beat2FixtureClipTest, OpensTheRealClipWithAHeldOutTail) {
   EXPECT_NEAR(tail.origin.x, tail.motion.trans[0], 0);
 }
 
+// Where the jaw opening best follows the TextGrid's vowels: the lag (in
+// frames, motion behind the words when positive) in [-max_lag, max_lag] with
+// the highest correlation, and that correlation.
+std::pair<int, double> JawVowelLag(const Beat2Clip& clip, int max_lag) {
+  std::vector<double> jaw(clip.num_frames), vowel(clip.num_frames);
+  for (int t = 0; t < clip.num_frames; ++t) {
+    const float* pose = clip.motion.poses.data() + static_cast<size_t>(t) * motion::kPoseDims + motion::kJawOffset;
+    jaw[t] = std::sqrt(pose[0] * pose[0] + pose[1] * pose[1] + pose[2] * pose[2]);
+    vowel[t] = clip.phones[t] >= 0 && clip.phones[t] < 3 * kNumVowels ? 1.0 : 0.0;
+  }
+  auto correlation = [&](int lag) {
+    double n = 0, sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+    for (int t = std::max(0, lag); t < clip.num_frames && t - lag < clip.num_frames; ++t) {
+      const double a = jaw[t], b = vowel[t - lag];
+      n += 1, sa += a, sb += b, saa += a * a, sbb += b * b, sab += a * b;
+    }
+    return (sab - sa * sb / n) / std::sqrt((saa - sa * sa / n) * (sbb - sb * sb / n));
+  };
+  std::pair<int, double> best = {0, -2.0};
+  for (int lag = -max_lag; lag <= max_lag; ++lag) {
+    const double r = correlation(lag);
+    if (r > best.second) best = {lag, r};
+  }
+  return best;
+}
+
+// 2_scott_0_2_2's motion comes from an evaluation dump whose alignment with
+// its wav was unverified (its jaw follows the loudness only weakly). Its
+// TextGrid is aligned with the wav (forced alignment of that audio), and its
+// jaw follows the TextGrid's vowels at lag 0 as closely as 2_scott_0_1_1's
+// does, in every 10 s stretch: the motion is aligned with the audio.
+TEST(Beat2FixtureClipTest, BothScottClipsMoveTheJawWithTheirTextGridsVowelsAtLagZero) {
+  for (const char* id : {"2_scott_0_1_1", "2_scott_0_2_2"}) {
+    PERSONA_REQUIRE_FIXTURE(npz, std::string(id) + ".npz");
+    PERSONA_REQUIRE_FIXTURE(wav, std::string(id) + ".wav");
+    PERSONA_REQUIRE_FIXTURE(textgrid, std::string(id) + ".TextGrid");
+    Beat2Dataset::ClipFiles files;
+    files.motion_npz = npz;
+    files.audio = wav;
+    files.textgrid = textgrid;
+    PERSONA_ASSERT_OK_AND_ASSIGN(Beat2Dataset dataset, Beat2Dataset::OpenClip(files, Beat2DatasetOptions{}));
+    const Beat2Clip& clip = dataset.clips()[0];
+    ASSERT_TRUE(clip.has_text) << id;
+    const auto [lag, r] = JawVowelLag(clip, 60);
+    EXPECT_LE(std::abs(lag), 1) << id;
+    EXPECT_GT(r, 0.25) << id;
+    for (int start = 0; start + 300 <= clip.num_frames; start += 300) {
+      Beat2DatasetOptions stretch;
+      stretch.begin_fraction = static_cast<double>(start) / clip.num_frames;
+      stretch.end_fraction = static_cast<double>(start + 300) / clip.num_frames;
+      PERSONA_ASSERT_OK_AND_ASSIGN(Beat2Dataset part, Beat2Dataset::OpenClip(files, stretch));
+      EXPECT_LE(std::abs(JawVowelLag(part.clips()[0], 30).first), 2) << id << " from frame " << start;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace persona::data

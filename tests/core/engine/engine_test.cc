@@ -253,6 +253,36 @@ TEST(EngineTest, WindowsLockThePreviousWindowsLastContentAndStyleTokens) {
   }
 }
 
+TEST(EngineTest, WindowsPastTheEndOfTheAudioArePaddedWithTheStreamsOwnSilence) {
+  EngineHarness harness;
+  auto sink = std::make_shared<RecordingSink>();
+  auto options = harness.Options("quality");
+  auto session = harness.engine->OpenSession(options, sink);
+  ASSERT_TRUE(session.ok());
+  std::mt19937 rng(6);
+  const std::vector<float> audio = TestAudio(5.0);  // 150 frames: the second window reaches past them.
+  StreamInChunks(**session, AsF32Bytes(audio), rng);
+  ASSERT_TRUE(sink->WaitDone());
+  // What the stream's own extractor gives digital silence at its end.
+  audio::StreamingFeatureExtractor extractor;
+  extractor.Push(audio);
+  extractor.Finish();
+  const std::vector<float> floor = extractor.SilenceFeaturesAt(149);
+  EXPECT_GT(floor[0], -1.0f) << "a loud stream's floor lies far above digital silence's -1.5";
+  absl::MutexLock lock(&harness.log->mu);
+  const model::WindowRequest* last = nullptr;
+  for (const auto& call : harness.log->calls) {
+    for (const auto& request : call.requests) last = &request;
+  }
+  ASSERT_NE(last, nullptr);
+  const int64_t start = options.profile.plan.WindowStart(1);
+  ASSERT_GT(start + 128, 150) << "the last window must reach past the audio";
+  for (int64_t t = 150; t < start + 128; ++t) {
+    const float* row = last->audio_features.data() + (t - start) * audio::kFrameFeatureDims;
+    for (int d = 0; d < audio::kFrameFeatureDims; ++d) ASSERT_EQ(row[d], floor[d]) << "frame " << t << " dim " << d;
+  }
+}
+
 // Runs `sessions` streams concurrently and returns each one's frames.
 std::vector<std::vector<OutputFrame>> RunConcurrent(int sessions, int max_batch) {
   EngineOptions options;

@@ -35,14 +35,14 @@ TEST(WindowPlanTest, LowLatencyPlanPutsNewFramesAtTheWindowEnd) {
   EXPECT_EQ(plan.locked_prefix_tokens(), 28);
   EXPECT_EQ(plan.WindowStart(0), -112);
   EXPECT_EQ(plan.WindowEnd(0), 16) << "the first frames are final after 16 frames of audio";
-  // An 8-frame crossfade: the last 8 frames of each window wait for the
+  // A 12-frame crossfade: the last 12 frames of each window wait for the
   // next one, whose decoder sees them with context on both sides.
-  EXPECT_EQ(plan.crossfade_frames, 8);
-  EXPECT_EQ(plan.ContributionBegin(1), 8);
-  EXPECT_EQ(plan.FinalAfterWindow(0), 8);
+  EXPECT_EQ(plan.crossfade_frames, 12);
+  EXPECT_EQ(plan.ContributionBegin(1), 4);
+  EXPECT_EQ(plan.FinalAfterWindow(0), 4);
   EXPECT_EQ(plan.WindowCount(16), 1);
   EXPECT_EQ(plan.WindowCount(17), 2);
-  EXPECT_NEAR(plan.AlgorithmicLatencySeconds(), 24 / 30.0, 1e-9);
+  EXPECT_NEAR(plan.AlgorithmicLatencySeconds(), 28 / 30.0, 1e-9);
 }
 
 TEST(WindowPlanTest, RejectsInconsistentPlans) {

@@ -12,6 +12,7 @@
 
 #include "core/audio/features.h"
 #include "core/motion/smplx_layout.h"
+#include "tests/core/train/test_signals.h"
 
 namespace persona::train {
 namespace {
@@ -122,19 +123,6 @@ TEST(MouthReadoutTest, RefusesTooFewFramesAndMismatchedLengths) {
             absl::StatusCode::kInvalidArgument);
 }
 
-// Clicks at `times` over a faint noise floor.
-std::vector<float> Clicks(double seconds, const std::vector<double>& times) {
-  std::mt19937 random(3);
-  std::normal_distribution<float> noise(0.0f, 1.0f);
-  std::vector<float> samples(static_cast<size_t>(seconds * kRate));
-  for (float& s : samples) s = 1e-4f * noise(random);
-  for (double t : times) {
-    const size_t first = static_cast<size_t>(t * kRate);
-    for (size_t i = first; i < first + kRate / 50 && i < samples.size(); ++i) samples[i] += 0.3f * noise(random);
-  }
-  return samples;
-}
-
 // Every upper-body joint moving along x with speed dips (motion beats) at
 // `dips` seconds.
 std::vector<float> BeatMotion(int frames, const std::vector<double>& dips) {
@@ -158,7 +146,7 @@ TEST(BeatAlignmentGainTest, BeatsOnTheOnsetsGainAndBeatsThatIgnoreThemDoNot) {
   std::uniform_real_distribution<double> gap(0.6, 1.4);
   std::vector<double> onsets;
   for (double t = 2.5; t < seconds - 2.5; t += gap(random)) onsets.push_back(t);
-  const std::vector<float> audio = Clicks(seconds, onsets);
+  const std::vector<float> audio = testing::ClickTrack(seconds, onsets);
   const std::vector<float> mean_velocity(kJoints, 1.0f);
   BeatConsistencyOptions options;
   options.velocity_threshold = 0.0;

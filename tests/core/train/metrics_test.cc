@@ -13,6 +13,7 @@
 #include "core/motion/smplx_layout.h"
 #include "core/train/evaluator.h"
 #include "core/train/onsets.h"
+#include "tests/core/train/test_signals.h"
 
 namespace persona::train {
 namespace {
@@ -20,18 +21,7 @@ namespace {
 constexpr int kRate = 16000;
 constexpr int kFps = 30;
 
-// Silence with a faint noise floor and 20 ms bursts of noise at `times`.
-std::vector<float> ClickTrack(double seconds, const std::vector<double>& times) {
-  std::mt19937 random(3);
-  std::normal_distribution<float> noise(0.0f, 1.0f);
-  std::vector<float> samples(static_cast<size_t>(seconds * kRate));
-  for (float& s : samples) s = 1e-4f * noise(random);
-  for (double t : times) {
-    const size_t first = static_cast<size_t>(t * kRate);
-    for (size_t i = first; i < first + kRate / 50 && i < samples.size(); ++i) samples[i] += 0.3f * noise(random);
-  }
-  return samples;
-}
+using testing::ClickTrack;
 
 // The whole body pitching about the pelvis at a rate that dips (to half
 // its mean) every `period` seconds, the dips at `first_dip` + k * period.

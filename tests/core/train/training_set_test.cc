@@ -39,6 +39,17 @@ class TrainingSetTest : public ::testing::Test {
     source.data_dir = *dir_;
     return source;
   }
+  // The training split as a TrainingSet normalised by its own statistics.
+  static absl::StatusOr<TrainingSet> TrainSet() {
+    absl::StatusOr<data::Beat2Dataset> train = OpenDataset(Source(), false);
+    if (!train.ok()) return train.status();
+    absl::StatusOr<motion::Normalizer> normalizer = NormalizerFromData(*train);
+    if (!normalizer.ok()) return normalizer.status();
+    model::ModelConfig config = model::SmallConfig();
+    config.speakers = SpeakersOf(*train);
+    config.default_speaker_id = config.speakers[0].id;
+    return TrainingSet::Create(*train, *normalizer, config, 20);
+  }
   static std::string* dir_;
 };
 
@@ -101,14 +112,7 @@ TEST_F(TrainingSetTest, RejectsSourcesThatNameNoDataOrHoldNothingOut) {
 }
 
 TEST_F(TrainingSetTest, NormalisesWindowsAndReducesLabelsToTokens) {
-  absl::StatusOr<data::Beat2Dataset> train = OpenDataset(Source(), false);
-  ASSERT_THAT(train, IsOk());
-  absl::StatusOr<motion::Normalizer> normalizer = NormalizerFromData(*train);
-  ASSERT_THAT(normalizer, IsOk());
-  model::ModelConfig config = model::SmallConfig();
-  config.speakers = SpeakersOf(*train);
-  config.default_speaker_id = config.speakers[0].id;
-  absl::StatusOr<TrainingSet> set = TrainingSet::Create(*train, *normalizer, config, 20);
+  absl::StatusOr<TrainingSet> set = TrainSet();
   ASSERT_THAT(set, IsOk());
   // 8 s clips: 240 frames give windows at 0, 20, ..., 100.
   EXPECT_EQ(set->windows().size(), 4u * 6u);
@@ -160,14 +164,7 @@ TEST_F(TrainingSetTest, NormalisesWindowsAndReducesLabelsToTokens) {
 }
 
 TEST_F(TrainingSetTest, ActivityClassesAreEachSpeakersSpeedQuintiles) {
-  absl::StatusOr<data::Beat2Dataset> train = OpenDataset(Source(), false);
-  ASSERT_THAT(train, IsOk());
-  absl::StatusOr<motion::Normalizer> normalizer = NormalizerFromData(*train);
-  ASSERT_THAT(normalizer, IsOk());
-  model::ModelConfig config = model::SmallConfig();
-  config.speakers = SpeakersOf(*train);
-  config.default_speaker_id = config.speakers[0].id;
-  absl::StatusOr<TrainingSet> set = TrainingSet::Create(*train, *normalizer, config, 20);
+  absl::StatusOr<TrainingSet> set = TrainSet();
   ASSERT_THAT(set, IsOk());
   for (int speaker = 0; speaker < 2; ++speaker) {
     std::vector<int> counts(kActivityClasses, 0);
