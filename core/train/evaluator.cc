@@ -63,6 +63,8 @@ struct Sequence {
   std::vector<float> truth_latents;  // Tokens x (4 code_dim).
   std::vector<float> truth_positions;
   std::vector<float> rms;     // Per frame audio RMS.
+  // Joint positions of each system's first run, for the skeleton sheet.
+  std::vector<std::pair<std::string, std::vector<float>>> sheet_rows;
   std::vector<engine::WordTiming> words;  // From the TextGrid, if any.
 };
 
@@ -142,6 +144,7 @@ class Evaluator {
         truth_bc_weight += Weight(sequence);
       }
       ScoreListening(sequence, sequence.truth, sequence.truth_positions, &truth_metrics);
+      sequence.sheet_rows.push_back({"real capture", sequence.truth_positions});
       SystemOutput reconstructed = Reconstruct(sequence);
       PERSONA_RETURN_IF_ERROR(WriteGenerated(
           sequence, "reconstruction",
@@ -156,6 +159,8 @@ class Evaluator {
         PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> runs,
                                  GenerateRuns(sequence, *profile, sequence.audio, sequence.words));
         PERSONA_RETURN_IF_ERROR(WriteGenerated(sequence, profile->name, runs.front()));
+        sequence.sheet_rows.push_back({absl::StrCat("generated, ", profile->name),
+                                       MetricJointPositions(runs.front(), options_.bc.zero_global_orient)});
         for (int run = 0; run < options_.generation_runs; ++run) {
           Score(sequence, Encode(sequence, motion::ClipToFeatures(runs[run])), &(*systems)[run]);
         }
@@ -955,6 +960,16 @@ class Evaluator {
     std::vector<std::vector<double>> values, errors;
     const std::vector<std::string> categories = {"upper", "hands", "lower", "face", "weighted"};
     const char* const metrics[5] = {"jrmse_upper", "jrmse_hands", "jrmse_lower", "jrmse_face", "jrmse"};
+    for (const Sequence& sequence : sequences_) {
+      // Every 0.5 s of the first 8 s: the motion beside the real capture.
+      std::vector<int> frames;
+      for (int t = 0; t < sequence.frames && frames.size() < 16; t += motion::kFrameRateHz / 2) frames.push_back(t);
+      std::vector<SkeletonRow> rows;
+      for (const auto& [label, positions] : sequence.sheet_rows) rows.push_back({label, positions});
+      const std::string& id = eval_data_->clips()[sequence.clip].id;
+      PERSONA_RETURN_IF_ERROR(PlotSkeletonSheet((out / absl::StrCat("skeletons_", id, ".png")).string(),
+                                                absl::StrCat(id, ", held out: front view every 0.5 s"), rows, frames));
+    }
     for (const EvalRow& row : report_.rows) {
       if (row.name == kGroundTruthRow) continue;
       series.push_back(row.name);

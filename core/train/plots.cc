@@ -10,6 +10,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "core/motion/smplx_layout.h"
 #include "core/train/progress.h"
 #include "core/util/status_macros.h"
 
@@ -168,6 +169,63 @@ absl::Status WritePng(cairo_surface_t* surface, const std::string& path) {
 }
 
 }  // namespace
+
+absl::Status PlotSkeletonSheet(const std::string& png_path, const std::string& title,
+                               const std::vector<SkeletonRow>& rows, const std::vector<int>& frames) {
+  if (rows.empty() || frames.empty()) return absl::InvalidArgumentError("a skeleton sheet needs rows and frames");
+  constexpr int kJoints = motion::kNumJoints;
+  constexpr double kCell = 120, kLabel = 150, kTitle = 30, kMargin = 0.15;
+  // One scale for every figure: the extent of all drawn poses.
+  double low_x = 1e9, high_x = -1e9, low_y = 1e9, high_y = -1e9;
+  for (const SkeletonRow& row : rows) {
+    for (int frame : frames) {
+      if (frame < 0 || static_cast<size_t>(frame + 1) * kJoints * 3 > row.positions.size()) {
+        return absl::InvalidArgumentError(absl::StrCat("skeleton sheet: row '", row.label, "' has no frame ", frame));
+      }
+      for (int j = 0; j < kJoints; ++j) {
+        const float* p = row.positions.data() + (static_cast<size_t>(frame) * kJoints + j) * 3;
+        low_x = std::min<double>(low_x, p[0]), high_x = std::max<double>(high_x, p[0]);
+        low_y = std::min<double>(low_y, p[1]), high_y = std::max<double>(high_y, p[1]);
+      }
+    }
+  }
+  const double span = std::max({high_x - low_x, high_y - low_y, 1e-3}) * (1 + 2 * kMargin);
+  const double scale = kCell / span, mid_x = (low_x + high_x) / 2, mid_y = (low_y + high_y) / 2;
+  const double width = kLabel + kCell * frames.size(), height = kTitle + kCell * rows.size() + 20;
+  Surface surface(cairo_image_surface_create(CAIRO_FORMAT_RGB24, static_cast<int>(width), static_cast<int>(height)),
+                  cairo_surface_destroy);
+  Context cr(cairo_create(surface.get()), cairo_destroy);
+  cairo_set_source_rgb(cr.get(), 1, 1, 1);
+  cairo_paint(cr.get());
+  cairo_set_source_rgb(cr.get(), 0, 0, 0);
+  Text(cr.get(), width / 2, kTitle / 2, title, 14, 0.5);
+  for (size_t c = 0; c < frames.size(); ++c) {
+    Text(cr.get(), kLabel + kCell * (c + 0.5), height - 10, absl::StrFormat("%.1f s", frames[c] / 30.0), 10, 0.5);
+  }
+  cairo_set_line_cap(cr.get(), CAIRO_LINE_CAP_ROUND);
+  for (size_t r = 0; r < rows.size(); ++r) {
+    const Color color = kPalette[r % kPaletteSize];
+    const double top = kTitle + kCell * r;
+    cairo_set_source_rgb(cr.get(), 0, 0, 0);
+    Text(cr.get(), 8, top + kCell / 2, rows[r].label, 11, 0.0);
+    for (size_t c = 0; c < frames.size(); ++c) {
+      const double cx = kLabel + kCell * (c + 0.5), cy = top + kCell / 2;
+      const float* pose = rows[r].positions.data() + static_cast<size_t>(frames[c]) * kJoints * 3;
+      cairo_set_source_rgb(cr.get(), color.r, color.g, color.b);
+      for (int j = 1; j < kJoints; ++j) {
+        const int parent = motion::JointParent(j);
+        if (parent < 0) continue;
+        // Fingers thin, the body thick.
+        cairo_set_line_width(cr.get(), j >= 25 ? 0.8 : 2.2);
+        // SMPL-X's +x is the body's left: seen from the front it is drawn on the right.
+        cairo_move_to(cr.get(), cx + (pose[parent * 3] - mid_x) * scale, cy - (pose[parent * 3 + 1] - mid_y) * scale);
+        cairo_line_to(cr.get(), cx + (pose[j * 3] - mid_x) * scale, cy - (pose[j * 3 + 1] - mid_y) * scale);
+        cairo_stroke(cr.get());
+      }
+    }
+  }
+  return WritePng(surface.get(), png_path);
+}
 
 absl::Status PlotLinePanels(const std::string& png_path, const std::vector<LinePanel>& panels) {
   if (panels.empty()) return absl::InvalidArgumentError("no panel to plot");

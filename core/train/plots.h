@@ -37,6 +37,20 @@ absl::Status PlotGroupedBars(const std::string& png_path, const std::string& tit
                              const std::vector<std::vector<double>>& values,
                              const std::vector<std::vector<double>>& errors, bool log_scale);
 
+// One row of a skeleton sheet: a system's joint positions (frames x 55 x 3,
+// metres, root translation removed).
+struct SkeletonRow {
+  std::string label;
+  std::vector<float> positions;
+};
+
+// Stick figures seen from the front (x right, y up), one row per system and
+// one column per frame of `frames`, every row drawn at the same scale:
+// motion to look at beside the real capture. INVALID_ARGUMENT for no rows
+// or frames, or a frame past a row's positions.
+absl::Status PlotSkeletonSheet(const std::string& png_path, const std::string& title,
+                               const std::vector<SkeletonRow>& rows, const std::vector<int>& frames);
+
 // Three panels from persona-train's train_log.csv: stage-1 losses, stage-2
 // losses and stage-2 token accuracies against the global step (running
 // means over 1 % of the steps, so the trend reads through batch noise).
