@@ -67,7 +67,8 @@ mkdir -p "$out_dir/eval"
 cp "$run_dir/model/config.json" "$run_dir/model/model.safetensors" "$run_dir/model/MODEL_CARD.md" "$out_dir/"
 cp "$run_dir/run_config.json" "$run_dir/train_log.csv" "$out_dir/"
 cp "$run_dir/eval/eval.md" "$run_dir/eval/eval.csv" "$run_dir/eval/eval.json" \
-   "$run_dir/eval/part_errors.png" "$run_dir/eval/training_curves.png" "$out_dir/eval/"
+   "$run_dir/eval/part_errors.png" "$run_dir/eval/training_curves.png" "$run_dir"/eval/skeletons_*.png \
+   "$out_dir/eval/"
 mkdir -p "$out_dir/eval/2_scott_0_1_1"
 cp "$run_dir/eval_2_scott_0_1_1/eval.md" "$run_dir/eval_2_scott_0_1_1/eval.json" "$out_dir/eval/2_scott_0_1_1/"
 echo "models/default written in $(( $(date +%s) - start )) s (build, train, evaluate)" >&2

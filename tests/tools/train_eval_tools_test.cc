@@ -84,7 +84,8 @@ TEST_F(TrainEvalToolsTest, TrainStopResumeThenEvaluate) {
        "--decoding=remask_random=1"},
       absl::Minutes(5));
   ASSERT_EQ(eval.exit_code, 0) << eval.stderr_text;
-  EXPECT_THAT(eval.stdout_text, HasSubstr("remask_random=1 (overridden)"));
+  EXPECT_THAT(eval.stdout_text, HasSubstr("remask_random=1,"));
+  EXPECT_THAT(eval.stdout_text, ::testing::ContainsRegex("Generation decoding: [^\n]* \\(overridden\\)"));
   EXPECT_THAT(eval.stdout_text, HasSubstr("steps=5,"));
   EXPECT_THAT(eval.stdout_text, HasSubstr("| baseline: mean pose |"));
   EXPECT_THAT(eval.stdout_text, HasSubstr("Disentanglement probe"));

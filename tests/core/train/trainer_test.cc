@@ -115,7 +115,10 @@ TEST_F(TrainerTest, EachStagesLossFallsOverAShortRun) {
   const TrainResult run = Train("short_run", 40, 40, 8);
   ASSERT_TRUE(run.finished);
   ASSERT_EQ(run.steps.size(), 80u);
-  EXPECT_LT(MeanOf(run.steps, 1, "loss", false, 5), 0.85 * MeanOf(run.steps, 1, "loss", true, 5));
+  // The speaker-contrastive term of 8-clip batches from 3 speakers swings by
+  // +-1 from batch to batch and dominates the total; 10-step means hide it.
+  EXPECT_LT(MeanOf(run.steps, 1, "loss", false, 10), 0.92 * MeanOf(run.steps, 1, "loss", true, 10));
+  EXPECT_LT(MeanOf(run.steps, 1, "phoneme", false, 5), 0.9 * MeanOf(run.steps, 1, "phoneme", true, 5));
   // On the synthetic motion the rotations start near their floor (0.04 rad);
   // the translation/expression and velocity terms show the fall.
   EXPECT_LT(MeanOf(run.steps, 1, "rec_l1", false, 5), 0.95 * MeanOf(run.steps, 1, "rec_l1", true, 5));
@@ -125,7 +128,11 @@ TEST_F(TrainerTest, EachStagesLossFallsOverAShortRun) {
 }
 
 TEST_F(TrainerTest, LabelledMultiSpeakerDataTurnsEveryLossOn) {
-  const TrainResult run = Train("labelled", 8, 1, 8);
+  TrainOptions options = Options(DataDir(), *root_ + "/labelled", 8, 1, 8);
+  options.acceleration_weight = 2;  // the one loss that is off unless asked for
+  absl::StatusOr<TrainResult> trained = RunTraining(options);
+  ASSERT_THAT(trained, IsOk());
+  const TrainResult& run = *trained;
   for (const LossSwitch& loss : run.losses) EXPECT_TRUE(loss.on) << loss.name << ": " << loss.reason;
   int semantic = 0, phoneme = 0, contrastive = 0;
   for (const StepLog& log : run.steps) {
