@@ -220,6 +220,25 @@ class Evaluator {
     PERSONA_ASSIGN_OR_RETURN(net_, model::LoadPersonaNetDirectory(options_.model_dir));
     net_->to(device_);
     net_->eval();
+    fgd_net_ = net_;
+    if (!options_.fgd_model_dir.empty()) {
+      absl::StatusOr<PersonaNet> fgd_net = model::LoadPersonaNetDirectory(options_.fgd_model_dir);
+      if (!fgd_net.ok()) {
+        return absl::Status(fgd_net.status().code(),
+                            absl::StrCat("FGD encoder model: ", fgd_net.status().message()));
+      }
+      fgd_net_ = *std::move(fgd_net);
+      const model::ModelConfig& own = net_->config();
+      const model::ModelConfig& other = fgd_net_->config();
+      if (other.window_frames != own.window_frames || other.downsample_factor() != own.downsample_factor()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "FGD encoder model ", options_.fgd_model_dir, " encodes ", other.window_frames, "-frame windows into ",
+            other.downsample_factor(), "-frame tokens; the evaluated model uses ", own.window_frames, " and ",
+            own.downsample_factor()));
+      }
+      fgd_net_->to(device_);
+      fgd_net_->eval();
+    }
     model::ModelLoadOptions load;
     load.device = options_.device;
     PERSONA_ASSIGN_OR_RETURN(std::unique_ptr<model::GestureModel> served, model::LoadGestureModel(options_.model_dir, load));
@@ -319,6 +338,9 @@ class Evaluator {
       mean_velocity_source_ = "mean joint speed of the held-out ground truth (no --mean_vel file given)";
     }
     report_.notes.push_back(absl::StrCat("BC velocity normaliser: ", mean_velocity_source_));
+    report_.notes.push_back(absl::StrCat("FGD encoder: ", options_.fgd_model_dir.empty()
+                                                               ? std::string("the evaluated model's own RVQ-VAE")
+                                                               : absl::StrCat("the RVQ-VAE of ", options_.fgd_model_dir)));
     report_.notes.push_back(absl::StrCat("Generation decoding: ", model::DecodingToString(decoding_),
                                          options_.decoding_overrides.empty() ? " (the model's)" : " (overridden)"));
     for (Sequence& sequence : sequences_) {
@@ -396,22 +418,20 @@ class Evaluator {
   // The RVQ-VAE (eval mode) over the covering windows of `features`
   // (un-normalised) with the sequence's audio: the reconstruction and the
   // encoder latents (tokens in the overlap of the last window dropped).
-  SystemOutput RvqPass(const Sequence& sequence, const motion::FeatureSequence& features,
+  SystemOutput RvqPass(PersonaNet& net, const Sequence& sequence, const motion::FeatureSequence& features,
                        bool want_reconstruction) {
     torch::NoGradGuard no_grad;
     const TrainingClip& clip = eval_set_->clips()[sequence.clip];
-    const model::ModelConfig& config = net_->config();
+    const model::ModelConfig& config = net->config();
     const int window = config.window_frames, down = config.downsample_factor();
     const std::vector<int> starts = CoveringStarts(sequence.frames);
     const int64_t batch = static_cast<int64_t>(starts.size());
-    motion::FeatureSequence normalized = features;
-    normalizer_->Normalize(&normalized);
     auto motion = torch::empty({batch, window, kFeatureDims});
     auto audio = torch::empty({batch, window, audio::kFrameFeatureDims});
     auto words = torch::zeros({batch, window}, torch::kLong);
     std::vector<torch::Tensor> mels;
     for (int64_t b = 0; b < batch; ++b) {
-      motion[b].copy_(FromFloats(normalized.Frame(starts[b]), {window, kFeatureDims}));
+      motion[b].copy_(FromFloats(features.Frame(starts[b]), {window, kFeatureDims}));
       audio[b].copy_(FromFloats(clip.audio_features.data() + static_cast<size_t>(starts[b]) * audio::kFrameFeatureDims,
                                 {window, audio::kFrameFeatureDims}));
       for (int t = 0; t < window; ++t) words[b][t] = clip.word_ids[starts[b] + t];
@@ -420,9 +440,10 @@ class Evaluator {
         mels.push_back(torch::tensor(mel).view({-1, audio::kNumMels}));
       }
     }
-    auto& rvq = net_->rvq();
+    auto& rvq = net->rvq();
     torch::Tensor mel = mels.empty() ? torch::Tensor() : torch::stack(mels).to(device_);
-    model::nn::RvqForward out = rvq->forward(net_->SplitParts(motion.to(device_)), audio.to(device_), mel,
+    // Each net normalises with its own statistics.
+    model::nn::RvqForward out = rvq->forward(net->SplitParts(net->Normalize(motion.to(device_))), audio.to(device_), mel,
                                              clip.has_text ? words.to(device_) : torch::Tensor(), torch::Tensor());
     SystemOutput result;
     auto latents = torch::cat(out.latents, -1).to(torch::kCPU).contiguous();  // (B, T', 4 D)
@@ -437,7 +458,7 @@ class Evaluator {
       covered = starts[b] + window;
     }
     if (want_reconstruction) {
-      auto decoded = net_->Denormalize(net_->JoinParts(out.reconstruction)).to(torch::kCPU).contiguous();
+      auto decoded = net->Denormalize(net->JoinParts(out.reconstruction)).to(torch::kCPU).contiguous();
       result.features.num_frames = sequence.frames;
       result.features.values.assign(static_cast<size_t>(sequence.frames) * kFeatureDims, 0.0f);
       for (int64_t b = 0; b < batch; ++b) {
@@ -448,14 +469,14 @@ class Evaluator {
   }
 
   SystemOutput Reconstruct(const Sequence& sequence) {
-    SystemOutput output = RvqPass(sequence, sequence.truth, /*want_reconstruction=*/true);
-    output.latents = RvqPass(sequence, output.features, false).latents;
+    SystemOutput output = RvqPass(net_, sequence, sequence.truth, /*want_reconstruction=*/true);
+    output.latents = RvqPass(fgd_net_, sequence, output.features, false).latents;
     return output;
   }
 
   SystemOutput Encode(const Sequence& sequence, motion::FeatureSequence features) {
     SystemOutput output;
-    output.latents = RvqPass(sequence, features, false).latents;
+    output.latents = RvqPass(fgd_net_, sequence, features, false).latents;
     output.features = std::move(features);
     return output;
   }
@@ -686,7 +707,7 @@ class Evaluator {
     }
     std::vector<double> fgd, bc, nbc, div;
     std::vector<std::vector<double>> part_fgd(model::nn::kNumParts);
-    const int code_dim = net_->config().rvq.code_dim, dims = model::nn::kNumParts * code_dim;
+    const int code_dim = fgd_net_->config().rvq.code_dim, dims = model::nn::kNumParts * code_dim;
     for (const SystemMetrics* run : runs) {
       PERSONA_ASSIGN_OR_RETURN(double distance, FrechetDistance(truth_latents, run->latents, dims));
       fgd.push_back(distance);
@@ -1006,6 +1027,7 @@ class Evaluator {
   EvalOptions options_;
   torch::Device device_{torch::kCPU};
   PersonaNet net_{nullptr};
+  PersonaNet fgd_net_{nullptr};  // FGD's encoder: net_ unless fgd_model_dir names another.
   std::unique_ptr<engine::Engine> engine_;
   engine::StreamProfile quality_profile_, low_latency_profile_;
   std::optional<MouthReadout> mouth_readout_;

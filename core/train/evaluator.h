@@ -34,6 +34,10 @@ namespace persona::train {
 
 struct EvalOptions {
   std::string model_dir;
+  // FGD features from this model's RVQ-VAE encoder instead of the evaluated
+  // model's: each model's encoder has its own latent scale, so FGDs of two
+  // models compare only through one fixed encoder. Empty = the evaluated one.
+  std::string fgd_model_dir;
   DataSource data;             // Training range (probe, baselines) and held-out range.
   std::string mean_velocity;   // BEAT2 mean_vel_smplxflame_30.npy; empty = from the held-out truth.
   std::string out_dir;         // eval.md, eval.csv, eval.json, part_errors.png (and training_curves.png).

@@ -6,6 +6,8 @@
 
 #include <filesystem>
 
+#include <nlohmann/json.hpp>
+
 #include "absl/strings/str_split.h"
 #include "absl/time/time.h"
 #include "core/data/synthetic_dataset.h"
@@ -92,6 +94,41 @@ TEST_F(TrainEvalToolsTest, TrainStopResumeThenEvaluate) {
   for (const char* file : {"eval.md", "eval.csv", "eval.json", "part_errors.png", "training_curves.png"}) {
     EXPECT_TRUE(fs::exists(root_ + "/eval/" + file)) << file;
   }
+}
+
+// The mean pose's FGD (no sampling in it) through the evaluated model's own
+// encoder, through the same model named by --fgd_model, and through another
+// model's: the first two agree, the third is another latent space.
+TEST_F(TrainEvalToolsTest, FgdThroughAFixedEncoderComparesModels) {
+  ASSERT_EQ(Train({}).exit_code, 0);
+  ASSERT_EQ(Train({"--out=" + root_ + "/other", "--seed=6"}).exit_code, 0);
+  auto mean_pose_fgd = [&](const std::string& name, const std::vector<std::string>& extra) -> double {
+    std::vector<std::string> argv = {testing::BinaryDir() + "/persona-eval", "--model=" + root_ + "/run/model",
+                                     "--data=" + root_ + "/beat2", "--out=" + root_ + "/" + name, "--runs=1",
+                                     "--threads=1"};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    testing::CommandResult eval = testing::RunCommand(argv, absl::Minutes(5));
+    EXPECT_EQ(eval.exit_code, 0) << eval.stderr_text;
+    absl::StatusOr<std::string> text = ReadFileToString(root_ + "/" + name + "/eval.json");
+    if (!text.ok()) return -1;
+    const nlohmann::json parsed = nlohmann::json::parse(*text);
+    EXPECT_THAT(parsed["notes"].dump(), HasSubstr(extra.empty() ? "FGD encoder: the evaluated model's own"
+                                                                : "FGD encoder: the RVQ-VAE of "));
+    return parsed["rows"]["baseline: mean pose"]["fgd"]["mean"].get<double>();
+  };
+  const double own = mean_pose_fgd("own", {});
+  const double same = mean_pose_fgd("same", {"--fgd_model=" + root_ + "/run/model"});
+  const double other = mean_pose_fgd("other", {"--fgd_model=" + root_ + "/other/model"});
+  EXPECT_GT(own, 0);
+  EXPECT_NEAR(same, own, 1e-6 * own);
+  EXPECT_GT(std::abs(other - own), 1e-3 * own);
+
+  testing::CommandResult missing = testing::RunCommand(
+      {testing::BinaryDir() + "/persona-eval", "--model=" + root_ + "/run/model", "--data=" + root_ + "/beat2",
+       "--fgd_model=" + root_ + "/nowhere", "--runs=1", "--threads=1"},
+      absl::Minutes(5));
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_THAT(missing.stderr_text, HasSubstr("FGD encoder model"));
 }
 
 TEST_F(TrainEvalToolsTest, BadFlagsFailWithAMessage) {

@@ -23,6 +23,9 @@ ABSL_FLAG(std::string, model, "", "Model directory (config.json + model.safetens
 ABSL_FLAG(double, held_out_end, 1.0,
           "End of the held-out range of each split clip: [train_fraction, held_out_end) is evaluated "
           "(below 1: a validation split that leaves the tail untouched)");
+ABSL_FLAG(std::string, fgd_model, "",
+          "Model directory whose RVQ-VAE encoder gives the FGD features (default: --model's own). FGDs of two "
+          "models compare only through one encoder");
 ABSL_FLAG(std::string, decoding, "",
           "Override the model's decoding settings for the generation runs, e.g. remask_random=1,steps=12 "
           "(config.json's generation keys)");
@@ -58,6 +61,7 @@ int main(int argc, char** argv) {
   options.data = *std::move(data);
   options.data.held_out_end_fraction = absl::GetFlag(FLAGS_held_out_end);
   options.decoding_overrides = absl::GetFlag(FLAGS_decoding);
+  options.fgd_model_dir = absl::GetFlag(FLAGS_fgd_model);
   options.data.train_split = absl::GetFlag(FLAGS_train_split);
   options.data.eval_split = absl::GetFlag(FLAGS_eval_split);
   options.mean_velocity = absl::GetFlag(FLAGS_mean_vel);
