@@ -12,4 +12,4 @@ add_library(persona::client ALIAS persona_client_lib)
 
 add_executable(persona-client main.cc)
 persona_target_defaults(persona-client)
-target_link_libraries(persona-client PRIVATE persona::client absl::flags_parse absl::flags_usage)
+target_link_libraries(persona-client PRIVATE persona::client persona::command_line)

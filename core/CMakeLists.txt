@@ -14,6 +14,12 @@ target_link_libraries(persona_util PUBLIC
   ${CMAKE_DL_LIBS})
 add_library(persona::util ALIAS persona_util)
 
+# persona_command_line: every executable's flag parsing and --help.
+add_library(persona_command_line STATIC util/command_line.cc)
+persona_target_defaults(persona_command_line)
+target_link_libraries(persona_command_line PUBLIC absl::strings absl::flags_usage PRIVATE absl::flags_parse)
+add_library(persona::command_line ALIAS persona_command_line)
+
 # persona_model_api: torch-free model surface (config, checkpoint format,
 # the GestureModel interface the engine programs against).
 add_library(persona_model_api STATIC

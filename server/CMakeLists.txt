@@ -38,4 +38,4 @@ add_library(persona::server ALIAS persona_server_lib)
 
 add_executable(persona-server main.cc)
 persona_target_defaults(persona-server)
-target_link_libraries(persona-server PRIVATE persona::server absl::flags_parse absl::flags_usage)
+target_link_libraries(persona-server PRIVATE persona::server persona::command_line)

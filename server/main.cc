@@ -6,8 +6,7 @@
 #include <string>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
-#include "absl/flags/usage.h"
+#include "core/util/command_line.h"
 #include "core/util/log.h"
 #include "core/util/signals.h"
 #include "server/server_app.h"
@@ -16,10 +15,9 @@
 ABSL_FLAG(std::string, log_level, "info", "debug, info, warning or error");
 
 int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage(
+  persona::ParseProjectCommandLine(argc, argv,
       "persona-server --port=N --metrics_port=M [--model=DIR] "
       "[--device=cpu|cuda:N]");
-  absl::ParseCommandLine(argc, argv);
 
   persona::LogLevel level;
   if (!persona::ParseLogLevel(absl::GetFlag(FLAGS_log_level), &level)) {

@@ -29,8 +29,8 @@ endfunction()
 file(MAKE_DIRECTORY ${PROJECT_BINARY_DIR}/test_tmp)
 
 persona_add_tests(util_tests
-  SOURCES core/util/log_test.cc core/util/blas_info_test.cc
-  LIBS persona::util)
+  SOURCES core/util/log_test.cc core/util/blas_info_test.cc core/util/command_line_test.cc
+  LIBS persona::util persona::command_line)
 
 persona_add_tests(server_tests
   SOURCES server/server_integration_test.cc server/tls_test.cc server/flow_control_test.cc
@@ -142,10 +142,10 @@ persona_add_tests(train_tests
 
 # The persona-train / persona-eval executables end to end.
 persona_add_tests(tools_tests
-  SOURCES tools/train_eval_tools_test.cc
+  SOURCES tools/train_eval_tools_test.cc tools/help_test.cc
   LIBS persona::data persona::util
   LABELS integration)
-add_dependencies(tools_tests persona-train persona-eval)
+add_dependencies(tools_tests persona-train persona-eval persona-bench persona-server persona-client)
 
 add_test(NAME checkpoint_doc_test
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/docs/checkpoint_doc_test.sh

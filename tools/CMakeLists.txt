@@ -8,12 +8,12 @@ target_link_libraries(persona_tool_data_flags PUBLIC persona::train absl::flags 
 add_executable(persona-train train/main.cc)
 persona_target_defaults(persona-train)
 target_link_libraries(persona-train PRIVATE persona_tool_data_flags persona::train persona::model persona::util
-  absl::flags_parse absl::flags_usage absl::strings)
+  persona::command_line absl::strings)
 
 add_executable(persona-eval eval/main.cc)
 persona_target_defaults(persona-eval)
 target_link_libraries(persona-eval PRIVATE persona_tool_data_flags persona::train persona::model persona::util
-  absl::flags_parse absl::flags_usage absl::strings)
+  persona::command_line absl::strings)
 
 add_executable(persona-bench
   bench/main.cc
@@ -22,4 +22,4 @@ add_executable(persona-bench
 persona_target_defaults(persona-bench)
 target_compile_definitions(persona-bench PRIVATE PERSONA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(persona-bench PRIVATE persona::util persona::model persona::engine nlohmann_json::nlohmann_json
-  absl::flags_parse absl::flags_usage absl::str_format)
+  persona::command_line absl::str_format)

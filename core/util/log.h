@@ -1,6 +1,6 @@
 // Structured logging in logfmt ("ts=... level=info msg=\"...\" key=value").
 //
-//   PERSONA_LOG(INFO) << "session started" << LogField("session", id);
+//   PERSONA_LOG(Info) << "session started" << LogField("session", id);
 //
 // A line is assembled in the LogLine object and written to stderr with one
 // write() when the statement ends, so lines from different threads never

@@ -10,9 +10,8 @@
 #include <string>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
-#include "absl/flags/usage.h"
 #include "core/util/blas_info.h"
+#include "core/util/command_line.h"
 #include "tools/bench/model_bench.h"
 #include "tools/bench/sessions_bench.h"
 
@@ -38,8 +37,7 @@ ABSL_FLAG(int, max_batch_size, 16, "Sessions benchmark: windows per model call")
 ABSL_FLAG(double, max_queue_delay_ms, 5, "Sessions benchmark: batching delay");
 
 int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage("persona-bench [--config=small|paper] [--sessions=N] [--json]");
-  absl::ParseCommandLine(argc, argv);
+  persona::ParseProjectCommandLine(argc, argv, "persona-bench [--config=small|paper] [--sessions=N] [--json]");
   const persona::BlasInfo blas = persona::DetectBlas();
   if (!blas.optimized) {
     std::fprintf(stderr, "warning: BLAS is %s (%s); figures will be far below production\n",

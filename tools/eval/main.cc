@@ -11,12 +11,11 @@
 #include <thread>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
-#include "absl/flags/usage.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_split.h"
 #include "core/model/torch_runtime.h"
 #include "core/train/evaluator.h"
+#include "core/util/command_line.h"
 #include "tools/common/data_flags.h"
 
 ABSL_FLAG(std::string, model, "", "Model directory (config.json + model.safetensors)");
@@ -44,9 +43,8 @@ ABSL_FLAG(int, threads, 0, "libtorch intra-op threads (0 = all cores)");
 ABSL_FLAG(std::string, device, "cpu", "cpu or cuda:N");
 
 int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage(
+  persona::ParseProjectCommandLine(argc, argv,
       "persona-eval --model=DIR (--data=DIR | --motion=NPZ --audio=WAV) [--out=DIR] [flags]");
-  absl::ParseCommandLine(argc, argv);
   persona::train::EvalOptions options;
   options.model_dir = absl::GetFlag(FLAGS_model);
   if (options.model_dir.empty()) {

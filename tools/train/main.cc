@@ -12,8 +12,6 @@
 #include <vector>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
-#include "absl/flags/usage.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_join.h"
@@ -22,6 +20,7 @@
 #include "core/model/torch_runtime.h"
 #include "core/train/progress.h"
 #include "core/train/trainer.h"
+#include "core/util/command_line.h"
 #include "tools/common/data_flags.h"
 
 ABSL_FLAG(std::string, stats, "",
@@ -95,9 +94,8 @@ std::string CommandLine(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage(
+  persona::ParseProjectCommandLine(argc, argv,
       "persona-train (--data=DIR | --motion=NPZ --audio=WAV) --out=DIR [--preset=small|paper] [flags]");
-  absl::ParseCommandLine(argc, argv);
   using persona::train::TrainOptions;
   TrainOptions options;
   options.command_line = CommandLine(argc, argv);
