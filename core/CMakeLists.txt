@@ -107,6 +107,7 @@ add_library(persona_data STATIC
   data/phonemes.cc
   data/sem_file.cc
   data/synthetic_dataset.cc
+  data/talkshow.cc
   data/textgrid.cc)
 persona_target_defaults(persona_data)
 target_compile_options(persona_data PRIVATE ${PERSONA_FUZZ_INSTRUMENT})

@@ -10,6 +10,8 @@
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck source=scripts/local_server.sh
+source "$root/scripts/local_server.sh"
 bin="${PERSONA_BUILD_DIR:-$root/build}/bin"
 out="${PERSONA_BENCH_OUT:-$root/out/bench}"
 what="${1:-all}"
@@ -53,25 +55,14 @@ if [[ "$what" == all || "$what" == sessions ]]; then
   # End to end: the server on its default model, the client streaming the
   # sample utterance at real-time pace, once per profile.
   log="$out/server.log"
-  "$bin/persona-server" --port=0 --metrics_port=-1 --listen_address=127.0.0.1 2>"$log" &
-  server=$!
-  trap 'kill "$server" 2>/dev/null || true' EXIT
-  port=""
-  for _ in $(seq 1 100); do
-    port="$(sed -n 's/.*grpc_port=\([0-9]*\).*/\1/p' "$log" | head -n 1)"
-    [[ -n "$port" ]] && break
-    sleep 0.2
-  done
-  [[ -n "$port" ]] || { echo "bench: server did not start:" >&2; cat "$log" >&2; exit 1; }
+  start_local_server "$bin" "$log"
   for profile in quality low_latency; do
     echo "bench: persona-client stream --profile=$profile" >&2
     "$bin/persona-client" stream --server="127.0.0.1:$port" --audio="$root/models/samples/sample_utterance.flac" \
       --out="$out/stream_$profile.npz" --profile="$profile" --json 2>>"$out/bench.log" |
       tail -n 1 | sed "s/^{/{\"bench\":\"client_stream\",\"profile\":\"$profile\",/" >>"$results"
   done
-  kill -TERM "$server"
-  wait "$server" || true
-  trap - EXIT
+  stop_local_server
 fi
 
 echo "bench: results in $results" >&2

@@ -12,6 +12,8 @@
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# shellcheck source=scripts/local_server.sh
+source "$root/scripts/local_server.sh"
 bin="${PERSONA_BUILD_DIR:-$root/build}/bin"
 fixtures="${PERSONA_FIXTURES_TALKSHOW:-$root/../shared/fixtures/talkshow}"
 out="${1:-$root/out/unseen_speech}"
@@ -20,21 +22,10 @@ mkdir -p "$out/audio" "$out/generated"
 for wav in "$fixtures"/*.wav; do ln -sf "$wav" "$out/audio/"; done
 
 log="$out/server.log"
-"$bin/persona-server" --port=0 --metrics_port=-1 --listen_address=127.0.0.1 2>"$log" &
-server=$!
-trap 'kill "$server" 2>/dev/null || true' EXIT
-port=""
-for _ in $(seq 1 100); do
-  port="$(sed -n 's/.*grpc_port=\([0-9]*\).*/\1/p' "$log" | head -n 1)"
-  [[ -n "$port" ]] && break
-  sleep 0.2
-done
-[[ -n "$port" ]] || { echo "server did not start:" >&2; cat "$log" >&2; exit 1; }
+start_local_server "$bin" "$log"
 "$bin/persona-client" generate --server="127.0.0.1:$port" --audio="$out/audio" --out="$out/generated" \
   --seed=1 >"$out/generate.log" 2>&1
-kill -TERM "$server"
-wait "$server" || true
-trap - EXIT
+stop_local_server
 
 /usr/bin/python3 - "$fixtures" "$out/generated" <<'PY'
 import glob, os, sys, wave

@@ -109,6 +109,7 @@ persona_add_tests(data_tests
     core/data/phonemes_test.cc
     core/data/sem_file_test.cc
     core/data/synthetic_dataset_test.cc
+    core/data/talkshow_test.cc
     core/data/textgrid_test.cc
   LIBS persona::data)
 

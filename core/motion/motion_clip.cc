@@ -31,28 +31,15 @@ absl::Status CheckArray(absl::string_view name, absl::string_view key, const std
   return absl::OkStatus();
 }
 
-// Checks that `array` is numeric with shape (num_frames, dims) (or (dims,)
-// when num_frames < 0) and returns its values.
+// The float values of `array` with shape (num_frames, dims), or (dims,)
+// when num_frames < 0.
 template <typename T>
 absl::StatusOr<std::vector<T>> NumericArray(absl::string_view name, absl::string_view key,
                                             const NpyArray& array, int64_t num_frames, int64_t dims) {
-  const std::vector<int64_t> expected =
-      num_frames < 0 ? std::vector<int64_t>{dims} : std::vector<int64_t>{num_frames, dims};
-  if (array.shape != expected) {
-    const std::string wanted = num_frames < 0 ? absl::StrCat("(", dims, ",)") : absl::StrCat("(T,", dims, ")");
-    return absl::InvalidArgumentError(absl::StrCat(name, ": '", key, "' has shape ", array.ShapeString(),
-                                                   ", expected ", wanted,
-                                                   num_frames >= 0 ? absl::StrCat(" with T=", num_frames) : ""));
-  }
-  // Float arrays only: an integer 'poses' is a different file, not a clip.
-  if (array.dtype != NpyDtype::kFloat32 && array.dtype != NpyDtype::kFloat64) {
-    return absl::InvalidArgumentError(absl::StrCat(name, ": '", key, "' has dtype ", array.DtypeString(),
-                                                   ", expected a float array (<f4 or <f8)"));
-  }
   if constexpr (std::is_same_v<T, float>) {
-    return array.ToFloats();
+    return FloatValuesOfShape(array, name, key, num_frames, dims);
   } else {
-    return array.ToDoubles();
+    return DoubleValuesOfShape(array, name, key, num_frames, dims);
   }
 }
 

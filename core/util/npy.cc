@@ -500,6 +500,38 @@ absl::StatusOr<NpyArray> ReadNpyFile(const std::string& path) {
   return ParseNpy(bytes, path);
 }
 
+namespace {
+
+absl::Status CheckFloatShape(const NpyArray& array, absl::string_view name, absl::string_view key, int64_t rows,
+                             int64_t cols) {
+  const std::vector<int64_t> expected = rows < 0 ? std::vector<int64_t>{cols} : std::vector<int64_t>{rows, cols};
+  if (array.shape != expected) {
+    const std::string wanted = rows < 0 ? absl::StrCat("(", cols, ",)") : absl::StrCat("(T,", cols, ")");
+    return absl::InvalidArgumentError(absl::StrCat(name, ": '", key, "' has shape ", array.ShapeString(),
+                                                   ", expected ", wanted,
+                                                   rows >= 0 ? absl::StrCat(" with T=", rows) : ""));
+  }
+  if (array.dtype != NpyDtype::kFloat32 && array.dtype != NpyDtype::kFloat64) {
+    return absl::InvalidArgumentError(absl::StrCat(name, ": '", key, "' has dtype ", array.DtypeString(),
+                                                   ", expected a float array (<f4 or <f8)"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<float>> FloatValuesOfShape(const NpyArray& array, absl::string_view name,
+                                                      absl::string_view key, int64_t rows, int64_t cols) {
+  PERSONA_RETURN_IF_ERROR(CheckFloatShape(array, name, key, rows, cols));
+  return array.ToFloats();
+}
+
+absl::StatusOr<std::vector<double>> DoubleValuesOfShape(const NpyArray& array, absl::string_view name,
+                                                        absl::string_view key, int64_t rows, int64_t cols) {
+  PERSONA_RETURN_IF_ERROR(CheckFloatShape(array, name, key, rows, cols));
+  return array.ToDoubles();
+}
+
 absl::StatusOr<NpzContents> ReadNpzBytes(absl::string_view bytes, absl::string_view name) {
   // libzip opens zero bytes as an empty archive; np.load refuses them.
   if (bytes.empty()) return Invalid(name, "empty file, not an npz (zip) archive");

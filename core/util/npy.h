@@ -70,6 +70,15 @@ std::string SerializeNpy(const NpyArray& array);
 // Reads one .npy file from disk.
 absl::StatusOr<NpyArray> ReadNpyFile(const std::string& path);
 
+// The values of `array` if it is a float array (<f4 or <f8) of shape
+// (rows, cols), or (cols,) when rows < 0; INVALID_ARGUMENT starting with
+// `name` and naming `key` otherwise. Integer arrays are refused: an integer
+// pose array is a different file, not motion.
+absl::StatusOr<std::vector<float>> FloatValuesOfShape(const NpyArray& array, absl::string_view name,
+                                                      absl::string_view key, int64_t rows, int64_t cols);
+absl::StatusOr<std::vector<double>> DoubleValuesOfShape(const NpyArray& array, absl::string_view name,
+                                                        absl::string_view key, int64_t rows, int64_t cols);
+
 // Array name (zip member name without ".npy") -> array.
 using NpzContents = std::map<std::string, NpyArray>;
 

@@ -18,6 +18,7 @@ endfunction()
 
 persona_add_fuzzer(npz_fuzzer LIBS persona::npy)
 persona_add_fuzzer(beat2_npz_fuzzer LIBS persona::motion)
+persona_add_fuzzer(talkshow_npz_fuzzer LIBS persona::data)
 persona_add_fuzzer(textgrid_fuzzer LIBS persona::data)
 persona_add_fuzzer(sem_file_fuzzer LIBS persona::data)
 persona_add_fuzzer(pcm_decoder_fuzzer LIBS persona::audio)

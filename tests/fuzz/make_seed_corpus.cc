@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -44,6 +45,15 @@ int main(int argc, char** argv) {
   const std::string npy = persona::SerializeNpy(NpyArray::FromDoubles({3}, std::vector<double>{1, 2, 3}));
   bool ok = WriteSeeds(dir, "npz_fuzzer", {*persona::WriteNpzBytes(small), npy, *persona::WriteNpzBytes({})});
   ok = ok && WriteSeeds(dir, "beat2_npz_fuzzer", {beat2});
+  persona::NpzContents talkshow;  // Two frames of every TalkSHOW array.
+  for (const auto& [key, dims] : std::vector<std::pair<const char*, int>>{
+           {"global_orient", 3}, {"body_pose_axis", 63}, {"jaw_pose", 3}, {"leye_pose", 3}, {"reye_pose", 3},
+           {"left_hand_pose", 12}, {"right_hand_pose", 12}, {"expression", 100}, {"transl", 3}}) {
+    talkshow[key] = NpyArray::FromFloats({2, dims}, std::vector<float>(2 * dims, 0.1f));
+  }
+  talkshow["betas"] = NpyArray::FromFloats({300}, std::vector<float>(300, 0.0f));
+  talkshow["camera_transl"] = NpyArray::FromFloats({3}, std::vector<float>{0, 0, 5});
+  ok = ok && WriteSeeds(dir, "talkshow_npz_fuzzer", {*persona::WriteNpzBytes(talkshow)});
 
   persona::data::TextGrid grid;
   grid.xmax = 1.5;
