@@ -13,6 +13,16 @@
 namespace persona::server {
 namespace {
 
+persona::v1::Profile ToProto(engine::ProfileKind kind) {
+  switch (kind) {
+    case engine::ProfileKind::kQuality:
+      return persona::v1::PROFILE_QUALITY;
+    case engine::ProfileKind::kLowLatency:
+      return persona::v1::PROFILE_LOW_LATENCY;
+  }
+  return persona::v1::PROFILE_UNSPECIFIED;
+}
+
 using persona::v1::OutputOptions;
 
 bool WantsRot6d(const OutputOptions& output) {
@@ -103,15 +113,13 @@ absl::Status ApplyGenerationOptions(const persona::v1::GenerationOptions& proto,
                                                      " frames; allowed 4..", limits.max_style_frames));
     }
   }
-  std::string profile;
   if (proto.profile() == persona::v1::PROFILE_UNSPECIFIED || proto.profile() == persona::v1::PROFILE_QUALITY) {
-    profile = "quality";
+    options->profile = engine.Profile(engine::ProfileKind::kQuality);
   } else if (proto.profile() == persona::v1::PROFILE_LOW_LATENCY) {
-    profile = "low_latency";
+    options->profile = engine.Profile(engine::ProfileKind::kLowLatency);
   } else {
     return absl::InvalidArgumentError(absl::StrCat("unknown profile ", proto.profile()));
   }
-  PERSONA_ASSIGN_OR_RETURN(options->profile, engine.Profile(profile));
   if (!persona::v1::RotationFormat_IsValid(proto.output().rotation_format())) {
     return absl::InvalidArgumentError(
         absl::StrCat("unknown output.rotation_format ", proto.output().rotation_format()));
@@ -181,8 +189,7 @@ persona::v1::SessionStarted MakeSessionStarted(const std::string& session_id, co
   *started.mutable_layout() = LayoutFor(output);
   const std::vector<float>& betas = engine.speaker_betas(options.speaker_index);
   started.mutable_betas()->Add(betas.begin(), betas.end());
-  started.set_profile(options.profile.name == "low_latency" ? persona::v1::PROFILE_LOW_LATENCY
-                                                            : persona::v1::PROFILE_QUALITY);
+  started.set_profile(ToProto(options.profile.kind));
   started.set_window_frames(options.profile.plan.window_frames);
   started.set_hop_frames(options.profile.plan.hop_frames);
   return started;
@@ -233,7 +240,7 @@ persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerO
   info.set_default_speaker_id(config.default_speaker_id);
   for (const engine::StreamProfile& profile : engine.profiles()) {
     auto* p = info.add_profiles();
-    p->set_profile(profile.name == "low_latency" ? persona::v1::PROFILE_LOW_LATENCY : persona::v1::PROFILE_QUALITY);
+    p->set_profile(ToProto(profile.kind));
     p->set_name(profile.name);
     p->set_window_frames(profile.plan.window_frames);
     p->set_hop_frames(profile.plan.hop_frames);

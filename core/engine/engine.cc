@@ -60,8 +60,11 @@ Engine::~Engine() {
   for (auto& session : open) session->Cancel();
 }
 
-absl::StatusOr<StreamProfile> Engine::Profile(const std::string& name) const {
-  return ProfileByName(worker_->model_config(), name);
+StreamProfile Engine::Profile(ProfileKind kind) const { return BuiltInProfile(worker_->model_config(), kind); }
+
+absl::StatusOr<StreamProfile> Engine::Profile(absl::string_view name) const {
+  PERSONA_ASSIGN_OR_RETURN(ProfileKind kind, ParseProfileKind(name));
+  return Profile(kind);
 }
 
 absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions options,

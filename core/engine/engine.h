@@ -55,7 +55,9 @@ class Engine {
   std::string precision() const { return worker_->precision(); }
   const std::vector<float>& speaker_betas(int index) const { return worker_->speaker_betas(index); }
   const std::vector<StreamProfile>& profiles() const { return profiles_; }
-  absl::StatusOr<StreamProfile> Profile(const std::string& name) const;
+  StreamProfile Profile(ProfileKind kind) const;
+  // By name ("quality", "low_latency"), for flags; INVALID_ARGUMENT otherwise.
+  absl::StatusOr<StreamProfile> Profile(absl::string_view name) const;
   const EngineOptions& options() const { return options_; }
 
  private:

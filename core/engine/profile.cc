@@ -21,12 +21,31 @@ WindowPlan Sized(const WindowPlan& base, const model::ModelConfig& config) {
 
 }  // namespace
 
+absl::string_view ProfileName(ProfileKind kind) {
+  switch (kind) {
+    case ProfileKind::kQuality:
+      return "quality";
+    case ProfileKind::kLowLatency:
+      return "low_latency";
+  }
+  return "unknown";
+}
+
+absl::StatusOr<ProfileKind> ParseProfileKind(absl::string_view name) {
+  for (ProfileKind kind : {ProfileKind::kQuality, ProfileKind::kLowLatency}) {
+    if (name == ProfileName(kind)) return kind;
+  }
+  return absl::InvalidArgumentError(absl::StrCat("unknown profile '", name, "' (quality or low_latency)"));
+}
+
 StreamProfile QualityProfile(const model::ModelConfig& config) {
-  return StreamProfile{"quality", Sized(QualityPlan(), config), config.generation};
+  return StreamProfile{ProfileKind::kQuality, std::string(ProfileName(ProfileKind::kQuality)),
+                       Sized(QualityPlan(), config), config.generation};
 }
 
 StreamProfile LowLatencyProfile(const model::ModelConfig& config) {
-  StreamProfile profile{"low_latency", Sized(LowLatencyPlan(), config), config.generation};
+  StreamProfile profile{ProfileKind::kLowLatency, std::string(ProfileName(ProfileKind::kLowLatency)),
+                        Sized(LowLatencyPlan(), config), config.generation};
   // Only hop / downsample = 4 tokens are new per window: 4 steps follow the
   // cosine schedule 4, 3, 2, 1 exactly.
   profile.decoding.steps = profile.plan.hop_frames / profile.plan.downsample;
@@ -37,11 +56,8 @@ std::vector<StreamProfile> BuiltInProfiles(const model::ModelConfig& config) {
   return {QualityProfile(config), LowLatencyProfile(config)};
 }
 
-absl::StatusOr<StreamProfile> ProfileByName(const model::ModelConfig& config, const std::string& name) {
-  for (StreamProfile& profile : BuiltInProfiles(config)) {
-    if (profile.name == name) return profile;
-  }
-  return absl::InvalidArgumentError(absl::StrCat("unknown profile '", name, "' (quality or low_latency)"));
+StreamProfile BuiltInProfile(const model::ModelConfig& config, ProfileKind kind) {
+  return kind == ProfileKind::kLowLatency ? LowLatencyProfile(config) : QualityProfile(config);
 }
 
 }  // namespace persona::engine

@@ -1,9 +1,9 @@
-// StreamProfile: a named pair of window plan and decoding settings.
+// StreamProfile: a window plan and decoding settings, one per ProfileKind.
 //   quality      the paper's sliding window (W 128, S 96, 8 locked tokens,
 //                18 decoding steps); frames arrive in 3.2 s bursts.
 //   low_latency  for live meetings: hop 16 frames (4 new tokens), 28 locked
-//                tokens, 4 decoding steps, a 4-frame crossfade; a frame is
-//                final about 0.67 s after its audio plus compute.
+//                tokens, 4 decoding steps, a 12-frame crossfade; a frame is
+//                final about 0.93 s after its audio plus compute.
 // Value type; thread-safe.
 #ifndef PERSONA_CORE_ENGINE_PROFILE_H_
 #define PERSONA_CORE_ENGINE_PROFILE_H_
@@ -12,23 +12,33 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "core/engine/window_plan.h"
 #include "core/model/gesture_model.h"
 #include "core/model/model_config.h"
 
 namespace persona::engine {
 
+// The built-in profiles; the RPC's Profile enum maps onto these one to one.
+enum class ProfileKind { kQuality, kLowLatency };
+
+// "quality" or "low_latency": the name in flags, logs and metric labels.
+absl::string_view ProfileName(ProfileKind kind);
+// The kind `name` names; INVALID_ARGUMENT listing the names otherwise.
+absl::StatusOr<ProfileKind> ParseProfileKind(absl::string_view name);
+
 struct StreamProfile {
-  std::string name;
+  ProfileKind kind = ProfileKind::kQuality;
+  std::string name;  // ProfileName(kind).
   WindowPlan plan;
   model::DecodingOptions decoding;
 };
 
 StreamProfile QualityProfile(const model::ModelConfig& config);
 StreamProfile LowLatencyProfile(const model::ModelConfig& config);
+StreamProfile BuiltInProfile(const model::ModelConfig& config, ProfileKind kind);
 // Both, quality first.
 std::vector<StreamProfile> BuiltInProfiles(const model::ModelConfig& config);
-absl::StatusOr<StreamProfile> ProfileByName(const model::ModelConfig& config, const std::string& name);
 
 }  // namespace persona::engine
 

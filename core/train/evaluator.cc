@@ -248,8 +248,8 @@ class Evaluator {
     engine::EngineOptions engine_options;
     engine_options.max_sessions = 4 * std::max(1, options_.generation_runs);
     PERSONA_ASSIGN_OR_RETURN(engine_, engine::Engine::Create(std::move(served), engine_options, nullptr));
-    PERSONA_ASSIGN_OR_RETURN(quality_profile_, engine_->Profile("quality"));
-    PERSONA_ASSIGN_OR_RETURN(low_latency_profile_, engine_->Profile("low_latency"));
+    quality_profile_ = engine_->Profile(engine::ProfileKind::kQuality);
+    low_latency_profile_ = engine_->Profile(engine::ProfileKind::kLowLatency);
     for (engine::StreamProfile* profile : {&quality_profile_, &low_latency_profile_}) {
       PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(options_.decoding_overrides, &profile->decoding));
     }
