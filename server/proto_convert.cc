@@ -241,7 +241,7 @@ persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerO
   for (const engine::StreamProfile& profile : engine.profiles()) {
     auto* p = info.add_profiles();
     p->set_profile(ToProto(profile.kind));
-    p->set_name(profile.name);
+    p->set_name(std::string(profile.name()));
     p->set_window_frames(profile.plan.window_frames);
     p->set_hop_frames(profile.plan.hop_frames);
     p->set_locked_prefix_tokens(profile.plan.locked_prefix_tokens());

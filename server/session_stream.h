@@ -275,7 +275,7 @@ class SessionStream : public engine::FrameSink,
     auto self = std::static_pointer_cast<engine::FrameSink>(this->shared_from_this());
     const std::string id = NewSessionId();
     persona::v1::SessionStarted started = MakeSessionStarted(id, *context_->engine, options, output);
-    const std::string profile = options.profile.name;
+    const std::string profile(options.profile.name());
     const int speaker = options.speaker_index;
     const bool has_style = options.style_clip.has_value();
     const int rate = options.audio.sample_rate_hz;

@@ -34,7 +34,7 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::Create(std::unique_ptr<model::Ge
     return absl::InvalidArgumentError("max_sessions, max_batch_size and max_queued_jobs must be >= 1");
   }
   for (const StreamProfile& profile : BuiltInProfiles(model->config())) {
-    PERSONA_RETURN_IF_ERROR(Annotate(profile.plan.Validate(), absl::StrCat("profile ", profile.name)));
+    PERSONA_RETURN_IF_ERROR(Annotate(profile.plan.Validate(), absl::StrCat("profile ", profile.name())));
   }
   auto worker = std::make_unique<InferenceWorker>(std::move(model), options.worker, observer);
   return std::unique_ptr<Engine>(new Engine(std::move(worker), options, observer));

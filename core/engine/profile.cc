@@ -39,13 +39,11 @@ absl::StatusOr<ProfileKind> ParseProfileKind(absl::string_view name) {
 }
 
 StreamProfile QualityProfile(const model::ModelConfig& config) {
-  return StreamProfile{ProfileKind::kQuality, std::string(ProfileName(ProfileKind::kQuality)),
-                       Sized(QualityPlan(), config), config.generation};
+  return StreamProfile{ProfileKind::kQuality, Sized(QualityPlan(), config), config.generation};
 }
 
 StreamProfile LowLatencyProfile(const model::ModelConfig& config) {
-  StreamProfile profile{ProfileKind::kLowLatency, std::string(ProfileName(ProfileKind::kLowLatency)),
-                        Sized(LowLatencyPlan(), config), config.generation};
+  StreamProfile profile{ProfileKind::kLowLatency, Sized(LowLatencyPlan(), config), config.generation};
   // Only hop / downsample = 4 tokens are new per window: 4 steps follow the
   // cosine schedule 4, 3, 2, 1 exactly.
   profile.decoding.steps = profile.plan.hop_frames / profile.plan.downsample;

@@ -29,9 +29,10 @@ absl::StatusOr<ProfileKind> ParseProfileKind(absl::string_view name);
 
 struct StreamProfile {
   ProfileKind kind = ProfileKind::kQuality;
-  std::string name;  // ProfileName(kind).
   WindowPlan plan;
   model::DecodingOptions decoding;
+
+  absl::string_view name() const { return ProfileName(kind); }
 };
 
 StreamProfile QualityProfile(const model::ModelConfig& config);

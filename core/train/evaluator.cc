@@ -158,8 +158,8 @@ class Evaluator {
       for (auto [profile, systems] : {std::pair{&quality_profile_, &generation}, std::pair{&low_latency_profile_, &low_latency}}) {
         PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> runs,
                                  GenerateRuns(sequence, *profile, sequence.audio, sequence.words));
-        PERSONA_RETURN_IF_ERROR(WriteGenerated(sequence, profile->name, runs.front()));
-        sequence.sheet_rows.push_back({absl::StrCat("generated, ", profile->name),
+        PERSONA_RETURN_IF_ERROR(WriteGenerated(sequence, std::string(profile->name()), runs.front()));
+        sequence.sheet_rows.push_back({absl::StrCat("generated, ", profile->name()),
                                        MetricJointPositions(runs.front(), options_.bc.zero_global_orient)});
         for (int run = 0; run < options_.generation_runs; ++run) {
           Score(sequence, Encode(sequence, motion::ClipToFeatures(runs[run])), &(*systems)[run]);

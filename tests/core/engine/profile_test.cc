@@ -29,10 +29,10 @@ TEST(ProfileTest, EachBuiltInProfileCarriesItsKindAndPlan) {
   const StreamProfile quality = BuiltInProfile(config, ProfileKind::kQuality);
   const StreamProfile live = BuiltInProfile(config, ProfileKind::kLowLatency);
   EXPECT_EQ(quality.kind, ProfileKind::kQuality);
-  EXPECT_EQ(quality.name, "quality");
+  EXPECT_EQ(quality.name(), "quality");
   EXPECT_EQ(quality.plan.hop_frames, 96);
   EXPECT_EQ(live.kind, ProfileKind::kLowLatency);
-  EXPECT_EQ(live.name, "low_latency");
+  EXPECT_EQ(live.name(), "low_latency");
   EXPECT_EQ(live.plan.hop_frames, 16);
   EXPECT_EQ(live.plan.crossfade_frames, 12);
   EXPECT_EQ(live.decoding.steps, 4);
