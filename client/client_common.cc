@@ -1,9 +1,13 @@
 #include "client/client_common.h"
 
 #include <algorithm>
+#include <filesystem>
+#include <utility>
 
 #include "absl/flags/flag.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
 #include "absl/time/clock.h"
 #include "core/util/file_io.h"
 #include "core/util/status_macros.h"
@@ -14,7 +18,12 @@ ABSL_FLAG(std::string, tls_ca, "", "PEM root certificates: connect with TLS and 
 ABSL_FLAG(std::string, tls_cert, "", "PEM client certificate chain (mutual TLS)");
 ABSL_FLAG(std::string, tls_key, "", "PEM client private key (mutual TLS)");
 ABSL_FLAG(std::string, speaker, "", "Speaker id (see 'info'); empty = the model's default");
-ABSL_FLAG(std::string, style, "", "Style reference: a BEAT2 npz whose gestural style to follow");
+ABSL_FLAG(std::string, style, "",
+          "Style reference whose gestural style to follow: a BEAT2 npz (.npz) or a BVH mocap file (.bvh, any rig "
+          "whose joints map to SMPL-X, retargeted by the server)");
+ABSL_FLAG(std::string, style_upper, "", "Part-wise style: the upper body's own reference (.npz or .bvh)");
+ABSL_FLAG(std::string, style_hands, "", "Part-wise style: the hands' own reference (.npz or .bvh)");
+ABSL_FLAG(std::string, style_lower, "", "Part-wise style: the lower body's own reference (.npz or .bvh)");
 ABSL_FLAG(std::string, profile, "quality", "quality or low_latency");
 ABSL_FLAG(uint64_t, seed, 0, "Generation seed");
 ABSL_FLAG(std::string, rotation, "axis_angle", "Rotation format of streamed frames: axis_angle or rot6d");
@@ -58,10 +67,44 @@ double Percentile(std::vector<double> values, double p) {
   return values[low] + (rank - static_cast<double>(low)) * (values[high] - values[low]);
 }
 
+absl::Status ReadStyleReference(const std::string& path, persona::v1::StyleReference* reference) {
+  const std::string extension = absl::AsciiStrToLower(std::filesystem::path(path).extension().string());
+  if (extension != ".npz" && extension != ".bvh") {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": a style reference is a BEAT2 .npz or a .bvh file, not '", extension, "'"));
+  }
+  PERSONA_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
+  if (extension == ".bvh") {
+    reference->set_bvh(std::move(bytes));
+  } else {
+    reference->set_beat2_npz(std::move(bytes));
+  }
+  return absl::OkStatus();
+}
+
+std::vector<std::string> StyledPartNames(const persona::v1::SessionStarted& started) {
+  std::vector<std::string> names;
+  for (int part : started.style_parts()) {
+    std::string name = absl::AsciiStrToLower(persona::v1::BodyPart_Name(static_cast<persona::v1::BodyPart>(part)));
+    names.emplace_back(absl::StripPrefix(name, "body_part_"));
+  }
+  return names;
+}
+
 absl::Status FillGenerationOptions(persona::v1::GenerationOptions* options) {
   options->set_speaker_id(absl::GetFlag(FLAGS_speaker));
   if (const std::string style = absl::GetFlag(FLAGS_style); !style.empty()) {
-    PERSONA_ASSIGN_OR_RETURN(*options->mutable_style()->mutable_beat2_npz(), ReadFileToString(style));
+    PERSONA_RETURN_IF_ERROR(ReadStyleReference(style, options->mutable_style()));
+  }
+  const std::pair<persona::v1::BodyPart, std::string> part_styles[] = {
+      {persona::v1::BODY_PART_UPPER, absl::GetFlag(FLAGS_style_upper)},
+      {persona::v1::BODY_PART_HANDS, absl::GetFlag(FLAGS_style_hands)},
+      {persona::v1::BODY_PART_LOWER, absl::GetFlag(FLAGS_style_lower)}};
+  for (const auto& [part, path] : part_styles) {
+    if (path.empty()) continue;
+    persona::v1::PartStyle* part_style = options->add_part_styles();
+    part_style->set_part(part);
+    PERSONA_RETURN_IF_ERROR(ReadStyleReference(path, part_style->mutable_style()));
   }
   const std::string profile = absl::GetFlag(FLAGS_profile);
   if (profile == "quality") {

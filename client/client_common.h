@@ -29,6 +29,14 @@ double Percentile(std::vector<double> values, double p);
 // --rotation and --omit_face.
 absl::Status FillGenerationOptions(persona::v1::GenerationOptions* options);
 
+// Reads a style reference file into `reference` by its extension: .npz
+// (BEAT2) or .bvh. INVALID_ARGUMENT for another extension.
+absl::Status ReadStyleReference(const std::string& path, persona::v1::StyleReference* reference);
+
+// The styled parts a session's style comes from a reference for, as
+// lower-case names ("upper", "hands", "lower").
+std::vector<std::string> StyledPartNames(const persona::v1::SessionStarted& started);
+
 // True with --json: the command prints one JSON object as its last line.
 bool JsonOutput();
 

@@ -10,6 +10,7 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 #include "client/client_common.h"
@@ -162,12 +163,14 @@ int RunStream() {
   double first_frame_latency = -1;
   persona::v1::StreamSummary summary;
   std::string session_id;
+  std::vector<std::string> style_parts;
   absl::Status data_status;
   while (stream->Read(&response)) {
     const absl::Time now = absl::Now();
     if (response.has_started()) {
       output.Start(response.started());
       session_id = response.started().session_id();
+      style_parts = StyledPartNames(response.started());
     } else if (response.has_frames()) {
       for (const auto& frame : response.frames().frames()) {
         if (data_status.ok()) data_status = output.Add(frame);
@@ -210,9 +213,11 @@ int RunStream() {
   const double rtf = summary.audio_seconds() > 0 ? summary.compute_seconds() / summary.audio_seconds() : 0;
   std::fprintf(stderr,
                "session %s: %lld frames for %.2f s of audio -> %s\n"
-               "first-frame latency %.3f s, lag p50 %.3f s p95 %.3f s p99 %.3f s, real-time factor %.3f, wall %.2f s\n",
+               "first-frame latency %.3f s, lag p50 %.3f s p95 %.3f s p99 %.3f s, real-time factor %.3f, wall %.2f s\n"
+               "style from the reference: %s\n",
                session_id.c_str(), static_cast<long long>(output.frames()), duration, out_path.c_str(),
-               first_frame_latency, Percentile(lags, 50), Percentile(lags, 95), Percentile(lags, 99), rtf, wall);
+               first_frame_latency, Percentile(lags, 50), Percentile(lags, 95), Percentile(lags, 99), rtf, wall,
+               style_parts.empty() ? "none (the speaker's own style)" : absl::StrJoin(style_parts, ", ").c_str());
   if (JsonOutput()) {
     nlohmann::json json = {{"command", "stream"},
                            {"session_id", session_id},
@@ -225,6 +230,7 @@ int RunStream() {
                            {"realtime_factor", rtf},
                            {"server_compute_seconds", summary.compute_seconds()},
                            {"wall_seconds", wall},
+                           {"style_parts", style_parts},
                            {"out", out_path}};
     std::printf("%s\n", json.dump().c_str());
   }

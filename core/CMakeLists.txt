@@ -100,10 +100,12 @@ target_link_libraries(persona_audio
   PRIVATE persona_npy PkgConfig::SNDFILE PkgConfig::SAMPLERATE PkgConfig::FFTW3F)
 add_library(persona::audio ALIAS persona_audio)
 
-# persona_data: BEAT2 dataset loading (TextGrid, phones, sem, split csv) and
-# the synthetic BEAT2-layout generator for tests.
+# persona_data: BEAT2 dataset loading (TextGrid, phones, sem, split csv),
+# importers of other sources (TalkSHOW npz, BVH mocap retargeted to SMPL-X)
+# and the synthetic BEAT2-layout generator for tests.
 add_library(persona_data STATIC
   data/beat2_dataset.cc
+  data/bvh.cc
   data/phonemes.cc
   data/sem_file.cc
   data/synthetic_dataset.cc
@@ -111,7 +113,9 @@ add_library(persona_data STATIC
   data/textgrid.cc)
 persona_target_defaults(persona_data)
 target_compile_options(persona_data PRIVATE ${PERSONA_FUZZ_INSTRUMENT})
-target_link_libraries(persona_data PUBLIC persona_motion persona_audio persona_npy persona_util)
+target_link_libraries(persona_data
+  PUBLIC persona_motion persona_audio persona_npy persona_util
+  PRIVATE absl::flat_hash_map)
 add_library(persona::data ALIAS persona_data)
 
 # persona_engine: the streaming engine (sessions, sliding windows, overlap-

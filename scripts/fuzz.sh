@@ -15,7 +15,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="${PERSONA_FUZZ_BUILD_DIR:-$root/build-fuzz}"
 seconds="${PERSONA_FUZZ_SECONDS:-20}"
 jobs="${PERSONA_JOBS:-$(nproc)}"
-targets=(npz_fuzzer beat2_npz_fuzzer talkshow_npz_fuzzer textgrid_fuzzer sem_file_fuzzer pcm_decoder_fuzzer)
+targets=(npz_fuzzer beat2_npz_fuzzer talkshow_npz_fuzzer bvh_fuzzer textgrid_fuzzer sem_file_fuzzer pcm_decoder_fuzzer)
 
 export CCACHE_DIR="${CCACHE_DIR:-$root/.cache/ccache}"
 lock=()

@@ -30,7 +30,7 @@ if(PERSONA_EMBEDS_MODEL)
   target_compile_definitions(persona_server_lib PRIVATE PERSONA_HAS_EMBEDDED_MODEL)
 endif()
 target_link_libraries(persona_server_lib PUBLIC
-  persona::proto persona::engine persona::model persona::util
+  persona::proto persona::engine persona::model persona::data persona::util
   gRPC::grpc++ gRPC::grpc++_reflection
   prometheus-cpp::core
   absl::flags absl::random_random absl::str_format absl::status absl::statusor)

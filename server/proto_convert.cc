@@ -1,9 +1,13 @@
 #include "server/proto_convert.h"
 
 #include <cmath>
+#include <optional>
+#include <string>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "core/data/bvh.h"
+#include "core/data/imported_motion.h"
 #include "core/motion/motion_clip.h"
 #include "core/motion/rotation.h"
 #include "core/motion/smplx_layout.h"
@@ -44,21 +48,21 @@ void AppendJoints(const float* poses, int first, int count, bool rot6d,
   }
 }
 
-absl::StatusOr<motion::MotionClip> ClipFromProto(const persona::v1::SmplxClip& proto) {
+absl::StatusOr<motion::MotionClip> ClipFromProto(const persona::v1::SmplxClip& proto, absl::string_view field) {
   const int64_t frames = proto.num_frames();
-  if (frames <= 0) return absl::InvalidArgumentError("style.clip.num_frames must be > 0");
+  if (frames <= 0) return absl::InvalidArgumentError(absl::StrCat(field, ".num_frames must be > 0"));
   if (proto.poses_size() != frames * motion::kPoseDims) {
-    return absl::InvalidArgumentError(absl::StrCat("style.clip.poses has ", proto.poses_size(), " values, expected ",
+    return absl::InvalidArgumentError(absl::StrCat(field, ".poses has ", proto.poses_size(), " values, expected ",
                                                    frames, " x ", motion::kPoseDims));
   }
   if (proto.expressions_size() != 0 && proto.expressions_size() != frames * motion::kNumExpressions) {
-    return absl::InvalidArgumentError(absl::StrCat("style.clip.expressions has ", proto.expressions_size(),
+    return absl::InvalidArgumentError(absl::StrCat(field, ".expressions has ", proto.expressions_size(),
                                                    " values, expected 0 or ", frames, " x ",
                                                    motion::kNumExpressions));
   }
   if (proto.transl_size() != 0 && proto.transl_size() != frames * 3) {
     return absl::InvalidArgumentError(
-        absl::StrCat("style.clip.transl has ", proto.transl_size(), " values, expected 0 or ", frames, " x 3"));
+        absl::StrCat(field, ".transl has ", proto.transl_size(), " values, expected 0 or ", frames, " x 3"));
   }
   motion::MotionClip clip;
   clip.num_frames = static_cast<int>(frames);
@@ -77,6 +81,135 @@ absl::StatusOr<motion::MotionClip> ClipFromProto(const persona::v1::SmplxClip& p
   return clip;
 }
 
+// Whether any frame of `clip` rotates a joint of `part`: a part at rest
+// throughout was not captured by the clip's source.
+bool Captures(const motion::MotionClip& clip, motion::BodyPart part) {
+  for (int t = 0; t < clip.num_frames; ++t) {
+    for (int joint : motion::PartJoints(part)) {
+      const float* rotation = clip.poses.data() + static_cast<size_t>(t) * motion::kPoseDims + 3 * joint;
+      if (rotation[0] != 0 || rotation[1] != 0 || rotation[2] != 0) return true;
+    }
+  }
+  return false;
+}
+
+// The clip of a style reference and the styled parts it captures.
+absl::StatusOr<model::StyleReference> StyleReferenceFromProto(const persona::v1::StyleReference& proto,
+                                                              absl::string_view field, const ServerOptions& limits) {
+  data::ImportedMotion imported;
+  switch (proto.source_case()) {
+    case persona::v1::StyleReference::kBeat2Npz: {
+      auto clip = motion::ReadBeat2NpzBytes(proto.beat2_npz(), absl::StrCat(field, ".beat2_npz"));
+      if (!clip.ok()) return absl::InvalidArgumentError(clip.status().message());
+      imported.clip = *std::move(clip);
+      break;
+    }
+    case persona::v1::StyleReference::kClip: {
+      PERSONA_ASSIGN_OR_RETURN(imported.clip, ClipFromProto(proto.clip(), absl::StrCat(field, ".clip")));
+      break;
+    }
+    case persona::v1::StyleReference::kBvh: {
+      data::BvhLimits bvh_limits;
+      bvh_limits.max_frames = 4 * limits.max_style_frames;  // Up to 120 fps before resampling.
+      auto bvh = data::ReadBvhBytes(proto.bvh(), absl::StrCat(field, ".bvh"), bvh_limits);
+      if (!bvh.ok()) return absl::InvalidArgumentError(bvh.status().message());
+      imported = *std::move(bvh);
+      break;
+    }
+    case persona::v1::StyleReference::SOURCE_NOT_SET:
+      return absl::InvalidArgumentError(absl::StrCat(field, " has no beat2_npz, clip or bvh"));
+  }
+  const motion::MotionClip& clip = imported.clip;
+  if (absl::Status valid = clip.Validate(field); !valid.ok()) return absl::InvalidArgumentError(valid.message());
+  if (clip.num_frames < 4 || clip.num_frames > limits.max_style_frames) {
+    return absl::InvalidArgumentError(absl::StrCat(field, " has ", clip.num_frames, " frames (30 fps); allowed 4..",
+                                                   limits.max_style_frames));
+  }
+  model::StyleReference reference;
+  for (int part = 0; part < motion::kNumBodyParts; ++part) {
+    const auto body_part = static_cast<motion::BodyPart>(part);
+    reference.parts[part] = model::kAllStyledParts[part] && imported.Known(body_part) && Captures(clip, body_part);
+  }
+  reference.clip = std::move(imported.clip);
+  return reference;
+}
+
+// The engine's part for a styled proto part; nullopt for the face or an
+// unknown value.
+std::optional<motion::BodyPart> StyledPartFromProto(persona::v1::BodyPart part) {
+  switch (part) {
+    case persona::v1::BODY_PART_UPPER:
+      return motion::BodyPart::kUpper;
+    case persona::v1::BODY_PART_HANDS:
+      return motion::BodyPart::kHands;
+    case persona::v1::BODY_PART_LOWER:
+      return motion::BodyPart::kLower;
+    default:
+      return std::nullopt;
+  }
+}
+
+persona::v1::BodyPart ToProto(motion::BodyPart part) {
+  switch (part) {
+    case motion::BodyPart::kUpper:
+      return persona::v1::BODY_PART_UPPER;
+    case motion::BodyPart::kHands:
+      return persona::v1::BODY_PART_HANDS;
+    case motion::BodyPart::kLower:
+      return persona::v1::BODY_PART_LOWER;
+    case motion::BodyPart::kFace:
+      return persona::v1::BODY_PART_FACE;
+  }
+  return persona::v1::BODY_PART_UNSPECIFIED;
+}
+
+// Style references in the order EncodeStyles reads them: part_styles first
+// (each driving its one part), then `style` for the parts left.
+absl::Status ApplyStyles(const persona::v1::GenerationOptions& proto, const ServerOptions& limits,
+                         engine::SessionOptions* options) {
+  model::StyledParts taken{};
+  for (int i = 0; i < proto.part_styles_size(); ++i) {
+    const persona::v1::PartStyle& part_style = proto.part_styles(i);
+    const std::string field = absl::StrCat("part_styles[", i, "]");
+    const std::optional<motion::BodyPart> part = StyledPartFromProto(part_style.part());
+    if (!part) {
+      return absl::InvalidArgumentError(absl::StrCat(field, ".part is ", persona::v1::BodyPart_Name(part_style.part()),
+                                                     "; a styled part is BODY_PART_UPPER, _HANDS or _LOWER"));
+    }
+    const int index = static_cast<int>(*part);
+    if (taken[index]) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".part ", persona::v1::BodyPart_Name(part_style.part()), " is listed twice"));
+    }
+    PERSONA_ASSIGN_OR_RETURN(model::StyleReference reference,
+                             StyleReferenceFromProto(part_style.style(), absl::StrCat(field, ".style"), limits));
+    if (!reference.parts[index]) {
+      return absl::InvalidArgumentError(absl::StrCat(field, ".style does not capture ",
+                                                     persona::v1::BodyPart_Name(part_style.part()),
+                                                     " (its rotations rest in every frame, or its source has none)"));
+    }
+    reference.parts = {};
+    reference.parts[index] = true;
+    taken[index] = true;
+    options->style_references.push_back(std::move(reference));
+  }
+  if (proto.has_style()) {
+    PERSONA_ASSIGN_OR_RETURN(model::StyleReference reference, StyleReferenceFromProto(proto.style(), "style", limits));
+    bool captures_any = false;
+    for (int part = 0; part < motion::kNumBodyParts; ++part) captures_any = captures_any || reference.parts[part];
+    if (!captures_any) {
+      return absl::InvalidArgumentError("style captures no styled part (every rotation rests in every frame)");
+    }
+    bool drives_any = false;
+    for (int part = 0; part < motion::kNumBodyParts; ++part) {
+      reference.parts[part] = reference.parts[part] && !taken[part];
+      drives_any = drives_any || reference.parts[part];
+    }
+    if (drives_any) options->style_references.push_back(std::move(reference));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status ApplyGenerationOptions(const persona::v1::GenerationOptions& proto, const engine::Engine& engine,
@@ -90,29 +223,7 @@ absl::Status ApplyGenerationOptions(const persona::v1::GenerationOptions& proto,
     return absl::InvalidArgumentError(absl::StrCat("unknown speaker_id '", speaker, "'; this model knows: ",
                                                    absl::StrJoin(known, ", ")));
   }
-  switch (proto.style().source_case()) {
-    case persona::v1::StyleReference::kBeat2Npz: {
-      auto clip = motion::ReadBeat2NpzBytes(proto.style().beat2_npz(), "style.beat2_npz");
-      if (!clip.ok()) return absl::InvalidArgumentError(clip.status().message());
-      options->style_clip = *std::move(clip);
-      break;
-    }
-    case persona::v1::StyleReference::kClip: {
-      PERSONA_ASSIGN_OR_RETURN(options->style_clip, ClipFromProto(proto.style().clip()));
-      break;
-    }
-    case persona::v1::StyleReference::SOURCE_NOT_SET:
-      break;
-  }
-  if (options->style_clip.has_value()) {
-    if (absl::Status valid = options->style_clip->Validate("style"); !valid.ok()) {
-      return absl::InvalidArgumentError(valid.message());
-    }
-    if (options->style_clip->num_frames < 4 || options->style_clip->num_frames > limits.max_style_frames) {
-      return absl::InvalidArgumentError(absl::StrCat("style clip has ", options->style_clip->num_frames,
-                                                     " frames; allowed 4..", limits.max_style_frames));
-    }
-  }
+  PERSONA_RETURN_IF_ERROR(ApplyStyles(proto, limits, options));
   if (proto.profile() == persona::v1::PROFILE_UNSPECIFIED || proto.profile() == persona::v1::PROFILE_QUALITY) {
     options->profile = engine.Profile(engine::ProfileKind::kQuality);
   } else if (proto.profile() == persona::v1::PROFILE_LOW_LATENCY) {
@@ -192,6 +303,14 @@ persona::v1::SessionStarted MakeSessionStarted(const std::string& session_id, co
   started.set_profile(ToProto(options.profile.kind));
   started.set_window_frames(options.profile.plan.window_frames);
   started.set_hop_frames(options.profile.plan.hop_frames);
+  for (motion::BodyPart part : motion::kAllBodyParts) {
+    for (const model::StyleReference& reference : options.style_references) {
+      if (reference.parts[static_cast<int>(part)]) {
+        started.add_style_parts(ToProto(part));
+        break;
+      }
+    }
+  }
   return started;
 }
 

@@ -21,7 +21,8 @@ absl::StatusOr<engine::SessionOptions> SessionOptionsFromProto(const persona::v1
                                                                const engine::Engine& engine,
                                                                const ServerOptions& limits);
 
-// Fills speaker, style, profile and seed of `options` from `proto`.
+// Fills speaker, style references (style and part_styles, imported and
+// checked: errors name the field), profile and seed of `options` from `proto`.
 absl::Status ApplyGenerationOptions(const persona::v1::GenerationOptions& proto, const engine::Engine& engine,
                                     const ServerOptions& limits, engine::SessionOptions* options);
 

@@ -277,7 +277,7 @@ class SessionStream : public engine::FrameSink,
     persona::v1::SessionStarted started = MakeSessionStarted(id, *context_->engine, options, output);
     const std::string profile(options.profile.name());
     const int speaker = options.speaker_index;
-    const bool has_style = options.style_clip.has_value();
+    const bool has_style = !options.style_references.empty();
     const int rate = options.audio.sample_rate_hz;
     auto session = context_->engine->OpenSession(std::move(options), self);
     if (!session.ok()) return session.status();

@@ -106,6 +106,7 @@ persona_add_tests(audio_tests
 persona_add_tests(data_tests
   SOURCES
     core/data/beat2_dataset_test.cc
+    core/data/bvh_test.cc
     core/data/phonemes_test.cc
     core/data/sem_file_test.cc
     core/data/synthetic_dataset_test.cc

@@ -10,25 +10,13 @@
 #ifndef PERSONA_CORE_DATA_TALKSHOW_H_
 #define PERSONA_CORE_DATA_TALKSHOW_H_
 
-#include <array>
 #include <string>
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
-#include "core/motion/motion_clip.h"
-#include "core/motion/smplx_layout.h"
+#include "core/data/imported_motion.h"
 
 namespace persona::data {
-
-// A clip from a source that does not capture every body part, and which of
-// its parts hold real motion (indexed by motion::BodyPart). Parts that are
-// not known hold the rest pose and must not be learnt from.
-struct ImportedMotion {
-  motion::MotionClip clip;
-  std::array<bool, motion::kNumBodyParts> part_known{true, true, true, true};
-
-  bool Known(motion::BodyPart part) const { return part_known[static_cast<int>(part)]; }
-};
 
 // The clip in BEAT2's layout and frame: the root rotation and translation
 // turned from camera space into BEAT2's (y up, the subject facing +z) by a

@@ -21,8 +21,8 @@ absl::Status ValidateSessionOptions(const SessionOptions& options, const model::
   if (options.profile.plan.window_frames != config.window_frames) {
     return absl::InvalidArgumentError("profile window does not match the model's window");
   }
-  if (options.style_clip.has_value()) {
-    PERSONA_RETURN_IF_ERROR(Annotate(options.style_clip->Validate("style reference"), "style reference"));
+  for (const model::StyleReference& reference : options.style_references) {
+    PERSONA_RETURN_IF_ERROR(Annotate(reference.clip.Validate("style reference"), "style reference"));
   }
   return absl::OkStatus();
 }

@@ -69,11 +69,12 @@ absl::Status InferenceWorker::SubmitWindow(uint64_t owner, model::WindowRequest 
   return Enqueue(std::move(job));
 }
 
-absl::Status InferenceWorker::SubmitStyle(uint64_t owner, motion::MotionClip clip, StyleCallback done) {
+absl::Status InferenceWorker::SubmitStyle(uint64_t owner, std::vector<model::StyleReference> references,
+                                          StyleCallback done) {
   Job job;
   job.owner = owner;
   job.is_style = true;
-  job.clip = std::move(clip);
+  job.style_references = std::move(references);
   job.style_done = std::move(done);
   return Enqueue(std::move(job));
 }
@@ -144,7 +145,7 @@ void InferenceWorker::Run() {
     }
     if (observer_ != nullptr) observer_->OnQueueDepth(depth);
     if (batch.front().is_style) {
-      batch.front().style_done(model_->EncodeStyle(batch.front().clip));
+      batch.front().style_done(model_->EncodeStyles(batch.front().style_references));
     } else {
       RunWindows(std::move(batch));
     }

@@ -59,7 +59,7 @@ class InferenceWorker {
   // Queues a window of session `owner`. RESOURCE_EXHAUSTED when the queue is
   // full, UNAVAILABLE when stopping; the callback is then never called.
   absl::Status SubmitWindow(uint64_t owner, model::WindowRequest request, WindowCallback done);
-  absl::Status SubmitStyle(uint64_t owner, motion::MotionClip clip, StyleCallback done);
+  absl::Status SubmitStyle(uint64_t owner, std::vector<model::StyleReference> references, StyleCallback done);
 
   // Drops `owner`'s queued jobs without calling their callbacks. A job already
   // in the model still calls back (the owner ignores it).
@@ -79,7 +79,7 @@ class InferenceWorker {
     uint64_t owner = 0;
     bool is_style = false;
     model::WindowRequest request;
-    motion::MotionClip clip;
+    std::vector<model::StyleReference> style_references;
     WindowCallback window_done;
     StyleCallback style_done;
     absl::Time enqueued;

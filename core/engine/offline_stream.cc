@@ -110,7 +110,7 @@ absl::StatusOr<std::vector<std::vector<OutputFrame>>> RunOfflineStreams(Engine& 
     options.audio.sample_rate_hz = audio::kSampleRateHz;
     options.audio.encoding = audio::PcmEncoding::kF32le;
     options.speaker_index = streams[i].speaker_index;
-    options.style_clip = streams[i].style_clip;
+    options.style_references = streams[i].style_references;
     options.profile = streams[i].profile;
     options.seed = streams[i].seed;
     running[i].sink = std::make_shared<CollectingSink>(wakeups);

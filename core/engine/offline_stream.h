@@ -21,7 +21,7 @@ struct OfflineStream {
   std::vector<float> samples_16k;  // Mono, 16 kHz.
   std::vector<WordTiming> words;   // Optional transcript.
   int speaker_index = 0;
-  std::optional<motion::MotionClip> style_clip;
+  std::vector<model::StyleReference> style_references;
   StreamProfile profile;
   uint64_t seed = 0;
 };

@@ -56,7 +56,9 @@ struct WordTiming {
 struct SessionOptions {
   AudioFormat audio;
   int speaker_index = 0;
-  std::optional<motion::MotionClip> style_clip;  // Encoded once, on the worker.
+  // Clips whose style the styled parts follow (see GestureModel::EncodeStyles);
+  // empty: the speaker's own style. Encoded once, on the worker.
+  std::vector<model::StyleReference> style_references;
   StreamProfile profile;
   uint64_t seed = 0;
 };

@@ -28,6 +28,17 @@ class StyleCondition {
   virtual ~StyleCondition() = default;
 };
 
+// The parts a style reference gives the style of (indexed by
+// motion::BodyPart). The face has no style layers: it is never styled.
+using StyledParts = std::array<bool, motion::kNumBodyParts>;
+inline constexpr StyledParts kAllStyledParts = {true, true, true, false};
+
+// A clip whose gestural style some parts follow.
+struct StyleReference {
+  motion::MotionClip clip;
+  StyledParts parts = kAllStyledParts;
+};
+
 // One window of one session.
 struct WindowRequest {
   int speaker_index = 0;
@@ -86,10 +97,19 @@ class GestureModel {
   // features), where the avatar settles in long silences.
   virtual std::vector<float> RestPose(int index) const = 0;
 
-  // Encodes a reference clip's style once per session. INVALID_ARGUMENT for
-  // a clip too short (< 4 frames) or too long for the model.
-  virtual absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(
-      const motion::MotionClip& clip) = 0;
+  // Encodes a session's style references once: each styled part (upper,
+  // hands, lower) takes its style from the first reference that drives it;
+  // parts none drives keep the speaker's own style. INVALID_ARGUMENT for no
+  // references, a reference that drives no styled part, or a clip too short
+  // (< 4 frames).
+  virtual absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyles(
+      absl::Span<const StyleReference> references) = 0;
+
+  // One clip driving every styled part.
+  absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(const motion::MotionClip& clip) {
+    const StyleReference reference{clip, kAllStyledParts};
+    return EncodeStyles(absl::MakeConstSpan(&reference, 1));
+  }
 
   // Generates a batch of windows in one pass through each network. Results
   // are in request order; a batched call equals per-request calls with the

@@ -26,13 +26,18 @@ namespace {
 constexpr int kMelBins = 80;
 constexpr int kMaxStyleFrames = 30 * 120;  // Two minutes of reference motion.
 
+// Global style tokens per styled part, and which parts the references
+// drove (the others take the speaker's own style at generation).
 class TorchStyleCondition : public StyleCondition {
  public:
-  explicit TorchStyleCondition(torch::Tensor global_style) : global_style_(std::move(global_style)) {}
+  TorchStyleCondition(torch::Tensor global_style, StyledParts driven)
+      : global_style_(std::move(global_style)), driven_(driven) {}
   const torch::Tensor& global_style() const { return global_style_; }  // (3, d), CPU float
+  bool drives(int part) const { return driven_[part]; }
 
  private:
   torch::Tensor global_style_;
+  StyledParts driven_;
 };
 
 // Runs libtorch's operators on the calling thread alone while in scope (when
@@ -103,22 +108,45 @@ class TorchGestureModel : public GestureModel {
     return index >= 0 && index < static_cast<int>(rest_poses_.size()) ? rest_poses_[index] : std::vector<float>();
   }
 
-  absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(
-      const motion::MotionClip& clip) override {
-    PERSONA_RETURN_IF_ERROR(clip.Validate("style reference"));
-    const int usable = std::min(clip.num_frames, kMaxStyleFrames) / 4 * 4;
-    if (usable < 4) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("style reference has ", clip.num_frames, " frames; at least 4 are needed"));
+  absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyles(
+      absl::Span<const StyleReference> references) override {
+    if (references.empty()) return absl::InvalidArgumentError("no style reference");
+    std::vector<motion::FeatureSequence> features(references.size());
+    for (size_t i = 0; i < references.size(); ++i) {
+      const std::string name = references.size() == 1 ? "style reference" : absl::StrCat("style reference ", i);
+      const motion::MotionClip& clip = references[i].clip;
+      PERSONA_RETURN_IF_ERROR(clip.Validate(name));
+      if (clip.num_frames < 4) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(name, " has ", clip.num_frames, " frames; at least 4 are needed"));
+      }
+      bool drives_any = false;
+      for (int part = 0; part < nn::kNumStyledParts; ++part) drives_any = drives_any || references[i].parts[part];
+      if (!drives_any) return absl::InvalidArgumentError(absl::StrCat(name, " drives no styled part"));
+      features[i] = motion::ClipToFeatures(clip);
     }
-    motion::FeatureSequence features = motion::ClipToFeatures(clip);
     try {
       torch::InferenceMode guard;
-      auto tensor = torch::from_blob(features.values.data(), {1, usable, motion::kFrameFeatureDims},
-                                     torch::kFloat32)
-                        .to(device_);
-      auto global = EncodeGlobalStyle(net_, net_->Normalize(tensor));
-      return std::make_shared<TorchStyleCondition>(global.squeeze(0).to(torch::kCPU, torch::kFloat32).clone());
+      std::vector<torch::Tensor> parts(nn::kNumStyledParts);
+      StyledParts driven{};
+      for (size_t i = 0; i < references.size(); ++i) {
+        const int usable = std::min(references[i].clip.num_frames, kMaxStyleFrames) / 4 * 4;
+        auto tensor = torch::from_blob(features[i].values.data(), {1, usable, motion::kFrameFeatureDims},
+                                       torch::kFloat32)
+                          .to(device_);
+        auto global = EncodeGlobalStyle(net_, net_->Normalize(tensor)).squeeze(0).to(torch::kCPU, torch::kFloat32);
+        for (int part = 0; part < nn::kNumStyledParts; ++part) {
+          if (driven[part] || !references[i].parts[part]) continue;
+          parts[part] = global[part].clone();
+          driven[part] = true;
+        }
+      }
+      // Undriven rows are placeholders; generation uses the speaker's style.
+      const int first_driven = static_cast<int>(std::find(driven.begin(), driven.end(), true) - driven.begin());
+      for (int part = 0; part < nn::kNumStyledParts; ++part) {
+        if (!driven[part]) parts[part] = torch::zeros_like(parts[first_driven]);
+      }
+      return std::make_shared<TorchStyleCondition>(torch::stack(parts), driven);
     } catch (const std::exception& e) {
       return absl::InternalError(absl::StrCat("style encoding failed: ", e.what()));
     }
@@ -287,7 +315,14 @@ class TorchGestureModel : public GestureModel {
         }
         speakers.push_back(r.speaker_index);
         if (r.style != nullptr) {
-          styles.push_back(static_cast<const TorchStyleCondition*>(r.style.get())->global_style());
+          const auto* style = static_cast<const TorchStyleCondition*>(r.style.get());
+          auto global = style->global_style();
+          for (int part = 0; part < nn::kNumStyledParts; ++part) {
+            if (style->drives(part)) continue;
+            if (global.is_same(style->global_style())) global = global.clone();
+            global[part].copy_(net_->default_style[r.speaker_index][part].to(torch::kCPU, torch::kFloat32));
+          }
+          styles.push_back(global);
           has_style.push_back(true);
         } else {
           const bool speaker_style = c.speakers[r.speaker_index].has_default_style;

@@ -14,6 +14,7 @@
 #include "core/motion/motion_clip.h"
 #include "core/util/file_io.h"
 #include "nlohmann/json.hpp"
+#include "tests/testing/bvh_rig.h"
 #include "tests/testing/fixtures.h"
 #include "tests/testing/random_model.h"
 #include "tests/testing/subprocess.h"
@@ -146,6 +147,24 @@ TEST_F(ClientTest, StreamHonoursSeedAndOutputOptions) {
   }
 }
 
+// A BVH reference and a part's own reference go from files to the server,
+// which reports the parts that follow a reference.
+TEST_F(ClientTest, StreamTakesBvhAndPartWiseStyleReferences) {
+  const std::string wav = WriteAudio("talk.wav", 1.0, 16000, 1);
+  ASSERT_TRUE(WriteStringToFile(dir_ + "/rig.bvh", testing::MinimalRigBvh(90, false)).ok());
+  ASSERT_TRUE(WriteStringToFile(dir_ + "/fingers.BVH", testing::MinimalRigBvh(90, true)).ok());
+  testing::CommandResult result =
+      Client({"stream", "--audio=" + wav, "--out=" + dir_ + "/styled.npz", "--as_fast_as_possible", "--json",
+              "--style=" + dir_ + "/rig.bvh", "--style_hands=" + dir_ + "/fingers.BVH"});
+  ASSERT_EQ(result.exit_code, 0) << result.stderr_text;
+  EXPECT_THAT(result.stderr_text, HasSubstr("style from the reference: upper, hands, lower"));
+  const nlohmann::json summary = LastJsonLine(result.stdout_text);
+  EXPECT_EQ(summary["style_parts"], nlohmann::json({"upper", "hands", "lower"}));
+  result = Client({"stream", "--audio=" + wav, "--out=" + dir_ + "/plain.npz", "--as_fast_as_possible"});
+  ASSERT_EQ(result.exit_code, 0) << result.stderr_text;
+  EXPECT_THAT(result.stderr_text, HasSubstr("style from the reference: none (the speaker's own style)"));
+}
+
 TEST_F(ClientTest, GenerateDoesAFolderAndAResumedRunSkipsFinishedFiles) {
   fs::create_directories(dir_ + "/in");
   WriteAudio("in/one.wav", 3.0, 16000, 1);
@@ -196,6 +215,7 @@ TEST_F(ClientTest, BadInputFailsWithAMessageNamingWhatIsWrong) {
   std::filesystem::create_directories(dir_ + "/twins");
   WriteAudio("twins/talk.wav", 1.0, 16000, 1);
   WriteAudio("twins/talk.flac", 1.0, 16000, 1, audio::AudioFileFormat::kFlac);
+  ASSERT_TRUE(WriteStringToFile(dir_ + "/bad.bvh", "not a bvh").ok());
   struct Case {
     std::vector<std::string> args;
     int exit_code;
@@ -210,8 +230,12 @@ TEST_F(ClientTest, BadInputFailsWithAMessageNamingWhatIsWrong) {
        1,
        "nobody"},
       {{"stream", "--audio=" + wav, "--out=" + dir_ + "/x.npz", "--style=" + wav, "--as_fast_as_possible"},
+       2,
+       "a style reference is a BEAT2 .npz or a .bvh file, not '.wav'"},
+      {{"stream", "--audio=" + wav, "--out=" + dir_ + "/x.npz", "--style=" + dir_ + "/bad.bvh",
+        "--as_fast_as_possible"},
        1,
-       "INVALID_ARGUMENT"},
+       "style.bvh:1: expected 'HIERARCHY'"},
       {{"generate", "--audio=" + dir_ + "/nowhere", "--out=" + dir_ + "/out"}, 1, "nowhere"},
       {{"generate", "--audio=" + dir_ + "/twins", "--out=" + dir_ + "/twins_out"}, 2, "would both write talk.npz"},
       // Found before streaming, not after.

@@ -12,8 +12,10 @@
 #include "core/motion/motion_clip.h"
 #include "core/util/file_io.h"
 #include "core/util/npy.h"
+#include "tests/testing/bvh_rig.h"
 
 namespace {
+
 
 bool WriteSeeds(const std::string& dir, const std::string& fuzzer, const std::vector<std::string>& seeds) {
   const std::string target = dir + "/" + fuzzer;
@@ -54,6 +56,12 @@ int main(int argc, char** argv) {
   talkshow["betas"] = NpyArray::FromFloats({300}, std::vector<float>(300, 0.0f));
   talkshow["camera_transl"] = NpyArray::FromFloats({3}, std::vector<float>{0, 0, 5});
   ok = ok && WriteSeeds(dir, "talkshow_npz_fuzzer", {*persona::WriteNpzBytes(talkshow)});
+
+  ok = ok && WriteSeeds(dir, "bvh_fuzzer",
+                        {persona::testing::MinimalRigBvh(2, false), persona::testing::MinimalRigBvh(3, true),
+                         "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation "
+                                          "Zrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\nFrames: 1\n"
+                                          "Frame Time: 0.04\n1 2 3\n"});
 
   persona::data::TextGrid grid;
   grid.xmax = 1.5;

@@ -12,10 +12,12 @@
 
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <map>
 #include <thread>
 
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_replace.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
@@ -26,6 +28,7 @@
 #include "proto/persona/v1/gesture_service.grpc.pb.h"
 #include "server/server_app.h"
 #include "tests/server/generate_upload.h"
+#include "tests/testing/bvh_rig.h"
 #include "tests/testing/fixtures.h"
 #include "tests/testing/random_model.h"
 #include "tests/testing/status_matchers.h"
@@ -79,6 +82,7 @@ struct StreamOutcome {
   bool started = false;
   std::vector<uint64_t> indices;
   persona::v1::StreamSummary summary;
+  persona::v1::SessionStarted started_message;
 };
 
 // Sends `messages` (audio split in `chunk_bytes` pieces) and reads to the end.
@@ -95,7 +99,10 @@ StreamOutcome RunStream(persona::v1::GestureService::Stub& stub, const std::vect
   StreamOutcome outcome;
   StreamGesturesResponse response;
   while (stream->Read(&response)) {
-    if (response.has_started()) outcome.started = true;
+    if (response.has_started()) {
+      outcome.started = true;
+      outcome.started_message = response.started();
+    }
     for (const auto& frame : response.frames().frames()) outcome.indices.push_back(frame.index());
     if (response.has_summary()) outcome.summary = response.summary();
   }
@@ -250,6 +257,87 @@ TEST_F(ServerIntegrationTest, EachBadInputGetsItsCodeWhileAHealthyStreamComplete
   }
   healthy_thread.join();
   ExpectContiguous(healthy, 240);
+}
+
+// BVH references are retargeted on the server; each drives the styled parts
+// it captures (fingers only when the rig has them), part_styles override
+// `style` part by part, and SessionStarted says which parts follow a
+// reference. Bad references name the field (and line) at fault.
+TEST_F(ServerIntegrationTest, BvhAndPartWiseStylesReportTheirParts) {
+  using persona::v1::BODY_PART_HANDS;
+  using persona::v1::BODY_PART_LOWER;
+  using persona::v1::BODY_PART_UPPER;
+  const std::string with_fingers = testing::MinimalRigBvh(120, true);
+  const std::string no_fingers = testing::MinimalRigBvh(120, false);
+  auto parts_of = [](const StreamOutcome& outcome) {
+    return std::vector<int>(outcome.started_message.style_parts().begin(),
+                            outcome.started_message.style_parts().end());
+  };
+  StreamGesturesRequest bvh_style = Config();
+  bvh_style.mutable_config()->mutable_options()->mutable_style()->set_bvh(no_fingers);
+  StreamOutcome outcome = RunStream(*stub_, Chunked(bvh_style, S16(Tone(1.0)), 3200));
+  ExpectContiguous(outcome, 30);
+  EXPECT_EQ(parts_of(outcome), (std::vector<int>{BODY_PART_UPPER, BODY_PART_LOWER}));
+
+  StreamGesturesRequest mixed = Config();
+  mixed.mutable_config()->mutable_options()->mutable_style()->set_bvh(no_fingers);
+  auto* hands = mixed.mutable_config()->mutable_options()->add_part_styles();
+  hands->set_part(BODY_PART_HANDS);
+  hands->mutable_style()->set_bvh(with_fingers);
+  outcome = RunStream(*stub_, Chunked(mixed, S16(Tone(1.0)), 3200));
+  ExpectContiguous(outcome, 30);
+  EXPECT_EQ(parts_of(outcome), (std::vector<int>{BODY_PART_UPPER, BODY_PART_HANDS, BODY_PART_LOWER}));
+
+  outcome = RunStream(*stub_, Chunked(Config(), S16(Tone(1.0)), 3200));
+  ExpectContiguous(outcome, 30);
+  EXPECT_TRUE(parts_of(outcome).empty()) << "no reference: the speaker's own style";
+
+  struct Case {
+    std::string name;
+    std::function<void(persona::v1::GenerationOptions*)> set;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {"broken BVH", [](auto* o) { o->mutable_style()->set_bvh("HIERARCHY\nROOT Hips\n{\nOFFSET 0 nope"); },
+       "style.bvh:4: expected a finite number"},
+      {"rig without arms",
+       [&](auto* o) { o->mutable_style()->set_bvh(absl::StrReplaceAll(no_fingers, {{"ForeArm", "Elbow"}})); },
+       "style.bvh: cannot map SMPL-X joints left_elbow"},
+      {"hands from a rig without fingers",
+       [&](auto* o) {
+         auto* p = o->add_part_styles();
+         p->set_part(BODY_PART_HANDS);
+         p->mutable_style()->set_bvh(no_fingers);
+       },
+       "part_styles[0].style does not capture BODY_PART_HANDS"},
+      {"face style",
+       [&](auto* o) {
+         auto* p = o->add_part_styles();
+         p->set_part(persona::v1::BODY_PART_FACE);
+         p->mutable_style()->set_bvh(no_fingers);
+       },
+       "part_styles[0].part is BODY_PART_FACE"},
+      {"a part twice",
+       [&](auto* o) {
+         for (int i = 0; i < 2; ++i) {
+           auto* p = o->add_part_styles();
+           p->set_part(BODY_PART_LOWER);
+           p->mutable_style()->set_bvh(no_fingers);
+         }
+       },
+       "part_styles[1].part BODY_PART_LOWER is listed twice"},
+      {"empty part style", [](auto* o) { o->add_part_styles()->set_part(BODY_PART_UPPER); },
+       "part_styles[0].style has no beat2_npz, clip or bvh"},
+      {"too long", [](auto* o) { o->mutable_style()->set_bvh(testing::MinimalRigBvh(30 * 60 * 10, false)); },
+       "Frames is 18000; allowed 1..14400"},
+  };
+  for (const Case& c : cases) {
+    StreamGesturesRequest config = Config();
+    c.set(config.mutable_config()->mutable_options());
+    outcome = RunStream(*stub_, {config});
+    EXPECT_EQ(outcome.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << c.name;
+    EXPECT_THAT(outcome.status.error_message(), HasSubstr(c.message)) << c.name;
+  }
 }
 
 TEST_F(ServerIntegrationTest, IdleStreamsEndWithDeadlineExceeded) {

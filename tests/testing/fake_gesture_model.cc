@@ -42,12 +42,14 @@ std::vector<float> FakeGestureModel::RestPose(int index) const {
   return features;
 }
 
-absl::StatusOr<std::shared_ptr<const model::StyleCondition>> FakeGestureModel::EncodeStyle(
-    const motion::MotionClip& clip) {
+absl::StatusOr<std::shared_ptr<const model::StyleCondition>> FakeGestureModel::EncodeStyles(
+    absl::Span<const model::StyleReference> references) {
   if (options_.style_gate != nullptr) options_.style_gate->WaitForNotification();
   absl::MutexLock lock(&log_->mu);
   ++log_->style_encodings;
-  if (clip.num_frames < 4) return absl::InvalidArgumentError("style reference needs at least 4 frames");
+  for (const model::StyleReference& reference : references) {
+    if (reference.clip.num_frames < 4) return absl::InvalidArgumentError("style reference needs at least 4 frames");
+  }
   return std::make_shared<FakeStyle>();
 }
 

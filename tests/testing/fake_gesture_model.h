@@ -34,7 +34,7 @@ class FakeGestureModel : public model::GestureModel {
     float jitter = 0.0f;  // Amplitude of per-frame noise on the body rotations.
     int num_speakers = 2;
     bool record_calls = true;  // Keep every request in log() (off for long streams).
-    // EncodeStyle waits until this is notified (when set): tests decide
+    // EncodeStyles waits until this is notified (when set): tests decide
     // when a style reference finishes encoding. Must outlive the model.
     absl::Notification* style_gate = nullptr;
     // Requests with this speaker index fail the call (INVALID_ARGUMENT), as
@@ -59,8 +59,8 @@ class FakeGestureModel : public model::GestureModel {
   }
   // The identity rotation everywhere, a closed jaw and no expression.
   std::vector<float> RestPose(int index) const override;
-  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyle(
-      const motion::MotionClip& clip) override;
+  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyles(
+      absl::Span<const model::StyleReference> references) override;
   absl::StatusOr<std::vector<model::WindowResult>> GenerateWindows(
       absl::Span<const model::WindowRequest> requests, model::BatchTimings* timings) override;
 

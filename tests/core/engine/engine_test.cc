@@ -445,7 +445,7 @@ TEST(EngineTest, AStyleEncodedIntoAFullQueueEndsItsSessionWithTheError) {
   EngineHarness harness(fake, options);
   absl::Cleanup open_gate = [&] { OpenGate(style_gate); };  // Before the worker joins, whatever fails.
   SessionOptions styled_options = harness.Options();
-  styled_options.style_clip = motion::ZeroMotionClip(60);
+  styled_options.style_references = {{motion::ZeroMotionClip(60)}};
   auto styled_sink = std::make_shared<RecordingSink>();
   auto other_sink = std::make_shared<RecordingSink>();
   auto styled = *harness.engine->OpenSession(styled_options, styled_sink);
@@ -471,7 +471,7 @@ TEST(EngineTest, AudioPausesWhileTheStyleIsStillBeingEncoded) {
   EngineHarness harness(fake);
   absl::Cleanup open_gate = [&] { OpenGate(style_gate); };
   SessionOptions options = harness.Options();
-  options.style_clip = motion::ZeroMotionClip(60);
+  options.style_references = {{motion::ZeroMotionClip(60)}};
   auto sink = std::make_shared<RecordingSink>();
   auto session = *harness.engine->OpenSession(options, sink);
   // 35 s at once, past max_buffered_audio_seconds (30), before any window
@@ -562,7 +562,7 @@ TEST(EngineTest, NoSessionStarvesUnderLoad) {
 TEST(EngineTest, StyleReferenceIsEncodedOncePerSession) {
   EngineHarness harness;
   auto options = harness.Options();
-  options.style_clip = motion::ZeroMotionClip(60);
+  options.style_references = {{motion::ZeroMotionClip(60)}};
   auto sink = std::make_shared<RecordingSink>();
   auto session = *harness.engine->OpenSession(options, sink);
   std::mt19937 rng(1);

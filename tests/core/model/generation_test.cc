@@ -395,6 +395,48 @@ TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("at least 4")));
 }
 
+// Part-wise mixing: each styled part follows the reference that drives it,
+// the others are untouched by it.
+TEST(GestureModelTest, PartWiseStylesTakeEachPartFromItsOwnReference) {
+  const ModelConfig config = testing::TinyConfig();
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, {}));
+  const motion::MotionClip calm = SyntheticClip(90, 0.05f, 0.1f), lively = SyntheticClip(90, 0.6f, 2.5f);
+  constexpr int kUpper = static_cast<int>(motion::BodyPart::kUpper);
+  constexpr int kHands = static_cast<int>(motion::BodyPart::kHands);
+  constexpr int kLower = static_cast<int>(motion::BodyPart::kLower);
+  StyledParts upper_only{};
+  upper_only[kUpper] = true;
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto all_calm, model->EncodeStyle(calm));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto all_lively, model->EncodeStyle(lively));
+  const std::vector<StyleReference> mix = {{lively, upper_only}, {calm, kAllStyledParts}};
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto mixed, model->EncodeStyles(mix));
+  auto generate = [&](std::shared_ptr<const StyleCondition> style) {
+    std::vector<WindowRequest> requests = Requests(config, 1);
+    requests[0].style = std::move(style);
+    // Random weights condition weakly: strong guidance and no top-k cut let
+    // the style show in the sampled tokens.
+    requests[0].decoding.srt_cfg_scale = 50.0f;
+    requests[0].decoding.topk_filter = 0.0f;
+    auto result = model->GenerateWindows(requests, nullptr);
+    EXPECT_TRUE(result.ok()) << result.status();
+    return result.ok() ? (*result)[0] : WindowResult();
+  };
+  const WindowResult a = generate(all_calm), b = generate(all_lively), m = generate(mixed);
+  // (The tiny random model's lower body barely listens to style; the upper
+  // body and hands do, which is what makes the checks below bite.)
+  for (int part : {kUpper, kHands}) {
+    ASSERT_NE(a.style_tokens[part], b.style_tokens[part]) << "the reference does not reach part " << part;
+  }
+  EXPECT_EQ(m.style_tokens[kUpper], b.style_tokens[kUpper]);
+  EXPECT_EQ(m.style_tokens[kHands], a.style_tokens[kHands]);
+  EXPECT_EQ(m.style_tokens[kLower], a.style_tokens[kLower]);
+
+  EXPECT_THAT(model->EncodeStyles({}), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("no style reference")));
+  const std::vector<StyleReference> face_only = {{calm, StyledParts{false, false, false, true}}};
+  EXPECT_THAT(model->EncodeStyles(face_only),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("drives no styled part")));
+}
+
 // The reference clip reaches the Style Residual Transformer: different
 // clips give different global style tokens and different style logits.
 TEST_F(GenerationTest, ContentTransformersReadTheirOwnSpeechEncoder) {
