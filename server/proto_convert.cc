@@ -81,18 +81,6 @@ absl::StatusOr<motion::MotionClip> ClipFromProto(const persona::v1::SmplxClip& p
   return clip;
 }
 
-// Whether any frame of `clip` rotates a joint of `part`: a part at rest
-// throughout was not captured by the clip's source.
-bool Captures(const motion::MotionClip& clip, motion::BodyPart part) {
-  for (int t = 0; t < clip.num_frames; ++t) {
-    for (int joint : motion::PartJoints(part)) {
-      const float* rotation = clip.poses.data() + static_cast<size_t>(t) * motion::kPoseDims + 3 * joint;
-      if (rotation[0] != 0 || rotation[1] != 0 || rotation[2] != 0) return true;
-    }
-  }
-  return false;
-}
-
 // The clip of a style reference and the styled parts it captures.
 absl::StatusOr<model::StyleReference> StyleReferenceFromProto(const persona::v1::StyleReference& proto,
                                                               absl::string_view field, const ServerOptions& limits) {
@@ -126,9 +114,9 @@ absl::StatusOr<model::StyleReference> StyleReferenceFromProto(const persona::v1:
                                                    limits.max_style_frames));
   }
   model::StyleReference reference;
+  const std::array<bool, motion::kNumBodyParts> captured = motion::CapturedParts(clip);
   for (int part = 0; part < motion::kNumBodyParts; ++part) {
-    const auto body_part = static_cast<motion::BodyPart>(part);
-    reference.parts[part] = model::kAllStyledParts[part] && imported.Known(body_part) && Captures(clip, body_part);
+    reference.parts[part] = model::kAllStyledParts[part] && imported.part_known[part] && captured[part];
   }
   reference.clip = std::move(imported.clip);
   return reference;

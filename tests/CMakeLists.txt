@@ -137,17 +137,18 @@ persona_add_tests(train_tests
   SOURCES
     core/train/evaluator_test.cc
     core/train/listening_metrics_test.cc
+    core/train/losses_test.cc
     core/train/metrics_test.cc
     core/train/trainer_test.cc
     core/train/training_set_test.cc
   LIBS persona::train nlohmann_json::nlohmann_json)
 
-# The persona-train / persona-eval executables end to end.
+# The persona-train / persona-eval / persona-import executables end to end.
 persona_add_tests(tools_tests
-  SOURCES tools/train_eval_tools_test.cc tools/help_test.cc
+  SOURCES tools/import_tool_test.cc tools/train_eval_tools_test.cc tools/help_test.cc
   LIBS persona::data persona::util
   LABELS integration)
-add_dependencies(tools_tests persona-train persona-eval persona-bench persona-server persona-client)
+add_dependencies(tools_tests persona-train persona-eval persona-import persona-bench persona-server persona-client)
 
 add_test(NAME checkpoint_doc_test
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/docs/checkpoint_doc_test.sh

@@ -1,4 +1,4 @@
-# Operator tools: persona-train, persona-eval, persona-bench.
+# Operator tools: persona-train, persona-eval, persona-bench, persona-import.
 
 # The data flags persona-train and persona-eval share.
 add_library(persona_tool_data_flags STATIC common/data_flags.cc)
@@ -14,6 +14,10 @@ add_executable(persona-eval eval/main.cc)
 persona_target_defaults(persona-eval)
 target_link_libraries(persona-eval PRIVATE persona_tool_data_flags persona::train persona::model persona::util
   persona::command_line absl::strings)
+
+add_executable(persona-import import/main.cc)
+persona_target_defaults(persona-import)
+target_link_libraries(persona-import PRIVATE persona::data persona::command_line absl::flags absl::strings)
 
 add_executable(persona-bench
   bench/main.cc

@@ -162,6 +162,7 @@ absl::Status Beat2Dataset::LoadClip(const std::string& id, const ClipFiles& file
   PERSONA_ASSIGN_OR_RETURN(clip.speaker_id, SpeakerIdOf(id));
   clip.begin_frame = begin;
   clip.num_frames = end - begin;
+  clip.part_known = motion::CapturedParts(source);
 
   // Features of the whole source first: frame `begin`'s translation delta
   // is then the true delta, not the v[0] = v[1] copy.

@@ -10,6 +10,7 @@
 #ifndef PERSONA_CORE_DATA_BEAT2_DATASET_H_
 #define PERSONA_CORE_DATA_BEAT2_DATASET_H_
 
+#include <array>
 #include <cstdint>
 #include <map>
 #include <string>
@@ -50,6 +51,10 @@ struct Beat2Clip {
   int speaker_id = 0;   // First field of the id (BEAT2 numbers from 1).
   int begin_frame = 0;  // Frame of the source files that frame 0 here is.
   int num_frames = 0;
+  // The parts its source captured (motion::CapturedParts of the whole npz):
+  // an imported clip (TalkSHOW hands, BVH face) rests exactly in the parts
+  // its source lacks, and nothing may learn from those.
+  std::array<bool, motion::kNumBodyParts> part_known{true, true, true, true};
 
   // The clip's frames of the source motion; poses/expressions/trans are
   // empty when !keep_raw_motion (betas, model and gender are kept).

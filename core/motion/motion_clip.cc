@@ -191,4 +191,20 @@ MotionClip SliceMotionClip(const MotionClip& clip, int begin, int end) {
   return out;
 }
 
+std::array<bool, kNumBodyParts> CapturedParts(const MotionClip& clip) {
+  std::array<bool, kNumBodyParts> captured{};
+  for (BodyPart part : kAllBodyParts) {
+    bool& moved = captured[static_cast<int>(part)];
+    for (int t = 0; t < clip.num_frames && !moved; ++t) {
+      for (int joint : PartJoints(part)) {
+        const float* rotation = clip.poses.data() + static_cast<size_t>(t) * kPoseDims + 3 * joint;
+        moved = moved || rotation[0] != 0 || rotation[1] != 0 || rotation[2] != 0;
+      }
+    }
+  }
+  bool& face = captured[static_cast<int>(BodyPart::kFace)];
+  for (size_t i = 0; i < clip.expressions.size() && !face; ++i) face = clip.expressions[i] != 0;
+  return captured;
+}
+
 }  // namespace persona::motion

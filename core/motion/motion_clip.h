@@ -6,12 +6,14 @@
 #ifndef PERSONA_CORE_MOTION_MOTION_CLIP_H_
 #define PERSONA_CORE_MOTION_MOTION_CLIP_H_
 
+#include <array>
 #include <string>
 #include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "core/motion/smplx_layout.h"
 
 namespace persona::motion {
 
@@ -54,6 +56,12 @@ MotionClip ZeroMotionClip(int num_frames);
 
 // Frames [begin, end) of `clip` (clamped to the clip).
 MotionClip SliceMotionClip(const MotionClip& clip, int begin, int end);
+
+// Which body parts (indexed by BodyPart) `clip` captured: a part whose
+// rotations are exactly zero in every frame (the face: and whose
+// expressions are) was not, e.g. the hands of a video fit or the face of
+// mocap imported into BEAT2's layout. Real capture never rests exactly.
+std::array<bool, kNumBodyParts> CapturedParts(const MotionClip& clip);
 
 }  // namespace persona::motion
 

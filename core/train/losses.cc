@@ -63,8 +63,31 @@ torch::Tensor GeodesicAngle(const torch::Tensor& a, const torch::Tensor& b) {
   return torch::acos(cosine);
 }
 
+namespace {
+
+// Per sample and feature dimension (B, 421): 1 where the sample's source
+// captured the dimension's part. `part_known` is (B, kNumBodyParts).
+torch::Tensor FeatureWeights(const torch::Tensor& part_known) {
+  std::vector<torch::Tensor> columns;
+  for (motion::BodyPart part : motion::kAllBodyParts) {
+    columns.push_back(part_known.select(1, static_cast<int>(part)).unsqueeze(1).expand(
+        {part_known.size(0), motion::PartDims(part)}));
+  }
+  return torch::cat(columns, 1);  // Parts are laid out in kAllBodyParts order.
+}
+
+// The mean of x (B, T, D) weighted per sample and dimension by w (B, D);
+// 0 (with a gradient path) where nothing is weighted.
+torch::Tensor WeightedMean(const torch::Tensor& x, const torch::Tensor& w) {
+  auto total = w.sum() * static_cast<double>(x.size(1));
+  return (x * w.unsqueeze(1)).sum() / total.clamp_min(1.0);
+}
+
+}  // namespace
+
 ReconstructionLosses ComputeReconstructionLosses(const torch::Tensor& predicted, const torch::Tensor& target,
-                                                 const torch::Tensor& mean, const torch::Tensor& std) {
+                                                 const torch::Tensor& mean, const torch::Tensor& std,
+                                                 const torch::Tensor& part_known) {
   const FeatureSplit& split = Split();
   const auto device = predicted.device();
   auto rotation_index = IndexTensor(split.rotation, device);
@@ -79,19 +102,33 @@ ReconstructionLosses ComputeReconstructionLosses(const torch::Tensor& predicted,
   auto shape = rot_predicted.sizes().vec();
   shape.back() = -1;
   shape.push_back(motion::kRot6dDims);
-  ReconstructionLosses losses;
-  losses.geodesic =
-      GeodesicAngle(Rot6dToMatrix(rot_predicted.view(shape)), Rot6dToMatrix(rot_target.view(shape))).mean();
-  losses.l1_other = F::l1_loss(other_predicted, other_target);
+  auto angles = GeodesicAngle(Rot6dToMatrix(rot_predicted.view(shape)), Rot6dToMatrix(rot_target.view(shape)));
   auto space_predicted = torch::cat({rot_predicted, other_predicted}, -1);
   auto space_target = torch::cat({rot_target, other_target}, -1);
   const int64_t frames = predicted.size(1);
   auto velocity_predicted = space_predicted.narrow(1, 1, frames - 1) - space_predicted.narrow(1, 0, frames - 1);
   auto velocity_target = space_target.narrow(1, 1, frames - 1) - space_target.narrow(1, 0, frames - 1);
-  losses.velocity = F::l1_loss(velocity_predicted, velocity_target);
   auto acceleration_predicted = velocity_predicted.narrow(1, 1, frames - 2) - velocity_predicted.narrow(1, 0, frames - 2);
   auto acceleration_target = velocity_target.narrow(1, 1, frames - 2) - velocity_target.narrow(1, 0, frames - 2);
-  losses.acceleration = F::l1_loss(acceleration_predicted, acceleration_target);
+  ReconstructionLosses losses;
+  if (!part_known.defined() || part_known.min().item<float>() > 0.5f) {
+    // Every part known: plain means (the numbers of runs before masks).
+    losses.geodesic = angles.mean();
+    losses.l1_other = F::l1_loss(other_predicted, other_target);
+    losses.velocity = F::l1_loss(velocity_predicted, velocity_target);
+    losses.acceleration = F::l1_loss(acceleration_predicted, acceleration_target);
+    return losses;
+  }
+  auto weights = FeatureWeights(part_known.to(predicted.dtype()));
+  auto rotation_weights = weights.index_select(1, rotation_index);
+  auto other_weights = weights.index_select(1, other_index);
+  // One weight per joint: its rot6d dims share a part.
+  auto joint_weights = rotation_weights.view({weights.size(0), -1, motion::kRot6dDims}).select(2, 0);
+  auto space_weights = torch::cat({rotation_weights, other_weights}, 1);
+  losses.geodesic = WeightedMean(angles, joint_weights);
+  losses.l1_other = WeightedMean((other_predicted - other_target).abs(), other_weights);
+  losses.velocity = WeightedMean((velocity_predicted - velocity_target).abs(), space_weights);
+  losses.acceleration = WeightedMean((acceleration_predicted - acceleration_target).abs(), space_weights);
   return losses;
 }
 
@@ -105,15 +142,24 @@ torch::Tensor SemanticLoss(const torch::Tensor& logits, const torch::Tensor& tar
 }
 
 torch::Tensor StyleContrastiveLoss(const std::vector<torch::Tensor>& style_latents,
-                                   const torch::Tensor& speakers, double temperature) {
-  const int64_t batch = speakers.size(0);
-  auto same = speakers.unsqueeze(0).eq(speakers.unsqueeze(1));
-  auto eye = torch::eye(batch, torch::TensorOptions().dtype(torch::kBool).device(speakers.device()));
-  auto positive = same.logical_and(eye.logical_not());
-  auto negative = same.logical_not();
-  if (!positive.any().item<bool>() || !negative.any().item<bool>()) return {};
+                                   const torch::Tensor& all_speakers, double temperature,
+                                   const std::vector<torch::Tensor>& valid) {
   torch::Tensor total;
-  for (const torch::Tensor& latent : style_latents) {
+  int parts = 0;
+  for (size_t p = 0; p < style_latents.size(); ++p) {
+    torch::Tensor latent = style_latents[p], speakers = all_speakers;
+    if (p < valid.size() && valid[p].defined()) {
+      auto rows = valid[p].nonzero().squeeze(1);
+      latent = latent.index_select(0, rows);
+      speakers = speakers.index_select(0, rows);
+    }
+    const int64_t batch = speakers.size(0);
+    auto same = speakers.unsqueeze(0).eq(speakers.unsqueeze(1));
+    auto eye = torch::eye(batch, torch::TensorOptions().dtype(torch::kBool).device(speakers.device()));
+    auto positive = same.logical_and(eye.logical_not());
+    auto negative = same.logical_not();
+    if (batch < 2 || !positive.any().item<bool>() || !negative.any().item<bool>()) continue;
+    ++parts;
     auto pooled = F::normalize(latent.mean(1), F::NormalizeFuncOptions().dim(-1).eps(1e-8));
     auto similarity = torch::matmul(pooled, pooled.t()) / temperature;
     // The denominator runs over k != i.
@@ -122,7 +168,8 @@ torch::Tensor StyleContrastiveLoss(const std::vector<torch::Tensor>& style_laten
     auto loss = -log_prob.masked_select(positive).mean();
     total = total.defined() ? total + loss : loss;
   }
-  return total / static_cast<double>(style_latents.size());
+  if (parts == 0) return {};
+  return total / static_cast<double>(parts);
 }
 
 torch::Tensor PhonemeLoss(const torch::Tensor& logits, const torch::Tensor& phones) {
@@ -179,8 +226,13 @@ torch::Tensor CumulativeStyleInput(const torch::Tensor& content_embedding,
 }
 
 TokenLoss MaskedTokenLoss(const torch::Tensor& logits, const torch::Tensor& targets, const torch::Tensor& is_target) {
-  auto labels = targets.masked_fill(is_target.logical_not(), -1);
   TokenLoss result;
+  if (!is_target.any().item<bool>()) {
+    // Nothing to learn here (e.g. a batch whose part no source captured).
+    result.loss = logits.sum() * 0.0;
+    return result;
+  }
+  auto labels = targets.masked_fill(is_target.logical_not(), -1);
   result.loss = F::cross_entropy(logits.reshape({-1, logits.size(-1)}), labels.reshape({-1}),
                                  F::CrossEntropyFuncOptions().ignore_index(-1));
   torch::NoGradGuard no_grad;

@@ -34,6 +34,8 @@ torch::Tensor GeodesicAngle(const torch::Tensor& a, const torch::Tensor& b);
 //  * acceleration: the same for second-order differences (not in the
 //    paper: it penalises the frame-to-frame wobble a conv decoder adds at
 //    the token rate, which the velocity term barely sees).
+// `part_known` (B, kNumBodyParts), when given, weights each sample's terms
+// by the parts its source captured: a part a clip lacks teaches nothing.
 struct ReconstructionLosses {
   torch::Tensor geodesic;
   torch::Tensor l1_other;
@@ -41,7 +43,8 @@ struct ReconstructionLosses {
   torch::Tensor acceleration;
 };
 ReconstructionLosses ComputeReconstructionLosses(const torch::Tensor& predicted, const torch::Tensor& target,
-                                                 const torch::Tensor& mean, const torch::Tensor& std);
+                                                 const torch::Tensor& mean, const torch::Tensor& std,
+                                                 const torch::Tensor& part_known = {});
 
 // Multi-label BCE of psi's logits (B, T', K) against multi-hot targets
 // (B, T', K), over the tokens where `valid` (B, T') is true. Undefined
@@ -51,10 +54,13 @@ torch::Tensor SemanticLoss(const torch::Tensor& logits, const torch::Tensor& tar
 // InfoNCE on the time-pooled style latents (one (B, T', D) tensor per
 // styled part, averaged over parts): for every same-speaker pair (i, j),
 // -log(exp(s_ij / tau) / sum_{k != i} exp(s_ik / tau)) with cosine
-// similarities s. Undefined tensor when the batch has no positive pair or
-// no negative pair (e.g. all one speaker).
+// similarities s. `valid[p]` (B) bool, when given, keeps part p to the
+// samples whose source captured it. Parts without a positive and a
+// negative pair are skipped; undefined tensor when no part has one (e.g.
+// all one speaker).
 torch::Tensor StyleContrastiveLoss(const std::vector<torch::Tensor>& style_latents,
-                                   const torch::Tensor& speakers, double temperature);
+                                   const torch::Tensor& speakers, double temperature,
+                                   const std::vector<torch::Tensor>& valid = {});
 
 // Cross-entropy of phoneme logits (B, T', C) against per-token phones
 // (B, T') with -1 ignored. Undefined tensor when every target is -1.
@@ -85,7 +91,8 @@ torch::Tensor CumulativeStyleInput(const torch::Tensor& content_embedding,
                                    const std::vector<torch::Tensor>& layer_embeddings, const torch::Tensor& layers);
 
 // Cross-entropy over `is_target` positions and the accuracy of the argmax
-// there (for the log).
+// there (for the log); a zero loss (still on the graph) when no position is
+// a target.
 struct TokenLoss {
   torch::Tensor loss;
   double accuracy = 0.0;

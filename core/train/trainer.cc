@@ -144,6 +144,7 @@ struct Stage1Batch {
   torch::Tensor sem_valid;    // (B, T') bool
   torch::Tensor phones;       // (B, T') long, -1 = none
   torch::Tensor speakers;     // (B) long
+  torch::Tensor part_known;   // (B, kNumBodyParts) float: 1 where the source captured the part
 };
 
 // Frozen-RVQ outputs of every training window, computed once for stage 2.
@@ -634,6 +635,7 @@ class Trainer {
       }
     }
     Stage1Batch out;
+    out.part_known = PartKnown(windows);
     out.features = features.to(device_);
     out.audio = WindowAudio(windows);
     if (whisper) out.mel = torch::stack(mels).to(device_);
@@ -644,6 +646,19 @@ class Trainer {
     out.phones = phones.to(device_);
     out.speakers = speakers.to(device_);
     return out;
+  }
+
+  // (B, kNumBodyParts) float on the device: 1 where window b's clip
+  // captured the part (TrainingClip::part_known).
+  torch::Tensor PartKnown(const std::vector<int64_t>& windows) const {
+    auto known = torch::ones({static_cast<int64_t>(windows.size()), motion::kNumBodyParts});
+    for (size_t b = 0; b < windows.size(); ++b) {
+      const TrainingClip& clip = set_->clips()[set_->windows()[windows[b]].clip];
+      for (int part = 0; part < motion::kNumBodyParts; ++part) {
+        if (!clip.part_known[part]) known[static_cast<int64_t>(b)][part] = 0.0f;
+      }
+    }
+    return known.to(device_);
   }
 
   std::vector<torch::Tensor> Stage1Parameters() {
@@ -728,7 +743,8 @@ class Trainer {
     model::nn::RvqForward out =
         rvq->forward(net_->SplitParts(batch.features), batch.audio, batch.mel, batch.words, batch.intensity);
     ReconstructionLosses rec = ComputeReconstructionLosses(net_->JoinParts(out.reconstruction), batch.features,
-                                                           net_->normalizer_mean, net_->normalizer_std);
+                                                           net_->normalizer_mean, net_->normalizer_std,
+                                                           batch.part_known);
     StepLog log;
     log.stage = 1;
     log.step = step;
@@ -750,8 +766,12 @@ class Trainer {
       }
     }
     if (contrastive_on_) {
+      std::vector<torch::Tensor> captured;
+      for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
+        captured.push_back(batch.part_known.select(1, part).gt(0.5));
+      }
       torch::Tensor loss = StyleContrastiveLoss({out.style.begin(), out.style.begin() + model::nn::kNumStyledParts},
-                                                batch.speakers, options_.contrastive_temperature);
+                                                batch.speakers, options_.contrastive_temperature, captured);
       if (loss.defined()) {
         total = total + options_.contrastive_weight * loss;
         log.values["contrastive"] = loss.item<double>();
@@ -760,7 +780,9 @@ class Trainer {
     if (phoneme_on_) {
       torch::Tensor sum;
       for (int part = 0; part < model::nn::kNumParts; ++part) {
-        torch::Tensor loss = PhonemeLoss(rvq->PhonemeLogits(out.content[part]), batch.phones);
+        // A part's content only learns phonemes where its source captured it.
+        auto phones = batch.phones.masked_fill(batch.part_known.select(1, part).le(0.5).unsqueeze(1), -1);
+        torch::Tensor loss = PhonemeLoss(rvq->PhonemeLogits(out.content[part]), phones);
         if (loss.defined()) sum = sum.defined() ? sum + loss : loss;
       }
       if (sum.defined()) {
@@ -868,14 +890,24 @@ class Trainer {
 
   // TrainOptions::face_jaw_weight: weighted L1 of the face features and of
   // their frame differences.
-  torch::Tensor FaceLoss(const torch::Tensor& predicted, const torch::Tensor& target) const {
+  // `captured` (B) is 1 for the windows whose source has a face; the
+  // others teach nothing.
+  torch::Tensor FaceLoss(const torch::Tensor& predicted, const torch::Tensor& target,
+                         const torch::Tensor& captured) const {
     auto weight = torch::ones({motion::kFaceDims}, predicted.options());
     weight.narrow(0, 0, motion::kRot6dDims).fill_(options_.face_jaw_weight);
     weight = weight / weight.mean();
     const int64_t frames = predicted.size(1);
     auto velocity = [frames](const torch::Tensor& x) { return x.narrow(1, 1, frames - 1) - x.narrow(1, 0, frames - 1); };
-    return ((predicted - target).abs() * weight).mean() +
-           options_.velocity_weight * ((velocity(predicted) - velocity(target)).abs() * weight).mean();
+    if (captured.min().item<float>() > 0.5f) {
+      return ((predicted - target).abs() * weight).mean() +
+             options_.velocity_weight * ((velocity(predicted) - velocity(target)).abs() * weight).mean();
+    }
+    auto rows = captured.view({-1, 1, 1}).to(predicted.dtype());
+    auto denominator = (captured.sum() * static_cast<double>(frames * motion::kFaceDims)).clamp_min(1.0);
+    return ((predicted - target).abs() * weight * rows).sum() / denominator +
+           options_.velocity_weight * ((velocity(predicted) - velocity(target)).abs() * weight * rows).sum() /
+               denominator;
   }
 
   StepLog Stage2Step(int64_t step) {
@@ -890,6 +922,7 @@ class Trainer {
                                              : cache_.speech.index_select(0, index);
     auto score = cache_.semantic_score.index_select(0, index);
     auto speakers = cache_.speakers.index_select(0, index);
+    auto part_known = PartKnown(windows);
     StepLog log;
     log.stage = 2;
     log.step = step;
@@ -902,7 +935,8 @@ class Trainer {
       MaskedInput masked = SemanticAwareMask(ids, score, cmt->mask_id(), cmt->num_codes(),
                                              options_.mask_random_share, generator_);
       auto use_condition = torch::rand({batch}, generator_).ge(config_.cmt_cond_drop_prob).to(device_);
-      TokenLoss loss = MaskedTokenLoss(cmt(masked.input_ids, speech, speakers, use_condition), ids, masked.is_target);
+      auto is_target = masked.is_target.logical_and(part_known.select(1, part).gt(0.5).unsqueeze(1));
+      TokenLoss loss = MaskedTokenLoss(cmt(masked.input_ids, speech, speakers, use_condition), ids, is_target);
       cmt_total = cmt_total.defined() ? cmt_total + loss.loss : loss.loss;
       cmt_accuracy += loss.accuracy;
     }
@@ -929,7 +963,12 @@ class Trainer {
       auto reference = torch::full({batch, prefix_max, layers_count}, -1, torch::kLong);
       auto padding = torch::ones({batch, prefix_max}, torch::kBool);
       for (int64_t b = 0; b < batch; ++b) {
-        const auto& same = set_->WindowsOfSpeaker(set_->clips()[set_->windows()[windows[b]].clip].speaker_index);
+        const int speaker = set_->clips()[set_->windows()[windows[b]].clip].speaker_index;
+        const std::vector<int>& capturing = set_->WindowsOfSpeaker(speaker, static_cast<motion::BodyPart>(part));
+        // No window of the speaker captured the part: the sample's own (its
+        // loss is masked below; a reference keeps the attention finite).
+        const std::vector<int> own = {static_cast<int>(windows[b])};
+        const std::vector<int>& same = capturing.empty() ? own : capturing;
         const int64_t pick = std::min<int64_t>(static_cast<int64_t>(draws[b][0].item<float>() * same.size()),
                                                static_cast<int64_t>(same.size()) - 1);
         const int64_t length = std::min(prefix_max, prefix_min + static_cast<int64_t>(draws[b][1].item<float>() *
@@ -944,14 +983,16 @@ class Trainer {
       auto use_condition = torch::rand({batch}, generator_).ge(config_.srt_cond_drop_prob).to(device_);
       auto logits = srt(input, layers, global, use_condition);
       auto targets = style.gather(2, layers.view({-1, 1, 1}).expand({batch, tokens, 1})).squeeze(2);
-      TokenLoss loss = MaskedTokenLoss(logits, targets, torch::ones_like(targets, torch::kBool));
+      auto is_target = part_known.select(1, part).gt(0.5).unsqueeze(1).expand_as(targets);
+      TokenLoss loss = MaskedTokenLoss(logits, targets, is_target);
       srt_total = srt_total.defined() ? srt_total + loss.loss : loss.loss;
       srt_accuracy += loss.accuracy;
     }
 
     torch::Tensor face_total;
     if (net_->speech_face()) {
-      face_total = FaceLoss(net_->speech_face()->forward(WindowAudio(windows), speakers), WindowFace(windows));
+      face_total = FaceLoss(net_->speech_face()->forward(WindowAudio(windows), speakers), WindowFace(windows),
+                            part_known.select(1, static_cast<int>(motion::BodyPart::kFace)));
       log.values["face_loss"] = face_total.item<double>();
     }
 
@@ -1020,10 +1061,19 @@ class Trainer {
     const int64_t layers_count = config_.rvq.num_style_layers();
     std::vector<bool> filled(config_.speakers.size(), false);
     for (size_t s = 0; s < config_.speakers.size(); ++s) {
-      const std::vector<int>& windows = set_->WindowsOfSpeaker(static_cast<int>(s));
-      if (windows.empty()) continue;
-      auto index = torch::tensor(std::vector<int64_t>(windows.begin(), windows.end()), torch::kLong).to(device_);
+      if (set_->WindowsOfSpeaker(static_cast<int>(s)).empty()) continue;
       for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
+        // A part the speaker's clips lack takes every speaker's who has it.
+        std::vector<int> windows = set_->WindowsOfSpeaker(static_cast<int>(s), static_cast<motion::BodyPart>(part));
+        if (windows.empty()) {
+          for (size_t other = 0; other < config_.speakers.size(); ++other) {
+            const std::vector<int>& more =
+                set_->WindowsOfSpeaker(static_cast<int>(other), static_cast<motion::BodyPart>(part));
+            windows.insert(windows.end(), more.begin(), more.end());
+          }
+        }
+        if (windows.empty()) continue;
+        auto index = torch::tensor(std::vector<int64_t>(windows.begin(), windows.end()), torch::kLong).to(device_);
         auto style = cache_.tokens[part].index_select(0, index).narrow(1, 0, prefix).narrow(2, 1, layers_count);
         net_->default_style[static_cast<int64_t>(s)][part].copy_(net_->srt(part)->GlobalStyle(style).mean(0));
       }
@@ -1036,6 +1086,22 @@ class Trainer {
     if (config.cmt_speech == model::kCmtSpeechRvqEncoder) return "the RVQ-VAE's speech encoder, frozen";
     return absl::StrCat("their own speech encoder (", config.cmt_speech_hidden, " channels, dropout ",
                         config.cmt_speech_dropout, "), trained in stage 2");
+  }
+
+  // Seconds of training motion per speaker and part: an imported clip
+  // teaches only the parts its source captured.
+  std::string PartSecondsTable(const model::ModelConfig& config) const {
+    const LabelCoverage& c = set_->coverage();
+    std::string table = "Seconds of motion trained on, per speaker and part (a part a source lacks, such as "
+                        "video fits' hands or mocap's face, is not learnt from):\n\n| speaker |";
+    for (motion::BodyPart part : motion::kAllBodyParts) absl::StrAppend(&table, " ", motion::BodyPartName(part), " |");
+    absl::StrAppend(&table, "\n|---|---|---|---|---|\n");
+    for (size_t s = 0; s < config.speakers.size() && s < c.seconds_of_speaker_part.size(); ++s) {
+      absl::StrAppend(&table, "| ", config.speakers[s].name, " (id ", config.speakers[s].id, ") |");
+      for (double seconds : c.seconds_of_speaker_part[s]) absl::StrAppend(&table, absl::StrFormat(" %.1f |", seconds));
+      absl::StrAppend(&table, "\n");
+    }
+    return table + "\n";
   }
 
   std::string ModelCard(const model::ModelConfig& config) const {
@@ -1061,6 +1127,7 @@ class Trainer {
                     "- labels: ", c.clips_with_text, " of ", c.num_clips, " clips with TextGrids, ",
                     c.clips_with_sem, " with sem files\n",
                     "- normalisation: ", normalizer_source_, " (stored in the checkpoint)\n\n",
+                    PartSecondsTable(config),
                     "## Training\n\n",
                     "| setting | value |\n|---|---|\n",
                     o.stage1_from.empty()

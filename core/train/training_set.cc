@@ -124,24 +124,33 @@ std::vector<model::SpeakerEntry> SpeakersOf(const data::Beat2Dataset& dataset) {
 }
 
 absl::StatusOr<motion::Normalizer> NormalizerFromData(const data::Beat2Dataset& dataset) {
+  // Per dimension, over the frames of the clips that captured its part: a
+  // part at rest in an imported clip would pull its statistics to zero.
   std::vector<double> sum(motion::kFrameFeatureDims, 0.0), sum_sq(motion::kFrameFeatureDims, 0.0);
+  std::vector<int64_t> frames_of_dim(motion::kFrameFeatureDims, 0);
   int64_t frames = 0;
   for (const data::Beat2Clip& clip : dataset.clips()) {
-    for (int t = 0; t < clip.features.num_frames; ++t) {
-      const float* row = clip.features.Frame(t);
-      for (int d = 0; d < motion::kFrameFeatureDims; ++d) {
-        sum[d] += row[d];
-        sum_sq[d] += static_cast<double>(row[d]) * row[d];
+    for (motion::BodyPart part : motion::kAllBodyParts) {
+      if (!clip.part_known[static_cast<int>(part)]) continue;
+      const int begin = motion::PartOffset(part), end = begin + motion::PartDims(part);
+      for (int t = 0; t < clip.features.num_frames; ++t) {
+        const float* row = clip.features.Frame(t);
+        for (int d = begin; d < end; ++d) {
+          sum[d] += row[d];
+          sum_sq[d] += static_cast<double>(row[d]) * row[d];
+        }
       }
+      for (int d = begin; d < end; ++d) frames_of_dim[d] += clip.features.num_frames;
     }
     frames += clip.features.num_frames;
   }
   if (frames < 2) return absl::InvalidArgumentError("too few frames to compute normalisation statistics");
-  std::vector<float> mean(motion::kFrameFeatureDims), std(motion::kFrameFeatureDims);
+  std::vector<float> mean(motion::kFrameFeatureDims, 0.0f), std(motion::kFrameFeatureDims, 1.0f);
   for (int d = 0; d < motion::kFrameFeatureDims; ++d) {
-    const double m = sum[d] / frames;
+    if (frames_of_dim[d] < 2) continue;  // No clip captured the part: identity.
+    const double m = sum[d] / frames_of_dim[d];
     mean[d] = static_cast<float>(m);
-    std[d] = static_cast<float>(std::sqrt(std::max(0.0, sum_sq[d] / frames - m * m)));
+    std[d] = static_cast<float>(std::sqrt(std::max(0.0, sum_sq[d] / frames_of_dim[d] - m * m)));
   }
   return motion::Normalizer::FromMeanStd(mean, std);
 }
@@ -167,6 +176,8 @@ absl::StatusOr<TrainingSet> TrainingSet::Build(const data::Beat2Dataset& dataset
   set.window_frames_ = config.window_frames;
   set.downsample_ = config.downsample_factor();
   set.windows_of_speaker_.resize(config.speakers.size());
+  set.windows_of_speaker_part_.resize(config.speakers.size());
+  set.coverage_.seconds_of_speaker_part.assign(config.speakers.size(), {});
   const std::vector<std::string>& vocabulary = dataset.vocabulary();
   std::vector<bool> speaker_seen(config.speakers.size(), false);
   std::vector<std::vector<float>> activity;  // Per clip and frame.
@@ -181,6 +192,7 @@ absl::StatusOr<TrainingSet> TrainingSet::Build(const data::Beat2Dataset& dataset
     clip.speaker_index = speaker_index;
     clip.num_frames = source.num_frames;
     clip.begin_frame = source.begin_frame;
+    clip.part_known = source.part_known;
     motion::FeatureSequence features = source.features;
     normalizer.Normalize(&features);
     clip.features = std::move(features.values);
@@ -209,10 +221,21 @@ absl::StatusOr<TrainingSet> TrainingSet::Build(const data::Beat2Dataset& dataset
     }
     if (clip.has_sem) ++set.coverage_.clips_with_sem;
     speaker_seen[speaker_index] = true;
+    for (int part = 0; part < motion::kNumBodyParts; ++part) {
+      if (clip.part_known[part]) {
+        set.coverage_.seconds_of_speaker_part[speaker_index][part] +=
+            static_cast<double>(clip.num_frames) / motion::kFrameRateHz;
+      }
+    }
 
     const int clip_index = static_cast<int>(set.clips_.size());
     for (int start = 0; start + set.window_frames_ <= clip.num_frames; start += stride_frames) {
       set.windows_of_speaker_[speaker_index].push_back(static_cast<int>(set.windows_.size()));
+      for (int part = 0; part < motion::kNumBodyParts; ++part) {
+        if (clip.part_known[part]) {
+          set.windows_of_speaker_part_[speaker_index][part].push_back(static_cast<int>(set.windows_.size()));
+        }
+      }
       set.windows_.push_back({clip_index, start});
     }
     set.clips_.push_back(std::move(clip));
@@ -247,6 +270,10 @@ absl::StatusOr<TrainingSet> TrainingSet::Build(const data::Beat2Dataset& dataset
 
 const std::vector<int>& TrainingSet::WindowsOfSpeaker(int speaker_index) const {
   return windows_of_speaker_[speaker_index];
+}
+
+const std::vector<int>& TrainingSet::WindowsOfSpeaker(int speaker_index, motion::BodyPart part) const {
+  return windows_of_speaker_part_[speaker_index][static_cast<int>(part)];
 }
 
 TokenLabels TrainingSet::Labels(int window, int num_semantic_classes) const {

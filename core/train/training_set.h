@@ -10,6 +10,7 @@
 #ifndef PERSONA_CORE_TRAIN_TRAINING_SET_H_
 #define PERSONA_CORE_TRAIN_TRAINING_SET_H_
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -67,6 +68,9 @@ struct LabelCoverage {
   int clips_with_phones = 0;   // ... and at least one phone label.
   int clips_with_sem = 0;      // sem file found.
   int num_speakers = 0;
+  // Per model speaker and body part (motion::BodyPart), the seconds of
+  // motion that captured the part (the model card's data table).
+  std::vector<std::array<double, motion::kNumBodyParts>> seconds_of_speaker_part;
   bool phoneme_loss() const { return clips_with_phones > 0; }
   // psi learns the sem categories where a clip has them, otherwise the
   // motion-activity classes (TrainingClip::activity_class), so its routing
@@ -86,6 +90,9 @@ struct TrainingClip {
   std::vector<float> audio_features;  // num_frames x audio::kFrameFeatureDims.
   int64_t first_mel_frame = 0;        // Absolute 100 Hz row of mel_frames[0].
   int begin_frame = 0;                // Source frame of frame 0.
+  // The parts its source captured (data::Beat2Clip::part_known); losses
+  // skip the others.
+  std::array<bool, motion::kNumBodyParts> part_known{true, true, true, true};
   std::vector<float> mel_frames;      // 100 Hz log-mel rows (x 80).
   bool has_text = false;
   bool has_sem = false;
@@ -151,6 +158,8 @@ class TrainingSet {
   int tokens_per_window() const { return window_frames_ / downsample_; }
   // Windows whose clip has speaker `speaker_index`.
   const std::vector<int>& WindowsOfSpeaker(int speaker_index) const;
+  // ... and whose clip captured `part`.
+  const std::vector<int>& WindowsOfSpeaker(int speaker_index, motion::BodyPart part) const;
 
   // Token-rate labels of window `window`.
   TokenLabels Labels(int window, int num_semantic_classes) const;
@@ -166,6 +175,7 @@ class TrainingSet {
   std::vector<TrainingClip> clips_;
   std::vector<WindowRef> windows_;
   std::vector<std::vector<int>> windows_of_speaker_;
+  std::vector<std::array<std::vector<int>, motion::kNumBodyParts>> windows_of_speaker_part_;
   LabelCoverage coverage_;
   int window_frames_ = 128;
   int downsample_ = 4;

@@ -40,6 +40,7 @@ INSTANTIATE_TEST_SUITE_P(Binaries, HelpTest,
                          ::testing::Values(Binary{"persona-bench", "sessions", "max_queue_delay_ms"},
                                            Binary{"persona-train", "stage1_steps", "data"},
                                            Binary{"persona-eval", "fgd_model", "data"},
+                                           Binary{"persona-import", "in", nullptr},
                                            Binary{"persona-server", "log_level", "port"},
                                            Binary{"persona-client", "server", "profile"}),
                          [](const ::testing::TestParamInfo<Binary>& info) {

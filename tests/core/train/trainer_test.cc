@@ -11,13 +11,16 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_split.h"
 #include "core/audio/features.h"
 #include "core/data/synthetic_dataset.h"
 #include "core/model/nn/persona_net.h"
 #include "core/model/safetensors.h"
 #include "core/model/torch_gesture_model.h"
+#include "core/motion/motion_clip.h"
 #include "core/train/progress.h"
 #include "core/util/file_io.h"
 #include "tests/testing/fixtures.h"
@@ -176,6 +179,68 @@ TEST_F(TrainerTest, MissingLabelsAndOneSpeakerSwitchLossesOffAndSayWhy) {
   ASSERT_THAT(card, IsOk());
   EXPECT_THAT(*card, HasSubstr("psi learns motion-activity classes"));
   EXPECT_THAT(*card, HasSubstr("## Limits"));
+}
+
+// Clips of imported sources rest exactly in the parts they lack (a video
+// fit's hands, mocap's face): training runs on what they have, and the card
+// counts each speaker's seconds per part.
+TEST_F(TrainerTest, ClipsWithoutHandsOrFaceTrainThePartsTheyHave) {
+  const std::string data_dir = *root_ + "/partial";
+  data::SyntheticDatasetOptions data;
+  data.num_speakers = 2;
+  data.clips_per_speaker = 3;
+  data.clip_seconds = 8.0;
+  ASSERT_THAT(data::WriteSyntheticBeat2Dataset(data_dir, data), IsOk());
+  int rewritten = 0;
+  for (const auto& entry : fs::directory_iterator(data_dir + "/smplxflame_30")) {
+    // Speaker 1's clips are faceless (mocap), speaker 2's handless (video).
+    const bool faceless = entry.path().stem().string().rfind("1_", 0) == 0;
+    absl::StatusOr<motion::MotionClip> clip = motion::ReadBeat2Npz(entry.path().string());
+    ASSERT_THAT(clip, IsOk());
+    for (int t = 0; t < clip->num_frames; ++t) {
+      float* pose = clip->poses.data() + static_cast<size_t>(t) * motion::kPoseDims;
+      if (faceless) {
+        std::fill(pose + motion::kJawOffset, pose + motion::kJawOffset + 3, 0.0f);
+      } else {
+        std::fill(pose + motion::kLeftHandOffset, pose + motion::kPoseDims, 0.0f);
+      }
+    }
+    if (faceless) std::fill(clip->expressions.begin(), clip->expressions.end(), 0.0f);
+    ASSERT_THAT(motion::WriteBeat2Npz(entry.path().string(), *clip), IsOk());
+    ++rewritten;
+  }
+  ASSERT_EQ(rewritten, 6);
+  absl::StatusOr<TrainResult> result = RunTraining(Options(data_dir, *root_ + "/partial_run", 6, 6, 8));
+  ASSERT_THAT(result, IsOk());
+  for (const StepLog& log : result->steps) {
+    for (const auto& [name, value] : log.values) EXPECT_TRUE(std::isfinite(value)) << name << " at " << log.step;
+  }
+  absl::StatusOr<std::string> card = ReadFileToString(result->model_dir + "/MODEL_CARD.md");
+  ASSERT_THAT(card, IsOk());
+  EXPECT_THAT(*card, HasSubstr("| speaker | upper | hands | lower | face |"));
+  // Per speaker: seconds of upper, hands, lower, face.
+  auto row_of = [&](const std::string& speaker_id) {
+    std::vector<double> seconds;
+    const size_t row = card->find("(id " + speaker_id + ") |");
+    EXPECT_NE(row, std::string::npos) << *card;
+    if (row == std::string::npos) return seconds;
+    const std::vector<std::string> cells =
+        absl::StrSplit(card->substr(row, card->find('\n', row) - row), '|', absl::SkipWhitespace());
+    for (size_t i = 1; i < cells.size(); ++i) {
+      double value = -1;
+      EXPECT_TRUE(absl::SimpleAtod(absl::StripAsciiWhitespace(cells[i]), &value)) << cells[i];
+      seconds.push_back(value);
+    }
+    return seconds;
+  };
+  const std::vector<double> mocap = row_of("1"), video = row_of("2");
+  ASSERT_EQ(mocap.size(), 4u);
+  ASSERT_EQ(video.size(), 4u);
+  EXPECT_GT(mocap[0], 0);
+  EXPECT_EQ(mocap[1], mocap[0]);
+  EXPECT_EQ(mocap[3], 0.0);
+  EXPECT_EQ(video[1], 0.0);
+  EXPECT_EQ(video[3], video[0]);
 }
 
 TEST_F(TrainerTest, ResumingReproducesTheUninterruptedRunExactly) {

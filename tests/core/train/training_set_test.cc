@@ -5,11 +5,14 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 
 #include "core/data/phonemes.h"
 #include "core/data/synthetic_dataset.h"
 #include "core/model/model_config.h"
+#include "core/motion/motion_clip.h"
 #include "tests/testing/fixtures.h"
 #include "tests/testing/status_matchers.h"
 
@@ -211,6 +214,56 @@ TEST_F(TrainingSetTest, UnknownSpeakersAndShortClipsAreErrors) {
   ASSERT_THAT(evaluation, IsOk());
   EXPECT_TRUE(evaluation->windows().empty());
   EXPECT_EQ(evaluation->clips().size(), 4u);
+}
+
+// A part a clip did not capture (exactly at rest throughout) stays out of
+// the statistics, the per-part window lists and the seconds counted.
+TEST(TrainingSetPartsTest, UncapturedPartsStayOutOfStatisticsAndWindows) {
+  const std::string dir = testing::MakeTempDir("training_set_parts") + "/beat2";
+  data::SyntheticDatasetOptions options;
+  options.num_speakers = 2;
+  options.clips_per_speaker = 4;  // Some in the train split.
+  ASSERT_THAT(data::WriteSyntheticBeat2Dataset(dir, options), IsOk());
+  for (const auto& entry : std::filesystem::directory_iterator(dir + "/smplxflame_30")) {
+    if (entry.path().stem().string().rfind("2_", 0) != 0) continue;
+    absl::StatusOr<motion::MotionClip> clip = motion::ReadBeat2Npz(entry.path().string());
+    ASSERT_THAT(clip, IsOk());
+    for (int t = 0; t < clip->num_frames; ++t) {
+      float* pose = clip->poses.data() + static_cast<size_t>(t) * motion::kPoseDims;
+      std::fill(pose + motion::kLeftHandOffset, pose + motion::kPoseDims, 0.0f);
+    }
+    ASSERT_THAT(motion::WriteBeat2Npz(entry.path().string(), *clip), IsOk());
+  }
+  DataSource both;
+  both.data_dir = dir;
+  DataSource first_only = both;
+  first_only.speakers = {1};
+  absl::StatusOr<data::Beat2Dataset> all = OpenDataset(both, false), one = OpenDataset(first_only, false);
+  ASSERT_THAT(all, IsOk());
+  ASSERT_THAT(one, IsOk());
+  absl::StatusOr<motion::Normalizer> mixed = NormalizerFromData(*all), alone = NormalizerFromData(*one);
+  ASSERT_THAT(mixed, IsOk());
+  ASSERT_THAT(alone, IsOk());
+  // The hands' statistics are speaker 1's alone; the upper body's are not.
+  for (int d = motion::kHandsOffset; d < motion::kHandsOffset + motion::kHandsDims; ++d) {
+    ASSERT_FLOAT_EQ(mixed->mean()[d], alone->mean()[d]) << "hands dim " << d;
+  }
+  bool upper_differs = false;
+  for (int d = 0; d < motion::kUpperDims; ++d) upper_differs = upper_differs || mixed->mean()[d] != alone->mean()[d];
+  EXPECT_TRUE(upper_differs);
+
+  model::ModelConfig config = model::SmallConfig();
+  config.speakers = SpeakersOf(*all);
+  config.default_speaker_id = config.speakers[0].id;
+  absl::StatusOr<TrainingSet> set = TrainingSet::Create(*all, *mixed, config, 20);
+  ASSERT_THAT(set, IsOk());
+  const int second = config.SpeakerIndex("2");
+  ASSERT_GE(second, 0);
+  EXPECT_TRUE(set->WindowsOfSpeaker(second, motion::BodyPart::kHands).empty());
+  EXPECT_EQ(set->WindowsOfSpeaker(second, motion::BodyPart::kUpper), set->WindowsOfSpeaker(second));
+  const auto& seconds = set->coverage().seconds_of_speaker_part[second];
+  EXPECT_EQ(seconds[static_cast<int>(motion::BodyPart::kHands)], 0.0);
+  EXPECT_GT(seconds[static_cast<int>(motion::BodyPart::kUpper)], 0.0);
 }
 
 }  // namespace
