@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -51,6 +52,9 @@ constexpr int kSettleFrames = 15;             // ... counted from 0.5 s in.
 constexpr double kSilenceCaseSeconds = 10.0;  // The constructed silence case.
 constexpr int kSilenceCaseSettleFrames = 30;  // Its first second is not counted.
 constexpr int kJoinBandFrames = 8;            // Frames after a locked prefix (quality).
+constexpr int kStyleWindowFrames = 48;        // Style probe: 1.6 s windows ...
+constexpr int kStyleWindowStride = 8;         // ... every 8 frames (TalkSHOW tails are 2 s).
+constexpr int kStyleProbeRuns = 2;            // Generation runs per reference.
 const char* const kPartNames[] = {"upper", "hands", "lower", "face"};
 
 // Per-sequence inputs shared by every system under test.
@@ -203,6 +207,7 @@ class Evaluator {
     Compare();
     PsiDiagnostic();
     PERSONA_RETURN_IF_ERROR(RunProbe());
+    PERSONA_RETURN_IF_ERROR(RunStyleProbe());
     PERSONA_RETURN_IF_ERROR(WriteOutputs());
     return report_;
   }
@@ -528,14 +533,20 @@ class Evaluator {
 
   // Runs of the served engine over `samples` with `profile`: one stream
   // per run (its own seed), all at once so the worker batches them.
+  // `style` conditions every run (empty: the speaker's own style); `runs`
+  // defaults to options_.generation_runs.
   absl::StatusOr<std::vector<motion::MotionClip>> GenerateRuns(const Sequence& sequence,
                                                                const engine::StreamProfile& profile,
                                                                const std::vector<float>& samples,
-                                                               const std::vector<engine::WordTiming>& words) {
-    std::vector<engine::OfflineStream> streams(options_.generation_runs);
-    for (int run = 0; run < options_.generation_runs; ++run) {
+                                                               const std::vector<engine::WordTiming>& words,
+                                                               const std::vector<model::StyleReference>& style = {},
+                                                               int runs = 0) {
+    const int count = runs > 0 ? runs : options_.generation_runs;
+    std::vector<engine::OfflineStream> streams(count);
+    for (int run = 0; run < count; ++run) {
       streams[run].samples_16k = samples;
       streams[run].words = words;
+      streams[run].style_references = style;
       streams[run].speaker_index = sequence.model_speaker;
       streams[run].profile = profile;
       streams[run].seed = (options_.seed + 7919ULL * static_cast<uint64_t>(run)) * 1000003ULL +
@@ -857,8 +868,10 @@ class Evaluator {
   // ------------------------------------------------------------------ probe
 
   // Time-pooled content and style latents per window: kind -> part -> (N, D).
-  std::map<std::string, std::map<std::string, torch::Tensor>> ProbeFeatures(const TrainingSet& set,
-                                                                            std::vector<int64_t>* labels) {
+  // `known` gets each window's captured parts.
+  std::map<std::string, std::map<std::string, torch::Tensor>> ProbeFeatures(
+      const TrainingSet& set, std::vector<int64_t>* labels,
+      std::vector<std::array<bool, motion::kNumBodyParts>>* known) {
     torch::NoGradGuard no_grad;
     const int window = set.window_frames();
     std::map<std::string, std::map<std::string, std::vector<torch::Tensor>>> pieces;
@@ -878,6 +891,7 @@ class Evaluator {
           mels.push_back(torch::tensor(set.WindowMel(static_cast<int>(first + i))).view({-1, audio::kNumMels}));
         }
         labels->push_back(clip.speaker_index);
+        known->push_back(clip.part_known);
       }
       torch::Tensor mel = mels.empty() ? torch::Tensor() : torch::stack(mels).to(device_);
       model::nn::RvqForward out = net_->rvq()->forward(net_->SplitParts(motion.to(device_)), audio.to(device_), mel,
@@ -899,24 +913,37 @@ class Evaluator {
     return features;
   }
 
-  // Softmax regression on standardised features; accuracy on the test set.
-  double ProbeAccuracy(const torch::Tensor& train_x, const torch::Tensor& train_y, const torch::Tensor& test_x,
-                       const torch::Tensor& test_y, int64_t classes) {
-    auto mean = train_x.mean(0, true);
-    auto std = train_x.std(0, true, true).clamp_min(1e-6);
-    auto x = (train_x - mean) / std;
-    auto weight = torch::zeros({x.size(1), classes}, torch::requires_grad());
-    auto bias = torch::zeros({classes}, torch::requires_grad());
-    torch::optim::Adam optimizer({weight, bias}, torch::optim::AdamOptions(kProbeLearningRate).weight_decay(1e-4));
+  // Softmax regression on standardised features.
+  struct LinearClassifier {
+    torch::Tensor mean, std, weight, bias;
+    torch::Tensor Predict(const torch::Tensor& x) const {
+      torch::NoGradGuard no_grad;
+      return (torch::matmul((x - mean) / std, weight) + bias).argmax(1);
+    }
+  };
+  static LinearClassifier TrainClassifier(const torch::Tensor& train_x, const torch::Tensor& train_y,
+                                          int64_t classes) {
+    LinearClassifier c;
+    c.mean = train_x.mean(0, true);
+    c.std = train_x.std(0, true, true).clamp_min(1e-6);
+    auto x = (train_x - c.mean) / c.std;
+    c.weight = torch::zeros({x.size(1), classes}, torch::requires_grad());
+    c.bias = torch::zeros({classes}, torch::requires_grad());
+    torch::optim::Adam optimizer({c.weight, c.bias},
+                                 torch::optim::AdamOptions(kProbeLearningRate).weight_decay(1e-4));
     for (int step = 0; step < kProbeSteps; ++step) {
       optimizer.zero_grad();
-      auto loss = torch::nn::functional::cross_entropy(torch::matmul(x, weight) + bias, train_y);
+      auto loss = torch::nn::functional::cross_entropy(torch::matmul(x, c.weight) + c.bias, train_y);
       loss.backward();
       optimizer.step();
     }
-    torch::NoGradGuard no_grad;
-    auto predicted = (torch::matmul((test_x - mean) / std, weight) + bias).argmax(1);
-    return predicted.eq(test_y).to(torch::kFloat64).mean().item<double>();
+    return c;
+  }
+  // Accuracy on the test set of a classifier trained on the training set.
+  static double ProbeAccuracy(const torch::Tensor& train_x, const torch::Tensor& train_y, const torch::Tensor& test_x,
+                              const torch::Tensor& test_y, int64_t classes) {
+    return TrainClassifier(train_x, train_y, classes).Predict(test_x).eq(test_y).to(torch::kFloat64).mean()
+        .item<double>();
   }
 
   absl::Status RunProbe() {
@@ -930,12 +957,13 @@ class Evaluator {
       return absl::OkStatus();
     }
     std::vector<int64_t> train_labels, test_labels;
-    auto train_features = ProbeFeatures(*train_set_, &train_labels);
+    std::vector<std::array<bool, motion::kNumBodyParts>> train_known, test_known;
+    auto train_features = ProbeFeatures(*train_set_, &train_labels, &train_known);
     if (eval_set_->windows().empty()) {
       probe.reason = "no held-out window";
       return absl::OkStatus();
     }
-    auto test_features = ProbeFeatures(*eval_set_, &test_labels);
+    auto test_features = ProbeFeatures(*eval_set_, &test_labels, &test_known);
     // Only held-out windows of speakers the probe was trained on count.
     std::vector<int64_t> keep;
     for (size_t i = 0; i < test_labels.size(); ++i) {
@@ -951,17 +979,240 @@ class Evaluator {
     std::vector<int64_t> train_y, test_y;
     for (int64_t label : train_labels) train_y.push_back(dense.at(label));
     for (int64_t i : keep) test_y.push_back(dense.at(test_labels[i]));
-    auto keep_index = torch::tensor(keep, torch::kLong);
-    auto train_target = torch::tensor(train_y, torch::kLong);
-    auto test_target = torch::tensor(test_y, torch::kLong);
+    // A part's latents only of windows that captured it (a part at rest
+    // would give its source away); "all" of windows that captured every
+    // styled part.
+    auto captured = [](const std::array<bool, motion::kNumBodyParts>& known, const std::string& part) {
+      for (int p = 0; p < model::nn::kNumStyledParts; ++p) {
+        if ((part == "all" || part == kPartNames[p]) && !known[p]) return false;
+      }
+      return true;
+    };
     for (auto& [kind, parts] : train_features) {
       for (auto& [part, x] : parts) {
-        probe.accuracy[kind][part] = ProbeAccuracy(x, train_target, test_features[kind][part].index_select(0, keep_index),
-                                                   test_target, static_cast<int64_t>(dense.size()));
+        std::vector<int64_t> train_rows, test_rows, train_part_y, test_part_y;
+        std::set<int64_t> classes;
+        for (size_t i = 0; i < train_y.size(); ++i) {
+          if (!captured(train_known[i], part)) continue;
+          train_rows.push_back(static_cast<int64_t>(i));
+          train_part_y.push_back(train_y[i]);
+          classes.insert(train_y[i]);
+        }
+        for (size_t k = 0; k < keep.size(); ++k) {
+          if (!captured(test_known[keep[k]], part)) continue;
+          test_rows.push_back(keep[k]);
+          test_part_y.push_back(test_y[k]);
+        }
+        if (classes.size() < 2 || test_rows.empty()) {
+          probe.accuracy[kind][part] = kUndefined;
+          continue;
+        }
+        probe.accuracy[kind][part] = ProbeAccuracy(
+            x.index_select(0, torch::tensor(train_rows, torch::kLong)), torch::tensor(train_part_y, torch::kLong),
+            test_features[kind][part].index_select(0, torch::tensor(test_rows, torch::kLong)),
+            torch::tensor(test_part_y, torch::kLong), static_cast<int64_t>(dense.size()));
       }
     }
     probe.applicable = true;
     probe.chance = 1.0 / static_cast<double>(dense.size());
+    return absl::OkStatus();
+  }
+
+  // ------------------------------------------------------------ style probe
+
+  // Normalised feature dims of the styled parts every training clip
+  // captured: a part one speaker's source lacks would identify it.
+  std::vector<int64_t> SharedStyledDims() const {
+    std::vector<int64_t> dims;
+    for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
+      bool everywhere = true;
+      for (const TrainingClip& clip : train_set_->clips()) everywhere = everywhere && clip.part_known[part];
+      if (!everywhere) continue;
+      const auto body_part = static_cast<motion::BodyPart>(part);
+      for (int d = 0; d < motion::PartDims(body_part); ++d) dims.push_back(motion::PartOffset(body_part) + d);
+    }
+    return dims;
+  }
+
+  // Per kStyleWindowFrames window (every kStyleWindowStride frames) of
+  // normalised features (frames x 421): the mean and std over time of `dims`.
+  static void AppendPooledWindows(const float* normalised, int frames, const std::vector<int64_t>& dims,
+                                  std::vector<float>* rows) {
+    for (int start = 0; start + kStyleWindowFrames <= frames; start += kStyleWindowStride) {
+      for (int64_t d : dims) {
+        double sum = 0, sum_sq = 0;
+        for (int t = start; t < start + kStyleWindowFrames; ++t) {
+          const double v = normalised[static_cast<size_t>(t) * kFeatureDims + d];
+          sum += v;
+          sum_sq += v * v;
+        }
+        const double mean = sum / kStyleWindowFrames;
+        rows->push_back(static_cast<float>(mean));
+        rows->push_back(static_cast<float>(std::sqrt(std::max(0.0, sum_sq / kStyleWindowFrames - mean * mean))));
+      }
+    }
+  }
+
+  std::vector<float> NormalisedFeatures(const motion::MotionClip& clip) const {
+    motion::FeatureSequence features = motion::ClipToFeatures(clip);
+    normalizer_->Normalize(&features);
+    return std::move(features.values);
+  }
+
+  // Wrist speed, height over the pelvis and spread of clips (frame-weighted).
+  StyleProbeResult::MotionStats StatsOf(const std::vector<const motion::MotionClip*>& clips) const {
+    constexpr int kPelvis = 0, kWrists[2] = {20, 21};
+    double speed = 0, height = 0, frames = 0, moves = 0;
+    double sum[3] = {0, 0, 0}, sum_sq[3] = {0, 0, 0};
+    for (const motion::MotionClip* clip : clips) {
+      const std::vector<float> p = MetricJointPositions(*clip, options_.bc.zero_global_orient);
+      auto at = [&](int t, int joint, int axis) { return p[(static_cast<size_t>(t) * motion::kNumJoints + joint) * 3 + axis]; };
+      for (int t = 0; t < clip->num_frames; ++t) {
+        for (int wrist : kWrists) {
+          height += at(t, wrist, 1) - at(t, kPelvis, 1);
+          for (int k = 0; k < 3; ++k) {
+            const double v = at(t, wrist, k) - at(t, kPelvis, k);
+            sum[k] += v;
+            sum_sq[k] += v * v;
+          }
+          if (t > 0) {
+            double step = 0;
+            for (int k = 0; k < 3; ++k) step += std::pow(at(t, wrist, k) - at(t - 1, wrist, k), 2);
+            speed += std::sqrt(step) * motion::kFrameRateHz;
+            ++moves;
+          }
+          ++frames;
+        }
+      }
+    }
+    StyleProbeResult::MotionStats stats;
+    if (frames == 0) return stats;
+    stats.wrist_speed = moves > 0 ? speed / moves : 0;
+    stats.hand_height = height / frames;
+    double variance = 0;
+    for (int k = 0; k < 3; ++k) variance += sum_sq[k] / frames - std::pow(sum[k] / frames, 2);
+    stats.amplitude = std::sqrt(std::max(0.0, variance / 3));
+    return stats;
+  }
+
+  absl::Status RunStyleProbe() {
+    StyleProbeResult& result = report_.style_probe;
+    result.window_frames = kStyleWindowFrames;
+    std::map<int, int64_t> dense;  // Model speaker index -> class.
+    for (const TrainingClip& clip : train_set_->clips()) dense.emplace(clip.speaker_index, 0);
+    if (dense.size() < 2) {
+      result.reason = absl::StrCat("the training data has ", dense.size(), " speaker: whose style needs two or more");
+      return absl::OkStatus();
+    }
+    int64_t next = 0;
+    for (auto& [speaker, label] : dense) label = next++;
+    const std::vector<int64_t> dims = SharedStyledDims();
+    if (dims.empty()) {
+      result.reason = "no styled part is captured by every training clip";
+      return absl::OkStatus();
+    }
+    // The classifier: real training motion of every training speaker.
+    std::vector<float> rows;
+    std::vector<int64_t> labels;
+    for (const TrainingClip& clip : train_set_->clips()) {
+      const size_t before = rows.size();
+      AppendPooledWindows(clip.features.data(), clip.num_frames, dims, &rows);
+      labels.insert(labels.end(), (rows.size() - before) / (2 * dims.size()), dense.at(clip.speaker_index));
+    }
+    const int64_t width = static_cast<int64_t>(2 * dims.size());
+    const auto classes = static_cast<int64_t>(dense.size());
+    const LinearClassifier classifier =
+        TrainClassifier(torch::tensor(rows).view({-1, width}), torch::tensor(labels, torch::kLong), classes);
+    result.chance = 1.0 / static_cast<double>(classes);
+    // Sanity: the classifier on real held-out motion.
+    std::vector<float> held_rows;
+    std::vector<int64_t> held_labels;
+    for (const TrainingClip& clip : eval_set_->clips()) {
+      if (!dense.count(clip.speaker_index)) continue;
+      const size_t before = held_rows.size();
+      AppendPooledWindows(clip.features.data(), clip.num_frames, dims, &held_rows);
+      held_labels.insert(held_labels.end(), (held_rows.size() - before) / width, dense.at(clip.speaker_index));
+    }
+    if (!held_rows.empty()) {
+      result.real_accuracy = classifier.Predict(torch::tensor(held_rows).view({-1, width}))
+                                 .eq(torch::tensor(held_labels, torch::kLong))
+                                 .to(torch::kFloat64)
+                                 .mean()
+                                 .item<double>();
+    }
+    // One audio for every reference: the longest held-out sequence of the
+    // model's default speaker (else the longest).
+    const int default_speaker = net_->config().SpeakerIndex(net_->config().default_speaker_id);
+    const Sequence* audio = nullptr;
+    for (const Sequence& s : sequences_) {
+      const bool better_speaker = audio == nullptr || (s.model_speaker == default_speaker) >
+                                                          (audio->model_speaker == default_speaker);
+      const bool same_speaker = audio != nullptr && (s.model_speaker == default_speaker) ==
+                                                        (audio->model_speaker == default_speaker);
+      if (better_speaker || (same_speaker && s.frames > audio->frames)) audio = &s;
+    }
+    if (audio == nullptr) {
+      result.reason = "no held-out sequence";
+      return absl::OkStatus();
+    }
+    result.audio_clip = eval_data_->clips()[audio->clip].id;
+    PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> unreferenced,
+                             GenerateRuns(*audio, quality_profile_, audio->audio, {}, {}, kStyleProbeRuns));
+    std::vector<const motion::MotionClip*> unreferenced_clips;
+    for (const motion::MotionClip& clip : unreferenced) unreferenced_clips.push_back(&clip);
+    const StyleProbeResult::MotionStats unreferenced_stats = StatsOf(unreferenced_clips);
+    double accuracy_sum = 0;
+    for (const auto& [speaker, label] : dense) {
+      // The reference: the speaker's longest held-out clip.
+      const data::Beat2Clip* reference = nullptr;
+      for (const data::Beat2Clip& clip : eval_data_->clips()) {
+        if (data_config_.SpeakerIndex(absl::StrCat(clip.speaker_id)) != speaker) continue;
+        if (reference == nullptr || clip.num_frames > reference->num_frames) reference = &clip;
+      }
+      if (reference == nullptr || reference->num_frames < 4) continue;
+      model::StyleReference style{reference->motion, {}};
+      std::vector<std::string> part_names;
+      for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
+        style.parts[part] = reference->part_known[part];
+        if (style.parts[part]) part_names.push_back(kPartNames[part]);
+      }
+      StyleProbeResult::Speaker entry;
+      entry.name = data_config_.speakers[speaker].name;
+      entry.reference_clip = reference->id;
+      entry.parts = absl::StrJoin(part_names, ", ");
+      PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> runs,
+                               GenerateRuns(*audio, quality_profile_, audio->audio, {}, {style}, kStyleProbeRuns));
+      std::vector<float> generated_rows;
+      std::vector<const motion::MotionClip*> generated_clips;
+      for (const motion::MotionClip& run : runs) {
+        const std::vector<float> features = NormalisedFeatures(run);
+        AppendPooledWindows(features.data(), run.num_frames, dims, &generated_rows);
+        generated_clips.push_back(&run);
+      }
+      if (generated_rows.empty()) continue;
+      auto predicted = classifier.Predict(torch::tensor(generated_rows).view({-1, width}));
+      entry.windows = static_cast<int>(predicted.size(0));
+      entry.accuracy = predicted.eq(label).to(torch::kFloat64).mean().item<double>();
+      std::vector<const motion::MotionClip*> real_clips;
+      for (const data::Beat2Clip& clip : train_data_->clips()) {
+        if (data_config_.SpeakerIndex(absl::StrCat(clip.speaker_id)) == speaker) real_clips.push_back(&clip.motion);
+      }
+      entry.real = StatsOf(real_clips);
+      entry.referenced = StatsOf(generated_clips);
+      entry.unreferenced = unreferenced_stats;
+      auto closer = [](double real, double with, double without) { return std::abs(with - real) < std::abs(without - real); };
+      entry.stats_closer = closer(entry.real.wrist_speed, entry.referenced.wrist_speed, entry.unreferenced.wrist_speed) +
+                           closer(entry.real.hand_height, entry.referenced.hand_height, entry.unreferenced.hand_height) +
+                           closer(entry.real.amplitude, entry.referenced.amplitude, entry.unreferenced.amplitude);
+      accuracy_sum += entry.accuracy;
+      result.speakers.push_back(std::move(entry));
+    }
+    if (result.speakers.size() < 2) {
+      result.reason = "fewer than two training speakers have a held-out reference clip";
+      return absl::OkStatus();
+    }
+    result.generated_accuracy = accuracy_sum / static_cast<double>(result.speakers.size());
+    result.applicable = true;
     return absl::OkStatus();
   }
 
@@ -1159,9 +1410,38 @@ std::string EvalReport::Markdown() const {
     for (const auto& [kind, parts] : probe.accuracy) {
       absl::StrAppend(&md, "| ", kind, " |");
       for (const char* part : {"upper", "hands", "lower", "all"}) {
-        absl::StrAppend(&md, " ", absl::StrFormat("%.3f", parts.at(part)), " |");
+        const double accuracy = parts.at(part);
+        absl::StrAppend(&md, " ", std::isnan(accuracy) ? "n/a" : absl::StrFormat("%.3f", accuracy), " |");
       }
       absl::StrAppend(&md, "\n");
+    }
+  }
+  absl::StrAppend(&md, "\nGenerated-style probe (whose style a generation took): ");
+  if (!style_probe.applicable) {
+    absl::StrAppend(&md, "not applicable: ", style_probe.reason, ".\n");
+  } else {
+    absl::StrAppend(
+        &md, "a linear speaker classifier on ", style_probe.window_frames,
+        "-frame windows of real training motion (mean and std of the styled parts every source captured) labels "
+        "motion generated for the audio of `", style_probe.audio_clip,
+        "` as the model's default speaker, conditioned on each speaker's held-out clip. Accuracy ",
+        absl::StrFormat("%.3f", style_probe.generated_accuracy), " (chance ",
+        absl::StrFormat("%.3f", style_probe.chance), "; the classifier on real held-out motion: ",
+        absl::StrFormat("%.3f", style_probe.real_accuracy),
+        "). Statistics: wrist speed (m/s), wrist height over the pelvis (m), wrist spread (m), real / with the "
+        "reference / without; `closer`: how many of the three the reference moved toward the real ones.\n\n"
+        "| reference | parts | windows | labelled as it | speed | height | spread | closer |\n"
+        "|---|---|---|---|---|---|---|---|\n");
+    for (const StyleProbeResult::Speaker& s : style_probe.speakers) {
+      auto triple = [](double real, double with, double without) {
+        return absl::StrFormat("%.3f / %.3f / %.3f", real, with, without);
+      };
+      absl::StrAppend(&md, "| ", s.name, " (`", s.reference_clip, "`) | ", s.parts, " | ", s.windows, " | ",
+                      absl::StrFormat("%.3f", s.accuracy), " | ",
+                      triple(s.real.wrist_speed, s.referenced.wrist_speed, s.unreferenced.wrist_speed), " | ",
+                      triple(s.real.hand_height, s.referenced.hand_height, s.unreferenced.hand_height), " | ",
+                      triple(s.real.amplitude, s.referenced.amplitude, s.unreferenced.amplitude), " | ",
+                      s.stats_closer, " of 3 |\n");
     }
   }
   for (const std::string& note : notes) absl::StrAppend(&md, "\n", note, "\n");
@@ -1217,6 +1497,21 @@ std::string EvalReport::Json() const {
                      {"num_speakers", probe.num_speakers}, {"chance", probe.chance}};
   for (const auto& [kind, parts] : probe.accuracy) probe_json["accuracy"][kind] = parts;
   out["probe"] = probe_json;
+  json style_json = {{"applicable", style_probe.applicable}, {"reason", style_probe.reason},
+                     {"chance", style_probe.chance}, {"real_accuracy", style_probe.real_accuracy},
+                     {"generated_accuracy", style_probe.generated_accuracy}, {"audio_clip", style_probe.audio_clip},
+                     {"window_frames", style_probe.window_frames}};
+  auto stats_json = [](const StyleProbeResult::MotionStats& m) {
+    return json{{"wrist_speed", m.wrist_speed}, {"hand_height", m.hand_height}, {"amplitude", m.amplitude}};
+  };
+  for (const StyleProbeResult::Speaker& s : style_probe.speakers) {
+    style_json["speakers"].push_back({{"name", s.name}, {"reference_clip", s.reference_clip}, {"parts", s.parts},
+                                      {"windows", s.windows}, {"accuracy", s.accuracy},
+                                      {"real", stats_json(s.real)}, {"referenced", stats_json(s.referenced)},
+                                      {"unreferenced", stats_json(s.unreferenced)},
+                                      {"stats_closer", s.stats_closer}});
+  }
+  out["style_probe"] = style_json;
   return out.dump(2) + "\n";
 }
 

@@ -95,6 +95,38 @@ struct ProbeResult {
   std::map<std::string, std::map<std::string, double>> accuracy;
 };
 
+// Whose style a generation took: a speaker classifier trained on real
+// training motion of every training speaker labels motion generated for one
+// fixed audio and the model's default speaker, conditioned on each
+// speaker's held-out reference clip in turn; and how that motion's
+// statistics move from the unconditioned generation toward the reference
+// speaker's real ones.
+struct StyleProbeResult {
+  bool applicable = false;
+  std::string reason;  // Why not, when not applicable.
+  double chance = 0;
+  double real_accuracy = 0;       // The classifier on real held-out windows (a sanity check).
+  double generated_accuracy = 0;  // Mean over reference speakers.
+  std::string audio_clip;         // The held-out clip whose audio every run speaks.
+  int window_frames = 0;
+  // Real / generated-with-reference / generated-without statistics.
+  struct MotionStats {
+    double wrist_speed = 0;   // Mean wrist speed, m/s.
+    double hand_height = 0;   // Mean wrist height over the pelvis, m.
+    double amplitude = 0;     // Std of the wrists' positions about the pelvis, m.
+  };
+  struct Speaker {
+    std::string name;
+    std::string reference_clip;  // Held-out clip used as the reference.
+    std::string parts;           // The styled parts it drives, e.g. "upper, lower".
+    int windows = 0;             // Generated windows classified.
+    double accuracy = 0;         // Share labelled as this speaker.
+    MotionStats real, referenced, unreferenced;
+    int stats_closer = 0;        // Of the 3 statistics, how many the reference moved toward the real ones.
+  };
+  std::vector<Speaker> speakers;
+};
+
 struct EvalReport {
   std::string model_dir;
   int sequences = 0;
@@ -102,6 +134,7 @@ struct EvalReport {
   std::vector<std::string> sequence_names;  // Held-out clip ids.
   std::vector<EvalRow> rows;
   ProbeResult probe;
+  StyleProbeResult style_probe;
   // Per metric, which baselines the generation (and reconstruction) beat.
   std::vector<std::string> comparisons;
   std::vector<std::string> notes;

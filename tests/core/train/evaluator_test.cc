@@ -157,6 +157,25 @@ TEST_F(EvaluatorTest, ProbeClassifiesSpeakersFromContentAndStyleLatents) {
   // The synthetic speakers differ in gesture size, tempo and handedness, so
   // the style latents of even a briefly trained RVQ-VAE tell them apart.
   EXPECT_GT(probe.accuracy.at("style").at("all"), probe.chance);
+
+  // Whose style a generation took: one entry per training speaker with a
+  // held-out reference, its windows labelled by a classifier that tells
+  // the real speakers apart.
+  const StyleProbeResult& style = report->style_probe;
+  ASSERT_TRUE(style.applicable) << style.reason;
+  EXPECT_NEAR(style.chance, 1.0 / 3, 1e-12);
+  EXPECT_GT(style.real_accuracy, 0.6) << "the classifier must know the real speakers for the probe to mean much";
+  ASSERT_EQ(style.speakers.size(), 3u);
+  for (const StyleProbeResult::Speaker& s : style.speakers) {
+    EXPECT_GT(s.windows, 0) << s.name;
+    EXPECT_GE(s.accuracy, 0.0);
+    EXPECT_LE(s.accuracy, 1.0);
+    EXPECT_EQ(s.parts, "upper, hands, lower");
+    EXPECT_GT(s.real.wrist_speed, 0) << s.name;
+    EXPECT_GE(s.stats_closer, 0);
+    EXPECT_LE(s.stats_closer, 3);
+  }
+  EXPECT_THAT(report->Markdown(), HasSubstr("Generated-style probe"));
 }
 
 TEST_F(EvaluatorTest, ProbeIsNotApplicableWithOneSpeaker) {
@@ -168,6 +187,8 @@ TEST_F(EvaluatorTest, ProbeIsNotApplicableWithOneSpeaker) {
   ASSERT_THAT(report, IsOk());
   EXPECT_FALSE(report->probe.applicable);
   EXPECT_THAT(report->probe.reason, HasSubstr("1 speaker"));
+  EXPECT_FALSE(report->style_probe.applicable);
+  EXPECT_THAT(report->style_probe.reason, HasSubstr("1 speaker"));
   EXPECT_THAT(report->Markdown(), HasSubstr("not applicable"));
 }
 
