@@ -14,6 +14,7 @@
 #include "absl/strings/str_replace.h"
 #include "core/motion/skeleton.h"
 #include "core/motion/smplx_layout.h"
+#include "core/util/file_io.h"
 #include "tests/testing/fixtures.h"
 #include "tests/testing/status_matchers.h"
 
@@ -353,6 +354,79 @@ TEST(BvhRetargetTest, RigWithoutFingersHasUnknownHandsAndAMissingArmIsNamed) {
               StatusIs(absl::StatusCode::kInvalidArgument,
                        AllOf(HasSubstr("noforearm.bvh: cannot map SMPL-X joints left_elbow (tried leftforearm"),
                              HasSubstr("mixamorig:LeftElbowBone"))));
+}
+
+// The rig's own forward kinematics (file axes and units) of frame `t`.
+std::vector<Vec3> RigPositions(const BvhMotion& bvh, int t) {
+  std::vector<Mat3> rotation(bvh.joints.size());
+  std::vector<Vec3> position(bvh.joints.size());
+  for (size_t j = 0; j < bvh.joints.size(); ++j) {
+    const BvhJoint& joint = bvh.joints[j];
+    Mat3 local = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    Vec3 offset = joint.offset;
+    bool positioned = false;
+    for (size_t c = 0; c < joint.channels.size(); ++c) {
+      const double value = bvh.values[static_cast<size_t>(t) * bvh.channels_per_frame + joint.first_channel + c];
+      const int axis = static_cast<int>(joint.channels[c]) % 3;
+      if (joint.channels[c] <= BvhChannel::kZposition) {
+        if (!positioned) offset = {0, 0, 0};
+        positioned = true;
+        offset[axis] = value;
+      } else {
+        local = Mul(local, AboutAxis(axis, value));
+      }
+    }
+    const int p = joint.parent;
+    rotation[j] = p < 0 ? local : Mul(rotation[p], local);
+    const Vec3 step = p < 0 ? offset : Apply(rotation[p], offset);
+    for (int i = 0; i < 3; ++i) position[j][i] = (p < 0 ? 0.0 : position[p][i]) + step[i];
+  }
+  return position;
+}
+
+TEST(BvhRetargetTest, ZeggsLimbsPointWhereTheRigsDo) {
+  const std::optional<std::string> beat2 = testing::Beat2FixtureDir();
+  const fs::path path = beat2 ? fs::path(*beat2).parent_path() / "zeggs" / "067_Speech_2_x_1_0.bvh" : fs::path();
+  if (!beat2 || !fs::exists(path)) GTEST_SKIP() << "no ZEGGS fixture (../shared/fixtures/zeggs)";
+  absl::StatusOr<std::string> text = ReadFileToString(path.string());
+  ASSERT_THAT(text, IsOk());
+  absl::StatusOr<BvhMotion> bvh = ParseBvh(*text, "zeggs.bvh");
+  ASSERT_THAT(bvh, IsOk());
+  absl::StatusOr<ImportedMotion> imported = RetargetBvhToSmplx(*bvh, "zeggs.bvh");
+  ASSERT_THAT(imported, IsOk());
+  auto rig_index = [&](const std::string& name) {
+    for (size_t j = 0; j < bvh->joints.size(); ++j) {
+      if (bvh->joints[j].name == name) return static_cast<int>(j);
+    }
+    ADD_FAILURE() << "no rig joint " << name;
+    return 0;
+  };
+  // Upper arms, forearms, thighs and shins: SMPL-X joint pairs and the rig's.
+  const std::vector<std::pair<std::array<int, 2>, std::array<std::string, 2>>> bones = {
+      {{16, 18}, {"LeftArm", "LeftForeArm"}},   {{18, 20}, {"LeftForeArm", "LeftHand"}},
+      {{17, 19}, {"RightArm", "RightForeArm"}}, {{19, 21}, {"RightForeArm", "RightHand"}},
+      {{1, 4}, {"LeftUpLeg", "LeftLeg"}},       {{4, 7}, {"LeftLeg", "LeftFoot"}},
+      {{2, 5}, {"RightUpLeg", "RightLeg"}},     {{5, 8}, {"RightLeg", "RightFoot"}}};
+  const std::vector<float> positions = motion::SmplxSkeleton::Default().ForwardKinematics(imported->clip);
+  double worst_degrees = 0;
+  for (int t = 0; t < imported->clip.num_frames; t += 97) {
+    const std::vector<Vec3> rig = RigPositions(*bvh, t);
+    const float* smplx = positions.data() + static_cast<size_t>(t) * motion::kNumJoints * 3;
+    for (const auto& [pair, names] : bones) {
+      Vec3 a, b;
+      const Vec3& from = rig[rig_index(names[0])];
+      const Vec3& to = rig[rig_index(names[1])];
+      for (int i = 0; i < 3; ++i) {
+        a[i] = smplx[3 * pair[1] + i] - smplx[3 * pair[0] + i];
+        b[i] = to[i] - from[i];  // ZEGGS is y up, facing +z: SMPL-X's axes.
+      }
+      const double dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+      const double norms = std::sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]));
+      const double cosine = dot / norms;
+      worst_degrees = std::max(worst_degrees, std::acos(std::min(1.0, cosine)) * 180 / M_PI);
+    }
+  }
+  EXPECT_LT(worst_degrees, 0.5);
 }
 
 TEST(BvhRetargetTest, ZeggsCaptureBecomesUprightSpeakerMotion) {
