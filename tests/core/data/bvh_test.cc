@@ -421,7 +421,8 @@ TEST(BvhRetargetTest, ZeggsLimbsPointWhereTheRigsDo) {
         b[i] = to[i] - from[i];  // ZEGGS is y up, facing +z: SMPL-X's axes.
       }
       const double dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-      const double norms = std::sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]));
+      const double norms =
+          std::sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]));
       const double cosine = dot / norms;
       worst_degrees = std::max(worst_degrees, std::acos(std::min(1.0, cosine)) * 180 / M_PI);
     }
