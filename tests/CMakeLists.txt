@@ -118,7 +118,8 @@ persona_add_tests(data_tests
 #   taskset -c 0 build/bin/persona_data_bench --benchmark_repetitions=5
 add_executable(persona_data_bench bench/features_benchmark.cc)
 persona_target_defaults(persona_data_bench)
-target_link_libraries(persona_data_bench PRIVATE persona_testing persona::audio persona::motion benchmark::benchmark)
+target_link_libraries(persona_data_bench PRIVATE persona_testing persona::audio persona::motion persona::data
+  benchmark::benchmark)
 
 # Decoding-loop kernels before/after (grouped transformers, direct batched
 # products); run by hand or by scripts/bench.sh.

@@ -59,12 +59,18 @@ class TokenReader {
   }
 
   absl::StatusOr<double> Number(absl::string_view what) {
-    absl::string_view token = Next();
     double value = 0;
-    if (!absl::SimpleAtod(token, &value) || !std::isfinite(value)) {
-      return Error(absl::StrCat("expected a finite number for ", what, ", got ", Quoted(token)));
-    }
+    if (!NextNumber(&value)) return NumberError(what);
     return value;
+  }
+
+  // The fast path for the motion values: no error text unless needed.
+  bool NextNumber(double* value) {
+    last_token_ = Next();
+    return absl::SimpleAtod(last_token_, value) && std::isfinite(*value);
+  }
+  absl::Status NumberError(absl::string_view what) const {
+    return Error(absl::StrCat("expected a finite number for ", what, ", got ", Quoted(last_token_)));
   }
 
   absl::StatusOr<int64_t> Integer(absl::string_view what) {
@@ -93,6 +99,7 @@ class TokenReader {
 
   absl::string_view text_;
   absl::string_view name_;
+  absl::string_view last_token_;
   size_t pos_ = 0;
   int line_ = 1;
   int token_line_ = 1;
@@ -208,9 +215,11 @@ absl::Status ParseMotionSection(TokenReader& reader, const BvhLimits& limits, Bv
   const int64_t count = frames * motion->channels_per_frame;
   motion->values.reserve(count);
   for (int64_t i = 0; i < count; ++i) {
-    PERSONA_ASSIGN_OR_RETURN(const double value,
-                             reader.Number(absl::StrCat("frame ", i / motion->channels_per_frame, " (of ", frames,
-                                                        ", ", motion->channels_per_frame, " values each)")));
+    double value = 0;
+    if (!reader.NextNumber(&value)) {
+      return reader.NumberError(absl::StrCat("frame ", i / motion->channels_per_frame, " (of ", frames, ", ",
+                                             motion->channels_per_frame, " values each)"));
+    }
     motion->values.push_back(static_cast<float>(value));
   }
   if (absl::string_view extra = reader.Next(); !extra.empty()) {

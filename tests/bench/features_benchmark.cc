@@ -17,9 +17,12 @@
 #include "core/audio/features.h"
 #include "core/audio/pcm_decoder.h"
 #include "core/audio/resampler.h"
+#include "core/data/bvh.h"
 #include "core/motion/body_parts.h"
 #include "core/motion/motion_clip.h"
 #include "core/motion/normalizer.h"
+#include "core/util/file_io.h"
+#include "tests/testing/bvh_rig.h"
 #include "tests/testing/fixtures.h"
 
 namespace persona {
@@ -131,6 +134,33 @@ void BM_MotionToNormalisedFeaturesAndBack(benchmark::State& state) {
   SetRealtimeCounter(state, kSeconds);
 }
 BENCHMARK(BM_MotionToNormalisedFeaturesAndBack)->Unit(benchmark::kMillisecond);
+
+// A BVH style reference as the server reads it: parse and retarget the
+// real ZEGGS capture (68.8 s, 75 joints, 30 fps, 3.8 MB) where present,
+// else 60 s of the test rig at 60 fps; x_realtime per second of motion.
+void BM_BvhParseAndRetarget(benchmark::State& state) {
+  std::string text;
+  double seconds = 0;
+  if (auto beat2 = persona::testing::Beat2FixtureDir()) {
+    const std::string path = *beat2 + "/../zeggs/067_Speech_2_x_1_0.bvh";
+    if (auto bytes = ReadFileToString(path); bytes.ok()) text = *std::move(bytes);
+  }
+  if (text.empty()) {
+    text = persona::testing::MinimalRigBvh(60 * 60, true);
+    seconds = 60;
+  }
+  for (auto _ : state) {
+    auto imported = data::ReadBvhBytes(text, "reference.bvh");
+    if (!imported.ok()) {
+      state.SkipWithError(std::string(imported.status().message()).c_str());
+      return;
+    }
+    seconds = imported->clip.num_frames / static_cast<double>(motion::kFrameRateHz);
+    benchmark::DoNotOptimize(imported->clip.poses.data());
+  }
+  SetRealtimeCounter(state, seconds);
+}
+BENCHMARK(BM_BvhParseAndRetarget)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace persona
