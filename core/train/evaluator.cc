@@ -1140,16 +1140,17 @@ class Evaluator {
                                  .mean()
                                  .item<double>();
     }
-    // One audio for every reference: the longest held-out sequence of the
-    // model's default speaker (else the longest).
-    const int default_speaker = net_->config().SpeakerIndex(net_->config().default_speaker_id);
+    // One audio for every reference: the longest held-out sequence spoken
+    // by the model's default speaker (else the longest).
+    const std::string& default_id = net_->config().default_speaker_id;
+    auto spoken_by_default = [&](const Sequence& s) {
+      return absl::StrCat(eval_data_->clips()[s.clip].speaker_id) == default_id;
+    };
     const Sequence* audio = nullptr;
     for (const Sequence& s : sequences_) {
-      const bool better_speaker = audio == nullptr || (s.model_speaker == default_speaker) >
-                                                          (audio->model_speaker == default_speaker);
-      const bool same_speaker = audio != nullptr && (s.model_speaker == default_speaker) ==
-                                                        (audio->model_speaker == default_speaker);
-      if (better_speaker || (same_speaker && s.frames > audio->frames)) audio = &s;
+      const bool better = audio == nullptr || spoken_by_default(s) > spoken_by_default(*audio) ||
+                          (spoken_by_default(s) == spoken_by_default(*audio) && s.frames > audio->frames);
+      if (better) audio = &s;
     }
     if (audio == nullptr) {
       result.reason = "no held-out sequence";
