@@ -770,8 +770,10 @@ class Trainer {
       for (int part = 0; part < model::nn::kNumStyledParts; ++part) {
         captured.push_back(batch.part_known.select(1, part).gt(0.5));
       }
-      torch::Tensor loss = StyleContrastiveLoss({out.style.begin(), out.style.begin() + model::nn::kNumStyledParts},
-                                                batch.speakers, options_.contrastive_temperature, captured);
+      // On the continuous style residual, not the quantised z_s (rvq_vae.h).
+      torch::Tensor loss = StyleContrastiveLoss(
+          {out.style_residual.begin(), out.style_residual.begin() + model::nn::kNumStyledParts}, batch.speakers,
+          options_.contrastive_temperature, captured);
       if (loss.defined()) {
         total = total + options_.contrastive_weight * loss;
         log.values["contrastive"] = loss.item<double>();

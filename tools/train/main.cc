@@ -36,6 +36,7 @@ ABSL_FLAG(double, stage1_lr, 2e-4, "RVQ-VAE learning rate");
 ABSL_FLAG(double, cmt_lr, 2e-4, "Content Masked Transformer learning rate");
 ABSL_FLAG(double, srt_lr, 8e-4, "Style Residual Transformer learning rate");
 ABSL_FLAG(double, commit_weight, 0.02, "Weight of the commitment loss");
+ABSL_FLAG(double, contrastive_weight, 1.0, "Weight of the InfoNCE loss on style latents (multi-speaker data)");
 ABSL_FLAG(std::string, face_path, "",
           "Generated faces from 'tokens' (the paper) or 'speech' (a regressor from the speech features); "
           "default the preset's");
@@ -116,6 +117,7 @@ int main(int argc, char** argv) {
   options.cmt_lr = absl::GetFlag(FLAGS_cmt_lr);
   options.srt_lr = absl::GetFlag(FLAGS_srt_lr);
   options.commit_weight = absl::GetFlag(FLAGS_commit_weight);
+  options.contrastive_weight = absl::GetFlag(FLAGS_contrastive_weight);
   options.acceleration_weight = absl::GetFlag(FLAGS_acceleration_weight);
   options.face_path = absl::GetFlag(FLAGS_face_path);
   options.text_dropout = absl::GetFlag(FLAGS_text_dropout);

@@ -31,8 +31,6 @@
 
 namespace persona::model::nn {
 
-constexpr int kNumStyledParts = 3;  // upper, hands, lower
-
 class PersonaNetImpl : public torch::nn::Module {
  public:
   explicit PersonaNetImpl(const ModelConfig& config);

@@ -483,6 +483,7 @@ RvqForward RvqVaeImpl::forward(const std::vector<torch::Tensor>& parts,
       auto straight = residual + (quantized - residual).detach();
       if (layer == 0) {
         content = straight;
+        out.style_residual.push_back((flat - quantized.detach()).view({batch, tokens, -1}));
       } else {
         style = style + straight;
       }

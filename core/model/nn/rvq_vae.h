@@ -23,6 +23,7 @@ namespace persona::model::nn {
 constexpr int kNumParts = 4;  // upper, hands, lower, face (motion::BodyPart order).
 constexpr int kFacePart = 3;
 constexpr int kHandsPart = 1;
+constexpr int kNumStyledParts = 3;  // upper, hands, lower: the parts with style layers
 
 // Pre-activation residual conv block (MoMask): x + Drop(C1(ReLU(C3_d(ReLU(x))))).
 class ResConvBlockImpl : public torch::nn::Module {
@@ -183,6 +184,12 @@ struct RvqForward {
   std::vector<torch::Tensor> latents;            // z^p, (B, T', D)
   std::vector<torch::Tensor> content;            // z_c^p straight-through
   std::vector<torch::Tensor> style;              // z_s^p (zeros for face)
+  // z^p minus its (detached) content code: the continuous style residual,
+  // before the style layers quantise it (B, T', D). The contrastive loss
+  // shapes this one: through the quantised z_s^p it only reaches the encoder
+  // by the straight-through estimate of randomly sampled codes, and it pushed
+  // the latents apart faster than the codebooks follow (docs/training.md).
+  std::vector<torch::Tensor> style_residual;
   std::vector<torch::Tensor> indices;            // (B, T', Q_p) long, -1 = dropped
   std::vector<torch::Tensor> reconstruction;     // m^p, (B, T, D_p)
   torch::Tensor speech;                          // e_a

@@ -117,6 +117,29 @@ TEST_F(GenerationTest, TrainingForwardRoutesContentTokensThroughPsi) {
   EXPECT_TRUE(torch::isfinite(out.commit_loss).item<bool>());
 }
 
+TEST_F(GenerationTest, TrainingForwardExposesTheContinuousStyleResidual) {
+  // The contrastive loss reads z minus its content code: continuous, with a
+  // gradient path straight to the encoder (not through sampled style codes).
+  net_->train();
+  const ModelConfig& c = net_->config();
+  std::vector<torch::Tensor> parts;
+  for (int part = 0; part < nn::kNumParts; ++part) {
+    parts.push_back(torch::randn({2, c.window_frames, motion::PartDims(static_cast<motion::BodyPart>(part))}));
+  }
+  auto out = net_->rvq()->forward(parts, torch::randn({2, c.window_frames, audio::kFrameFeatureDims}), {}, {}, {});
+  ASSERT_EQ(out.style_residual.size(), static_cast<size_t>(nn::kNumParts));
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    torch::NoGradGuard no_grad;
+    auto content_code = net_->rvq()->ContentLatent(part, out.indices[part].select(2, 0));
+    EXPECT_TRUE(torch::allclose(out.style_residual[part], out.latents[part] - content_code, 1e-5, 1e-6))
+        << nn::PartKey(part);
+  }
+  auto loss = out.style_residual[0].pow(2).sum();
+  ASSERT_TRUE(loss.requires_grad());
+  auto grads = torch::autograd::grad({loss}, {out.latents[0]}, {}, true);
+  EXPECT_TRUE(torch::allclose(grads[0], 2 * out.style_residual[0], 1e-5, 1e-6));
+}
+
 TEST_F(GenerationTest, LockedTokensNeverChangeAcrossDecodingSteps) {
   torch::InferenceMode guard;
   const int locked = 8;
