@@ -1162,7 +1162,7 @@ class Evaluator {
     std::vector<const motion::MotionClip*> unreferenced_clips;
     for (const motion::MotionClip& clip : unreferenced) unreferenced_clips.push_back(&clip);
     const StyleProbeResult::MotionStats unreferenced_stats = StatsOf(unreferenced_clips);
-    double accuracy_sum = 0;
+    double accuracy_sum = 0, id_accuracy_sum = 0;
     for (const auto& [speaker, label] : dense) {
       // The reference: the speaker's longest held-out clip.
       const data::Beat2Clip* reference = nullptr;
@@ -1194,6 +1194,22 @@ class Evaluator {
       auto predicted = classifier.Predict(torch::tensor(generated_rows).view({-1, width}));
       entry.windows = static_cast<int>(predicted.size(0));
       entry.accuracy = predicted.eq(label).to(torch::kFloat64).mean().item<double>();
+      Sequence as_speaker = *audio;
+      as_speaker.model_speaker = speaker;
+      PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> id_runs,
+                               GenerateRuns(as_speaker, quality_profile_, audio->audio, {}, {}, kStyleProbeRuns));
+      std::vector<float> id_rows;
+      for (const motion::MotionClip& run : id_runs) {
+        const std::vector<float> features = NormalisedFeatures(run);
+        AppendPooledWindows(features.data(), run.num_frames, dims, &id_rows);
+      }
+      if (!id_rows.empty()) {
+        entry.id_accuracy = classifier.Predict(torch::tensor(id_rows).view({-1, width}))
+                                .eq(label)
+                                .to(torch::kFloat64)
+                                .mean()
+                                .item<double>();
+      }
       std::vector<const motion::MotionClip*> real_clips;
       for (const data::Beat2Clip& clip : train_data_->clips()) {
         if (data_config_.SpeakerIndex(absl::StrCat(clip.speaker_id)) == speaker) real_clips.push_back(&clip.motion);
@@ -1206,6 +1222,7 @@ class Evaluator {
                            closer(entry.real.hand_height, entry.referenced.hand_height, entry.unreferenced.hand_height) +
                            closer(entry.real.amplitude, entry.referenced.amplitude, entry.unreferenced.amplitude);
       accuracy_sum += entry.accuracy;
+      id_accuracy_sum += entry.id_accuracy;
       result.speakers.push_back(std::move(entry));
     }
     if (result.speakers.size() < 2) {
@@ -1213,6 +1230,7 @@ class Evaluator {
       return absl::OkStatus();
     }
     result.generated_accuracy = accuracy_sum / static_cast<double>(result.speakers.size());
+    result.id_accuracy = id_accuracy_sum / static_cast<double>(result.speakers.size());
     result.applicable = true;
     return absl::OkStatus();
   }
@@ -1429,16 +1447,18 @@ std::string EvalReport::Markdown() const {
         absl::StrFormat("%.3f", style_probe.generated_accuracy), " (chance ",
         absl::StrFormat("%.3f", style_probe.chance), "; the classifier on real held-out motion: ",
         absl::StrFormat("%.3f", style_probe.real_accuracy),
-        "). Statistics: wrist speed (m/s), wrist height over the pelvis (m), wrist spread (m), real / with the "
+        "). Generated as each speaker instead (its speaker_id, no reference): ",
+        absl::StrFormat("%.3f", style_probe.id_accuracy),
+        ". Statistics: wrist speed (m/s), wrist height over the pelvis (m), wrist spread (m), real / with the "
         "reference / without; `closer`: how many of the three the reference moved toward the real ones.\n\n"
-        "| reference | parts | windows | labelled as it | speed | height | spread | closer |\n"
-        "|---|---|---|---|---|---|---|---|\n");
+        "| reference | parts | windows | labelled as it | as its speaker_id | speed | height | spread | closer |\n"
+        "|---|---|---|---|---|---|---|---|---|\n");
     for (const StyleProbeResult::Speaker& s : style_probe.speakers) {
       auto triple = [](double real, double with, double without) {
         return absl::StrFormat("%.3f / %.3f / %.3f", real, with, without);
       };
       absl::StrAppend(&md, "| ", s.name, " (`", s.reference_clip, "`) | ", s.parts, " | ", s.windows, " | ",
-                      absl::StrFormat("%.3f", s.accuracy), " | ",
+                      absl::StrFormat("%.3f", s.accuracy), " | ", absl::StrFormat("%.3f", s.id_accuracy), " | ",
                       triple(s.real.wrist_speed, s.referenced.wrist_speed, s.unreferenced.wrist_speed), " | ",
                       triple(s.real.hand_height, s.referenced.hand_height, s.unreferenced.hand_height), " | ",
                       triple(s.real.amplitude, s.referenced.amplitude, s.unreferenced.amplitude), " | ",
@@ -1500,7 +1520,8 @@ std::string EvalReport::Json() const {
   out["probe"] = probe_json;
   json style_json = {{"applicable", style_probe.applicable}, {"reason", style_probe.reason},
                      {"chance", style_probe.chance}, {"real_accuracy", style_probe.real_accuracy},
-                     {"generated_accuracy", style_probe.generated_accuracy}, {"audio_clip", style_probe.audio_clip},
+                     {"generated_accuracy", style_probe.generated_accuracy},
+                     {"id_accuracy", style_probe.id_accuracy}, {"audio_clip", style_probe.audio_clip},
                      {"window_frames", style_probe.window_frames}};
   auto stats_json = [](const StyleProbeResult::MotionStats& m) {
     return json{{"wrist_speed", m.wrist_speed}, {"hand_height", m.hand_height}, {"amplitude", m.amplitude}};
@@ -1508,6 +1529,7 @@ std::string EvalReport::Json() const {
   for (const StyleProbeResult::Speaker& s : style_probe.speakers) {
     style_json["speakers"].push_back({{"name", s.name}, {"reference_clip", s.reference_clip}, {"parts", s.parts},
                                       {"windows", s.windows}, {"accuracy", s.accuracy},
+                                      {"id_accuracy", s.id_accuracy},
                                       {"real", stats_json(s.real)}, {"referenced", stats_json(s.referenced)},
                                       {"unreferenced", stats_json(s.unreferenced)},
                                       {"stats_closer", s.stats_closer}});

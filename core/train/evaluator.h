@@ -107,6 +107,7 @@ struct StyleProbeResult {
   double chance = 0;
   double real_accuracy = 0;       // The classifier on real held-out windows (a sanity check).
   double generated_accuracy = 0;  // Mean over reference speakers.
+  double id_accuracy = 0;         // Mean over speakers of Speaker::id_accuracy.
   std::string audio_clip;         // The held-out clip whose audio every run speaks.
   int window_frames = 0;
   // Real / generated-with-reference / generated-without statistics.
@@ -121,6 +122,10 @@ struct StyleProbeResult {
     std::string parts;           // The styled parts it drives, e.g. "upper, lower".
     int windows = 0;             // Generated windows classified.
     double accuracy = 0;         // Share labelled as this speaker.
+    // The same audio generated as this speaker (its speaker_id, no
+    // reference): the share labelled as it. What the CMT's speaker
+    // embedding alone gives, beside what the reference gives.
+    double id_accuracy = 0;
     MotionStats real, referenced, unreferenced;
     int stats_closer = 0;        // Of the 3 statistics, how many the reference moved toward the real ones.
   };

@@ -166,16 +166,22 @@ TEST_F(EvaluatorTest, ProbeClassifiesSpeakersFromContentAndStyleLatents) {
   EXPECT_NEAR(style.chance, 1.0 / 3, 1e-12);
   EXPECT_GT(style.real_accuracy, 0.6) << "the classifier must know the real speakers for the probe to mean much";
   ASSERT_EQ(style.speakers.size(), 3u);
+  double id_accuracy_sum = 0;
   for (const StyleProbeResult::Speaker& s : style.speakers) {
     EXPECT_GT(s.windows, 0) << s.name;
     EXPECT_GE(s.accuracy, 0.0);
     EXPECT_LE(s.accuracy, 1.0);
+    EXPECT_GE(s.id_accuracy, 0.0);
+    EXPECT_LE(s.id_accuracy, 1.0);
+    id_accuracy_sum += s.id_accuracy;
     EXPECT_EQ(s.parts, "upper, hands, lower");
     EXPECT_GT(s.real.wrist_speed, 0) << s.name;
     EXPECT_GE(s.stats_closer, 0);
     EXPECT_LE(s.stats_closer, 3);
   }
+  EXPECT_NEAR(style.id_accuracy, id_accuracy_sum / 3, 1e-12);
   EXPECT_THAT(report->Markdown(), HasSubstr("Generated-style probe"));
+  EXPECT_THAT(report->Markdown(), HasSubstr("as its speaker_id"));
 }
 
 TEST_F(EvaluatorTest, ProbeIsNotApplicableWithOneSpeaker) {
