@@ -28,6 +28,9 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
 
  protected:
   absl::Status HandleRequest(const persona::v1::GenerateRequest& request) override;
+  bool IsSlowToHandle(const persona::v1::GenerateRequest& request) const override {
+    return request.has_config() && HasStyleReference(request.config().options());
+  }
   void OnHalfClose() override;
   bool WaitingForClientLocked() const override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !uploaded_; }
   void OnFrameBatch(const std::vector<engine::OutputFrame>& frames) override;

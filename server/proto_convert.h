@@ -26,6 +26,12 @@ absl::StatusOr<engine::SessionOptions> SessionOptionsFromProto(const persona::v1
 absl::Status ApplyGenerationOptions(const persona::v1::GenerationOptions& proto, const engine::Engine& engine,
                                     const ServerOptions& limits, engine::SessionOptions* options);
 
+// Whether `proto` carries a style reference (style or part_styles): reading
+// one parses, retargets and checks a clip, too slow for a callback thread.
+inline bool HasStyleReference(const persona::v1::GenerationOptions& proto) {
+  return proto.has_style() || proto.part_styles_size() > 0;
+}
+
 // Transcript words; INVALID_ARGUMENT for negative or reversed times.
 absl::StatusOr<std::vector<engine::WordTiming>> WordsFromProto(const persona::v1::WordTimings& words);
 

@@ -96,6 +96,8 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   app->context_.registry = &app->streams_;
   app->context_.jobs = &app->jobs_;
   app->context_.upload_budget = &app->upload_budget_;
+  app->style_imports_ = std::make_unique<BoundedWorkQueue>(1, static_cast<size_t>(options.max_queued_style_imports));
+  app->context_.slow_requests = app->style_imports_.get();
   app->service_ = std::make_unique<GestureService>(&app->context_);
 
   PERSONA_ASSIGN_OR_RETURN(auto credentials, Credentials(options));
@@ -178,7 +180,9 @@ void ServerApp::DrainAndStop() {
   // then cancels what is left.
   server_->Shutdown(absl::ToChronoTime(absl::Now() + absl::Seconds(options_.drain_deadline_seconds)));
   server_->Wait();
-  // Every RPC is over, so every job's session is cancelled or done.
+  // Every RPC is over: queued imports find their streams ended (and cancel
+  // any session they open), and every job's session is cancelled or done.
+  style_imports_->Stop();
   jobs_.JoinAll();
   stop_housekeeping_.Notify();
   if (housekeeping_.joinable()) housekeeping_.join();

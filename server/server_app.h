@@ -19,6 +19,7 @@
 #include "server/metrics_http_server.h"
 #include "server/server_options.h"
 #include "server/session_stream.h"
+#include "server/work_queue.h"
 
 namespace grpc {
 class Server;
@@ -72,6 +73,9 @@ class ServerApp {
   StreamRegistry streams_;
   JobThreads jobs_;
   ByteBudget upload_budget_;
+  // One thread imports style references (parse, retarget, check) off the
+  // callback threads; stopped after the RPCs, before the engine.
+  std::unique_ptr<BoundedWorkQueue> style_imports_;
   ServiceContext context_;
   std::unique_ptr<GestureService> service_;
   std::unique_ptr<grpc::Server> server_;

@@ -32,6 +32,9 @@ ABSL_FLAG(int64_t, max_upload_bytes, int64_t{256} << 20, "Largest audio file a G
 ABSL_FLAG(int64_t, max_total_upload_bytes, int64_t{1} << 30,
           "Bytes all Generate uploads may buffer at once; beyond it uploads get RESOURCE_EXHAUSTED");
 ABSL_FLAG(int, max_style_frames, 30 * 120, "Longest style reference clip in frames");
+ABSL_FLAG(int, max_queued_style_imports, 16,
+          "Session configs with a style reference waiting to be parsed (one thread parses them); beyond it "
+          "RESOURCE_EXHAUSTED");
 ABSL_FLAG(double, drain_deadline_seconds, 30.0,
           "On SIGTERM, how long in-flight streams may take to finish");
 
@@ -62,6 +65,7 @@ absl::StatusOr<ServerOptions> ServerOptionsFromFlags() {
   options.max_upload_bytes = absl::GetFlag(FLAGS_max_upload_bytes);
   options.max_total_upload_bytes = absl::GetFlag(FLAGS_max_total_upload_bytes);
   options.max_style_frames = absl::GetFlag(FLAGS_max_style_frames);
+  options.max_queued_style_imports = absl::GetFlag(FLAGS_max_queued_style_imports);
   options.drain_deadline_seconds = absl::GetFlag(FLAGS_drain_deadline_seconds);
   return ValidateServerOptions(options);
 }
@@ -97,6 +101,7 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
     return fail("max_total_upload_bytes", "must be >= max_upload_bytes");
   }
   if (options.max_style_frames < 4) return fail("max_style_frames", "must be >= 4");
+  if (options.max_queued_style_imports < 1) return fail("max_queued_style_imports", "must be >= 1");
   if (options.drain_deadline_seconds < 0) return fail("drain_deadline_seconds", "must be >= 0");
   if (options.torch_threads < 0 || options.blas_threads < 0) return fail("threads", "must be >= 0");
   return options;

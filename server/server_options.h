@@ -43,6 +43,7 @@ struct ServerOptions {
   int64_t max_upload_bytes = 256 << 20;     // One Generate file.
   int64_t max_total_upload_bytes = int64_t{1} << 30;  // All Generate uploads buffered at once.
   int max_style_frames = 30 * 120;          // Reference clip length.
+  int max_queued_style_imports = 16;        // Configs with a style reference waiting for the import thread.
   int max_pending_responses = 64;           // Unsent messages before reads pause.
 
   // Drain on SIGTERM: in-flight streams get this long to finish.

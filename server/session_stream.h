@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
@@ -31,6 +32,7 @@
 #include "server/proto_convert.h"
 #include "server/server_options.h"
 #include "server/status_conversion.h"
+#include "server/work_queue.h"
 
 namespace persona::server {
 
@@ -125,6 +127,7 @@ struct ServiceContext {
   StreamRegistry* registry = nullptr;
   JobThreads* jobs = nullptr;
   ByteBudget* upload_budget = nullptr;  // Generate's buffered uploads, server-wide.
+  BoundedWorkQueue* slow_requests = nullptr;  // Messages too slow for a callback thread.
 };
 
 // A random session id ("s-" + 16 hex digits); unguessable, unique in practice.
@@ -165,13 +168,25 @@ class SessionStream : public engine::FrameSink,
       if (!core_.EndingWithoutHalfClose()) OnHalfClose();
       return;
     }
-    const absl::Status status = HandleRequest(request);
-    core_.ReadHandled(/*more=*/true);
-    if (!status.ok()) {
-      Fail(status);
+    if (!IsSlowToHandle(request)) {
+      FinishRead(HandleRequest(request));
       return;
     }
-    ResumeReading();
+    // Handled on the slow-request queue; the read slot stays taken until it
+    // is, so later messages wait behind it.
+    auto self = this->shared_from_this();
+    auto queued = std::make_shared<Request>(std::move(request));
+    const bool submitted = context_->slow_requests->TrySubmit([self, queued] {
+      const absl::Status status = self->HandleRequest(*queued);
+      // The RPC may have ended meanwhile (OnDone ran): no session may stay open.
+      if (self->core_.EndingWithoutHalfClose()) self->CancelSession();
+      self->FinishRead(status);
+    });
+    if (!submitted) {
+      FinishRead(absl::ResourceExhaustedError(absl::StrCat(
+          "the server is busy importing style references (", context_->slow_requests->max_queued(),
+          " waiting, max_queued_style_imports); retry shortly")));
+    }
   }
 
   void OnWriteDone(bool ok) {
@@ -253,6 +268,9 @@ class SessionStream : public engine::FrameSink,
  protected:
   // Handles one client message; a non-OK status ends the RPC with it.
   virtual absl::Status HandleRequest(const Request& request) = 0;
+  // Whether HandleRequest(request) is too slow for a gRPC callback thread
+  // (it parses a style reference); then it runs on context_->slow_requests.
+  virtual bool IsSlowToHandle(const Request& request) const = 0;
   // The client half-closed.
   virtual void OnHalfClose() = 0;
   // Output hooks; the defaults stream frames and the summary.
@@ -343,6 +361,17 @@ class SessionStream : public engine::FrameSink,
   mutable absl::Mutex mu_;
 
  private:
+  // Frees the read slot after a message was handled with `status`, then
+  // reads on or fails the RPC.
+  void FinishRead(const absl::Status& status) {
+    core_.ReadHandled(/*more=*/true);
+    if (!status.ok()) {
+      Fail(status);
+      return;
+    }
+    ResumeReading();
+  }
+
   // Starts the next read unless the engine or the output asked to pause.
   void ResumeReading() {
     {

@@ -18,6 +18,9 @@ class StreamGesturesStream
 
  protected:
   absl::Status HandleRequest(const persona::v1::StreamGesturesRequest& request) override;
+  bool IsSlowToHandle(const persona::v1::StreamGesturesRequest& request) const override {
+    return request.has_config() && HasStyleReference(request.config().options());
+  }
   void OnHalfClose() override;
   bool WaitingForClientLocked() const override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !end_of_audio_; }
 
