@@ -70,7 +70,9 @@ struct TrainOptions {
   double acceleration_weight = 0.0;
   double commit_weight = 0.02;
   double semantic_weight = 1.0;
-  double contrastive_weight = 1.0;
+  // The paper's 1 stalls reconstruction on mixed sources (docs/training.md,
+  // "Six speakers"): the term is solved at once and keeps pulling the latents.
+  double contrastive_weight = 0.1;
   double contrastive_temperature = 0.1;
   double phoneme_weight = 1.0;
 

@@ -36,7 +36,8 @@ ABSL_FLAG(double, stage1_lr, 2e-4, "RVQ-VAE learning rate");
 ABSL_FLAG(double, cmt_lr, 2e-4, "Content Masked Transformer learning rate");
 ABSL_FLAG(double, srt_lr, 8e-4, "Style Residual Transformer learning rate");
 ABSL_FLAG(double, commit_weight, 0.02, "Weight of the commitment loss");
-ABSL_FLAG(double, contrastive_weight, 1.0, "Weight of the InfoNCE loss on style latents (multi-speaker data)");
+ABSL_FLAG(double, contrastive_weight, 0.1,
+          "Weight of the InfoNCE loss on style latents (multi-speaker data; the paper's is 1)");
 ABSL_FLAG(std::string, face_path, "",
           "Generated faces from 'tokens' (the paper) or 'speech' (a regressor from the speech features); "
           "default the preset's");
