@@ -20,7 +20,7 @@ lock="${PERSONA_BUILD_LOCK:-/tmp/persona-build.lock}"
 recipe_seed=1
 recipe_train_flags=(
   --preset=small --stage1_steps=1500 --stage2_steps=2000 --batch=32 --cmt_lr=1e-3 --seed=$recipe_seed
-  --acceleration_weight=2 --checkpoint_every=250
+  --acceleration_weight=2 --contrastive_weight=0.1 --checkpoint_every=250
 )
 
 # Decoding settings of the shipped model over the preset's, chosen on the
@@ -29,18 +29,20 @@ recipe_train_flags=(
 # generated motion's jitter and 3-8 Hz wrist power to the real capture's.
 recipe_decoding="cmt_cfg_scale=6,smoothing_frames=2"
 
-# The real clips of speaker 2 (scott) with motion, audio and MFA TextGrids.
-# 2_scott_0_2_2's motion is aligned with its audio at lag 0: its jaw follows
-# the TextGrid's vowels at lag 0 in every 10 s stretch, as 2_scott_0_1_1's
-# does (docs/training.md, "Data"; Beat2AlignmentTest).
-recipe_clips=(2_scott_0_1_1 2_scott_0_2_2)
+# The training data: every speaker in the fixtures (prepare_multispeaker_data.sh):
+# BEAT2 scott's two clips with motion, audio and MFA TextGrids (the default
+# speaker; 2_scott_0_2_2's motion is aligned with its audio at lag 0: its jaw
+# follows the TextGrid's vowels at lag 0 in every 10 s stretch, as
+# 2_scott_0_1_1's does; docs/training.md, "Data", Beat2AlignmentTest), the
+# four TalkSHOW speakers (no hands) and the ZEGGS actress (no face).
+recipe_default_clips=(2_scott_0_1_1 2_scott_0_2_2)
 
-# Both scripts' setup: the fixture files ($fixtures) they need, a BEAT2
-# directory of the recipe's clips ($data_dir: links into the fixtures and a
-# split csv listing them for training; the tail of each is held out), and
-# persona-train / persona-eval built in $build_dir through the build lock.
-# Works from the repository root with paths relative to it, so the model
-# card's recorded command holds no machine's absolute paths.
+# Both scripts' setup: the fixture files ($fixtures) they need, persona-train,
+# persona-eval and persona-import built in $build_dir through the build lock,
+# and a BEAT2 directory of all six speakers ($data_dir; every clip listed for
+# training, the tail of each held out). Works from the repository root with
+# paths relative to it, so the model card's recorded command holds no
+# machine's absolute paths.
 default_model_prepare() {
   cd "$root"
   fixtures="$(realpath -m --relative-to=. "$fixtures")"
@@ -51,20 +53,15 @@ default_model_prepare() {
   for file in "$fixtures/beatx_2_330_mean.npy" "$fixtures/mean_vel_smplxflame_30.npy"; do
     [[ -f "$file" ]] || { echo "missing fixture $file (set PERSONA_FIXTURES)" >&2; exit 1; }
   done
-  rm -rf "$data_dir"
-  mkdir -p "$data_dir/smplxflame_30" "$data_dir/wave16k" "$data_dir/textgrid"
-  echo "id,type" > "$data_dir/train_test_split.csv"
-  for clip in "${recipe_clips[@]}"; do
+  for clip in "${recipe_default_clips[@]}"; do
     for file in "$fixtures/$clip.npz" "$fixtures/$clip.wav" "$fixtures/$clip.TextGrid"; do
       [[ -f "$file" ]] || { echo "missing fixture $file (set PERSONA_FIXTURES)" >&2; exit 1; }
     done
-    ln -s "$(realpath "$fixtures/$clip.npz")" "$data_dir/smplxflame_30/$clip.npz"
-    ln -s "$(realpath "$fixtures/$clip.wav")" "$data_dir/wave16k/$clip.wav"
-    ln -s "$(realpath "$fixtures/$clip.TextGrid")" "$data_dir/textgrid/$clip.TextGrid"
-    echo "$clip,train" >> "$data_dir/train_test_split.csv"
   done
   if [[ ! -f "$build_dir/build.ninja" ]]; then
     flock "$lock" cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
   fi
-  flock "$lock" cmake --build "$build_dir" --target persona-train persona-eval -j2
+  flock "$lock" cmake --build "$build_dir" --target persona-train persona-eval persona-import -j2
+  PERSONA_FIXTURES="$fixtures" PERSONA_BUILD_DIR="$build_dir" \
+    "$root/scripts/prepare_multispeaker_data.sh" "$data_dir" >&2
 }

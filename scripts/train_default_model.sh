@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# Reproduces models/default/: the `small` preset trained on the real BEAT2
-# clips of speaker scott (the first 80 % of 2_scott_0_1_1 and 2_scott_0_2_2,
-# with their TextGrids), evaluated on their held-out last 20 % against the
-# mean-pose and training-replay baselines, and on 2_scott_0_1_1's tail alone
-# (the figure earlier models reported) (docs/training.md).
+# Reproduces models/default/: the `small` preset trained on every speaker in
+# the fixtures (the first 80 % of each clip: BEAT2 scott's two clips with
+# their TextGrids, the four TalkSHOW speakers, the ZEGGS actress), evaluated
+# on their held-out last 20 % against the mean-pose and training-replay
+# baselines (with the generated-style and disentanglement probes), and on
+# 2_scott_0_1_1's tail alone (the figure earlier models reported)
+# (docs/training.md).
 #
 #   scripts/train_default_model.sh                  # build, train, evaluate, install
 #   scripts/train_default_model.sh --resume         # continue an interrupted run
@@ -41,7 +43,7 @@ if (( train )); then
   fi
   nice -n 10 "$build_dir/bin/persona-train" \
     --data="$data_dir" --train_fraction=0.8 --stats="$fixtures" \
-    --name=persona-small-scott "${recipe_train_flags[@]}" --decoding="$recipe_decoding" \
+    --name=persona-small-six "${recipe_train_flags[@]}" --decoding="$recipe_decoding" \
     --threads="$threads" --out="$run_dir" "${resume[@]}"
 fi
 

@@ -35,7 +35,7 @@ if (( train )); then
   rm -rf "$run_dir"
   nice -n 10 "$build_dir/bin/persona-train" \
     --data="$data_dir" --train_fraction=$train_fraction --stats="$fixtures" \
-    --name=persona-small-scott-validation "${recipe_train_flags[@]}" \
+    --name=persona-small-six-validation "${recipe_train_flags[@]}" \
     --threads="$threads" --out="$run_dir"
 fi
 
