@@ -87,7 +87,8 @@ absl::StatusOr<model::StyleReference> StyleReferenceFromProto(const persona::v1:
   data::ImportedMotion imported;
   switch (proto.source_case()) {
     case persona::v1::StyleReference::kBeat2Npz: {
-      auto clip = motion::ReadBeat2NpzBytes(proto.beat2_npz(), absl::StrCat(field, ".beat2_npz"));
+      auto clip = motion::ReadBeat2NpzBytes(proto.beat2_npz(), absl::StrCat(field, ".beat2_npz"),
+                                            motion::Beat2NpzLimitsForFrames(limits.max_style_frames));
       if (!clip.ok()) return absl::InvalidArgumentError(clip.status().message());
       imported.clip = *std::move(clip);
       break;

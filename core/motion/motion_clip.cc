@@ -69,8 +69,17 @@ absl::Status MotionClip::Validate(absl::string_view name) const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<MotionClip> ReadBeat2NpzBytes(absl::string_view bytes, absl::string_view name) {
-  PERSONA_ASSIGN_OR_RETURN(NpzContents npz, ReadNpzBytes(bytes, name));
+NpzLimits Beat2NpzLimitsForFrames(int64_t max_frames) {
+  NpzLimits limits;
+  constexpr uint64_t kValuesPerFrame = kPoseDims + kNumExpressions + 3;
+  constexpr uint64_t kFixedBytes = uint64_t{1} << 20;  // betas, gender, model, rate, headers
+  limits.max_total_bytes = static_cast<uint64_t>(std::max<int64_t>(max_frames, 0)) * kValuesPerFrame * 8 + kFixedBytes;
+  return limits;
+}
+
+absl::StatusOr<MotionClip> ReadBeat2NpzBytes(absl::string_view bytes, absl::string_view name,
+                                             const NpzLimits& limits) {
+  PERSONA_ASSIGN_OR_RETURN(NpzContents npz, ReadNpzBytes(bytes, name, limits));
   MotionClip clip;
   auto poses = npz.find("poses");
   if (poses == npz.end()) return absl::InvalidArgumentError(absl::StrCat(name, ": no 'poses' array"));

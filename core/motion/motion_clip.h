@@ -7,6 +7,7 @@
 #define PERSONA_CORE_MOTION_MOTION_CLIP_H_
 
 #include <array>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "core/motion/smplx_layout.h"
+#include "core/util/npy.h"
 
 namespace persona::motion {
 
@@ -44,7 +46,11 @@ struct MotionClip {
 // values, or a corrupt zip are INVALID_ARGUMENT naming the file and key.
 // 'model', 'gender' and 'mocap_frame_rate' keep their defaults when absent.
 absl::StatusOr<MotionClip> ReadBeat2Npz(const std::string& path);
-absl::StatusOr<MotionClip> ReadBeat2NpzBytes(absl::string_view bytes, absl::string_view name);
+absl::StatusOr<MotionClip> ReadBeat2NpzBytes(absl::string_view bytes, absl::string_view name,
+                                             const NpzLimits& limits = {});
+// The most a BEAT2 npz of `max_frames` frames holds (poses, expressions and
+// trans as float64, betas, strings, npy headers): a bound for untrusted files.
+NpzLimits Beat2NpzLimitsForFrames(int64_t max_frames);
 
 // Validates `clip` and writes it with BEAT2's keys and dtypes.
 absl::Status WriteBeat2Npz(const std::string& path, const MotionClip& clip);

@@ -2,6 +2,7 @@
 
 #include <zip.h>
 
+#include <algorithm>
 #include <cstring>
 #include <limits>
 #include <memory>
@@ -532,7 +533,7 @@ absl::StatusOr<std::vector<double>> DoubleValuesOfShape(const NpyArray& array, a
   return array.ToDoubles();
 }
 
-absl::StatusOr<NpzContents> ReadNpzBytes(absl::string_view bytes, absl::string_view name) {
+absl::StatusOr<NpzContents> ReadNpzBytes(absl::string_view bytes, absl::string_view name, const NpzLimits& limits) {
   // libzip opens zero bytes as an empty archive; np.load refuses them.
   if (bytes.empty()) return Invalid(name, "empty file, not an npz (zip) archive");
   zip_error_t error;
@@ -546,6 +547,19 @@ absl::StatusOr<NpzContents> ReadNpzBytes(absl::string_view bytes, absl::string_v
   }
   zip_error_fini(&error);
   const zip_int64_t entries = zip_get_num_entries(archive.get(), 0);
+  // Everything the members declare, before any is inflated.
+  uint64_t declared_bytes = 0;
+  for (zip_int64_t i = 0; i < entries; ++i) {
+    zip_stat_t stat;
+    zip_stat_init(&stat);
+    if (zip_stat_index(archive.get(), i, 0, &stat) == 0 && (stat.valid & ZIP_STAT_SIZE) != 0) {
+      declared_bytes += std::min<uint64_t>(stat.size, kMaxMemberBytes + 1);
+    }
+  }
+  if (declared_bytes > limits.max_total_bytes) {
+    return Invalid(name, absl::StrCat("its arrays declare ", declared_bytes, " bytes in all; at most ",
+                                      limits.max_total_bytes, " allowed here"));
+  }
   NpzContents contents;
   for (zip_int64_t i = 0; i < entries; ++i) {
     zip_stat_t stat;

@@ -82,11 +82,21 @@ absl::StatusOr<std::vector<double>> DoubleValuesOfShape(const NpyArray& array, a
 // Array name (zip member name without ".npy") -> array.
 using NpzContents = std::map<std::string, NpyArray>;
 
+// Bounds on what reading an .npz may allocate. The members' sizes come from
+// the zip's central directory, so a bomb (a small zip whose members inflate
+// to gigabytes) is refused before anything is inflated; a member that
+// inflates past its declared size is refused too.
+struct NpzLimits {
+  uint64_t max_total_bytes = uint64_t{4} << 30;  // All members, inflated.
+};
+
 // Reads an .npz archive, stored or deflated (np.savez and np.savez_compressed).
 // NOT_FOUND when the file is missing; INVALID_ARGUMENT naming the file and
-// the member for truncated or corrupt zips and bad arrays.
+// the member for truncated or corrupt zips, bad arrays, and members
+// declaring more than `limits` allow.
 absl::StatusOr<NpzContents> ReadNpzFile(const std::string& path);
-absl::StatusOr<NpzContents> ReadNpzBytes(absl::string_view bytes, absl::string_view name_for_errors);
+absl::StatusOr<NpzContents> ReadNpzBytes(absl::string_view bytes, absl::string_view name_for_errors,
+                                         const NpzLimits& limits = {});
 // Writes an uncompressed .npz (as np.savez does), one "<name>.npy" member per
 // entry. The file is written to a temporary name and renamed into place.
 absl::Status WriteNpzFile(const std::string& path, const NpzContents& contents);

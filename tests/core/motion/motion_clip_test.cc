@@ -58,6 +58,15 @@ TEST(MotionClipTest, WriteThenReadIsExact) {
   EXPECT_EQ(back.gender, clip.gender);
 }
 
+TEST(MotionClipTest, UntrustedFilesAreBoundedByFrameCount) {
+  PERSONA_ASSERT_OK_AND_ASSIGN(std::string bytes, WriteBeat2NpzBytes(SmallClip(2000)));
+  EXPECT_THAT(ReadBeat2NpzBytes(bytes, "style.npz", Beat2NpzLimitsForFrames(100)),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("style.npz: its arrays declare"), HasSubstr("allowed here"))));
+  PERSONA_ASSERT_OK_AND_ASSIGN(MotionClip clip, ReadBeat2NpzBytes(bytes, "style.npz", Beat2NpzLimitsForFrames(2000)));
+  EXPECT_EQ(clip.num_frames, 2000);
+}
+
 TEST(MotionClipTest, WritesBeat2KeysAndDtypes) {
   PERSONA_ASSERT_OK_AND_ASSIGN(std::string bytes, WriteBeat2NpzBytes(SmallClip(4)));
   PERSONA_ASSERT_OK_AND_ASSIGN(NpzContents npz, ReadNpzBytes(bytes, "x.npz"));

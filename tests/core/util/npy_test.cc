@@ -18,6 +18,7 @@ namespace {
 
 using ::persona::testing::IsOk;
 using ::persona::testing::StatusIs;
+using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 
@@ -226,6 +227,28 @@ TEST(NpzTest, ReadsNumpyCompressedArchives) {
   PERSONA_ASSERT_OK_AND_ASSIGN(std::string s, contents["s"].ToString());
   EXPECT_EQ(s, "smplx2020");
   EXPECT_EQ(contents["flag"].dtype, NpyDtype::kBool);
+}
+
+TEST(NpzTest, RefusesABombFromItsDeclaredSizesBeforeInflating) {
+  PERSONA_REQUIRE_NUMPY();
+  // 66 MB of zeros deflate to about 64 KB.
+  const std::string path = persona::testing::MakeTempDir("npz_bomb") + "/bomb.npz";
+  const auto result = persona::testing::RunNumpy(
+      "import sys, numpy as np\n"
+      "np.savez_compressed(sys.argv[1], poses=np.zeros((100000, 165), dtype=np.float32))\n",
+      {path});
+  ASSERT_EQ(result.exit_code, 0) << result.stderr_text;
+  PERSONA_ASSERT_OK_AND_ASSIGN(std::string bytes, ReadFileToString(path));
+  ASSERT_LT(bytes.size(), 1u << 20);
+  NpzLimits limits;
+  limits.max_total_bytes = 8 << 20;
+  EXPECT_THAT(ReadNpzBytes(bytes, "bomb.npz", limits),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       AllOf(HasSubstr("bomb.npz: its arrays declare 660"), HasSubstr("at most 8388608 allowed"))));
+  // Within the limit the same archive reads.
+  limits.max_total_bytes = 100 << 20;
+  PERSONA_ASSERT_OK_AND_ASSIGN(NpzContents contents, ReadNpzBytes(bytes, "bomb.npz", limits));
+  EXPECT_THAT(contents.at("poses").shape, ElementsAre(100000, 165));
 }
 
 TEST(NpyTest, ReadsGestureLsmStatistics) {
