@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Chooses the default model's decoding settings without touching its test
-# data: trains the default recipe on the first 60 % of 2_scott_0_1_1 (a
-# validation model), then evaluates a grid of decoding settings on frames
-# [60 %, 80 %) of the clip. The shipped model trains on the first 80 % and
-# is tested on the last 20 %, which no step here reads.
+# data: trains the default recipe on the first 60 % of each clip of the
+# default data (six speakers; a validation model), then evaluates a grid of
+# decoding settings on frames [60 %, 80 %) of each clip. The shipped model
+# trains on the first 80 % and is tested on the last 20 %, which no step
+# here reads.
 #
 #   scripts/tune_decoding.sh                 # train the validation model (~27 min), sweep (~4 min)
 #   scripts/tune_decoding.sh --skip_training # sweep again over the trained validation model
