@@ -1162,6 +1162,16 @@ class Evaluator {
     std::vector<const motion::MotionClip*> unreferenced_clips;
     for (const motion::MotionClip& clip : unreferenced) unreferenced_clips.push_back(&clip);
     const StyleProbeResult::MotionStats unreferenced_stats = StatsOf(unreferenced_clips);
+    // Per pooled window of the generated runs: whether it is labelled `label`.
+    auto labelled_as = [&](const std::vector<motion::MotionClip>& generated, int64_t label) {
+      std::vector<float> rows;
+      for (const motion::MotionClip& run : generated) {
+        const std::vector<float> features = NormalisedFeatures(run);
+        AppendPooledWindows(features.data(), run.num_frames, dims, &rows);
+      }
+      if (rows.empty()) return torch::zeros({0}, torch::kBool);
+      return classifier.Predict(torch::tensor(rows).view({-1, width})).eq(label);
+    };
     double accuracy_sum = 0, id_accuracy_sum = 0;
     for (const auto& [speaker, label] : dense) {
       // The reference: the speaker's longest held-out clip.
@@ -1183,33 +1193,18 @@ class Evaluator {
       entry.parts = absl::StrJoin(part_names, ", ");
       PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> runs,
                                GenerateRuns(*audio, quality_profile_, audio->audio, {}, {style}, kStyleProbeRuns));
-      std::vector<float> generated_rows;
       std::vector<const motion::MotionClip*> generated_clips;
-      for (const motion::MotionClip& run : runs) {
-        const std::vector<float> features = NormalisedFeatures(run);
-        AppendPooledWindows(features.data(), run.num_frames, dims, &generated_rows);
-        generated_clips.push_back(&run);
-      }
-      if (generated_rows.empty()) continue;
-      auto predicted = classifier.Predict(torch::tensor(generated_rows).view({-1, width}));
-      entry.windows = static_cast<int>(predicted.size(0));
-      entry.accuracy = predicted.eq(label).to(torch::kFloat64).mean().item<double>();
+      for (const motion::MotionClip& run : runs) generated_clips.push_back(&run);
+      const torch::Tensor hits = labelled_as(runs, label);
+      entry.windows = static_cast<int>(hits.size(0));
+      if (entry.windows == 0) continue;
+      entry.accuracy = hits.to(torch::kFloat64).mean().item<double>();
       Sequence as_speaker = *audio;
       as_speaker.model_speaker = speaker;
       PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> id_runs,
                                GenerateRuns(as_speaker, quality_profile_, audio->audio, {}, {}, kStyleProbeRuns));
-      std::vector<float> id_rows;
-      for (const motion::MotionClip& run : id_runs) {
-        const std::vector<float> features = NormalisedFeatures(run);
-        AppendPooledWindows(features.data(), run.num_frames, dims, &id_rows);
-      }
-      if (!id_rows.empty()) {
-        entry.id_accuracy = classifier.Predict(torch::tensor(id_rows).view({-1, width}))
-                                .eq(label)
-                                .to(torch::kFloat64)
-                                .mean()
-                                .item<double>();
-      }
+      const torch::Tensor id_hits = labelled_as(id_runs, label);
+      if (id_hits.size(0) > 0) entry.id_accuracy = id_hits.to(torch::kFloat64).mean().item<double>();
       std::vector<const motion::MotionClip*> real_clips;
       for (const data::Beat2Clip& clip : train_data_->clips()) {
         if (data_config_.SpeakerIndex(absl::StrCat(clip.speaker_id)) == speaker) real_clips.push_back(&clip.motion);
