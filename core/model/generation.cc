@@ -61,19 +61,51 @@ torch::Tensor PerSampleUniformParts(const std::vector<at::Generator>& generators
 
 }  // namespace
 
+torch::Tensor OneHotSpeakerWeights(const torch::Tensor& speaker, int64_t num_speakers, int64_t parts) {
+  return torch::one_hot(speaker, num_speakers).to(torch::kFloat32).unsqueeze(0).expand({parts, -1, -1}).contiguous();
+}
+
+torch::Tensor ReferenceSpeakerWeights(const torch::Tensor& reference_style, const std::vector<bool>& driven,
+                                      const torch::Tensor& default_styles, const std::vector<bool>& known,
+                                      double temperature) {
+  std::vector<int64_t> part_index, speaker_index;
+  for (size_t part = 0; part < driven.size(); ++part) {
+    if (driven[part]) part_index.push_back(static_cast<int64_t>(part));
+  }
+  for (size_t speaker = 0; speaker < known.size(); ++speaker) {
+    if (known[speaker]) speaker_index.push_back(static_cast<int64_t>(speaker));
+  }
+  const auto parts = torch::tensor(part_index, torch::kLong);
+  const auto speakers = torch::tensor(speaker_index, torch::kLong);
+  auto reference = reference_style.to(torch::kFloat32).index_select(0, parts).flatten();  // (parts d)
+  auto defaults = default_styles.to(torch::kFloat32).index_select(0, speakers).index_select(1, parts).flatten(1);
+  auto distance = (defaults - reference.unsqueeze(0)).pow(2).sum(1);  // (known)
+  const int64_t count = defaults.size(0);
+  double scale = 1.0;
+  if (count > 1) {
+    auto between = torch::cdist(defaults.unsqueeze(0), defaults.unsqueeze(0)).squeeze(0).pow(2);
+    scale = between.sum().item<double>() / static_cast<double>(count * (count - 1));
+  }
+  auto weights = torch::softmax(-distance / std::max(temperature * scale, 1e-12), 0);
+  return torch::zeros({static_cast<int64_t>(known.size())}).index_copy(0, speakers, weights);
+}
+
 torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
                           double scale) {
   return unconditional + scale * (conditional - unconditional);
 }
 
 torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
-                                  const torch::Tensor& speech, const torch::Tensor& speaker, double scale) {
+                                  const torch::Tensor& speech, const torch::Tensor& speaker_weights,
+                                  double scale) {
   const int64_t samples = ids.size(1);
   const auto flags = torch::TensorOptions().dtype(torch::kBool).device(ids.device());
-  if (scale == 1.0) return cmt.forward(ids, speech, speaker, torch::ones({samples}, flags)).to(torch::kFloat32);
+  if (scale == 1.0) {
+    return cmt.forward(ids, speech, speaker_weights, torch::ones({samples}, flags)).to(torch::kFloat32);
+  }
   auto use_condition = torch::cat({torch::ones({samples}, flags), torch::zeros({samples}, flags)});
-  auto logits = cmt.forward(torch::cat({ids, ids}, 1), torch::cat({speech, speech}), torch::cat({speaker, speaker}),
-                            use_condition)
+  auto logits = cmt.forward(torch::cat({ids, ids}, 1), torch::cat({speech, speech}),
+                            torch::cat({speaker_weights, speaker_weights}, 1), use_condition)
                     .to(torch::kFloat32);
   return GuidanceMix(logits.narrow(1, 0, samples), logits.narrow(1, samples, samples), scale);
 }
@@ -127,6 +159,9 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
   auto ids = torch::where(locked, locked_ids, torch::full_like(locked_ids, cmt.mask_id()));
   // Scores: +inf never re-masks (locked, or fixed at an earlier step).
   auto scores = torch::zeros({parts, samples, tokens}, torch::TensorOptions().device(device)).masked_fill(locked, INFINITY);
+  const auto speaker_weights = batch.cmt_speaker_weights.defined()
+                                   ? batch.cmt_speaker_weights
+                                   : OneHotSpeakerWeights(batch.speaker, cmt.num_speakers(), parts);
   // Every part locks the same tokens of a sample, so counts are per sample.
   auto free_tensor = locked[0].logical_not().sum(1).cpu();
   std::vector<int64_t> free_counts(free_tensor.data_ptr<int64_t>(), free_tensor.data_ptr<int64_t>() + samples);
@@ -145,7 +180,7 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
     if (observer) {
       for (int64_t part = 0; part < parts; ++part) observer(static_cast<int>(part), step, ids[part], is_mask[part]);
     }
-    auto logits = GuidedContentLogits(cmt, ids, speech, batch.speaker, params.cmt_cfg_scale);
+    auto logits = GuidedContentLogits(cmt, ids, speech, speaker_weights, params.cmt_cfg_scale);
     if (allowed_codes.defined()) logits = logits.masked_fill(allowed_codes.logical_not(), -INFINITY);
     auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, batch.generators);
     ids = torch::where(is_mask, predicted, ids);
@@ -225,12 +260,21 @@ torch::Tensor DecodeTokens(nn::PersonaNet& net, const std::vector<torch::Tensor>
   return net->Denormalize(net->JoinParts(rvq->Decode(content, style, speech)));
 }
 
+int64_t StyleChunkTokens(const ModelConfig& config) {
+  constexpr double kChunkShareOfWindow = 0.375;
+  return std::max<int64_t>(1, std::llround(kChunkShareOfWindow * config.tokens_per_window()));
+}
+
 torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features) {
   auto indices = net->rvq()->Tokenize(net->SplitParts(normalized_features));
+  const int64_t length = indices[0].size(1);
+  const int64_t chunk = std::min(length, StyleChunkTokens(net->config()));
+  const int64_t chunks = length / chunk;
   std::vector<torch::Tensor> global;
   for (int part = 0; part < nn::kNumStyledParts; ++part) {
     auto style = indices[part].narrow(2, 1, indices[part].size(2) - 1);
-    global.push_back(net->srt(part)->GlobalStyle(style));
+    style = style.narrow(1, 0, chunks * chunk).reshape({chunks, chunk, style.size(2)});
+    global.push_back(net->srt(part)->GlobalStyle(style).mean(0, /*keepdim=*/true));
   }
   return torch::stack(global, 1);  // (1, 3, d)
 }

@@ -26,6 +26,10 @@ struct GenerationBatch {
   torch::Tensor mel;             // (B, M, 80) for the Whisper encoder, else undefined
   torch::Tensor word_ids;        // (B, W) hashed word ids, or undefined (no text)
   torch::Tensor speaker;         // (B) long
+  // (parts, B, speakers) float: each part's CMT speaker condition as a mix of
+  // speaker embeddings (a style reference's nearest speakers for the parts it
+  // drives); undefined = one-hot rows of `speaker` for every part.
+  torch::Tensor cmt_speaker_weights;
   torch::Tensor global_style;    // (B, 3, srt latent)
   torch::Tensor has_style;       // (B) bool; false = unconditional style
   std::vector<torch::Tensor> locked_tokens;  // per part (B, T') long, -1 = free
@@ -91,9 +95,12 @@ torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor&
 
 // CMT logits (P, B, T, V) with classifier-free guidance: conditional and
 // unconditional rows in one batched forward (a single conditional pass at
-// scale 1).
+// scale 1). speaker_weights (P, B, speakers) as GenerationBatch's.
 torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
-                                  const torch::Tensor& speech, const torch::Tensor& speaker, double scale);
+                                  const torch::Tensor& speech, const torch::Tensor& speaker_weights, double scale);
+
+// One-hot speaker weights (parts, B, num_speakers) float for speaker ids (B).
+torch::Tensor OneHotSpeakerWeights(const torch::Tensor& speaker, int64_t num_speakers, int64_t parts);
 
 // Number of tokens re-masked at `step` of `steps` for `free_tokens`
 // unlocked tokens: round(cos(pi/2 * t) * free), at least 1, t = step/(steps-1).
@@ -114,15 +121,37 @@ torch::Tensor AllowedContentCodes(nn::RvqVaeImpl& rvq, const torch::Tensor& sema
 // (max softmax - 1/K) / (1 - 1/K). Low = semantically ambiguous.
 torch::Tensor SemanticScore(const torch::Tensor& semantic_logits);
 
-// Style tokens and the global style token of a reference clip given as
-// normalised features (1, T, 421), T a multiple of 4: per styled part
-// (1, srt latent).
+// The length, in tokens, of the style prefixes the global style token is
+// taken over outside training: the middle of the 25-50 % of a window the SRT
+// is trained with, so the token sees familiar lengths and positions.
+int64_t StyleChunkTokens(const ModelConfig& config);
+
+// The global style tokens (1, 3, srt latent), per styled part, of a
+// reference clip given as normalised features (1, T, 421), T a multiple of
+// 4: the mean of the global style token of each StyleChunkTokens-long chunk
+// of the clip's style tokens (one shorter chunk for a clip shorter than
+// that), as each speaker's default style is the mean over its training
+// windows.
 torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features);
 
 // `features` (B, W, 421) with the body parts (everything before the face)
 // smoothed along time by a Gaussian of `sigma_frames` (edges replicated);
 // unchanged for sigma 0 (DecodingOptions::smoothing_frames).
 torch::Tensor SmoothBody(const torch::Tensor& features, double sigma_frames);
+
+// How much a reference clip's style resembles each known speaker's: weights
+// (speakers) summing to 1, a softmax of minus the squared distance between
+// the reference's global style tokens (3, d) and each speaker's default
+// style (speakers, 3, d) over the `driven` parts, in units of
+// `temperature` times the mean squared distance between the known speakers'
+// defaults (so it is scale-free). Speakers without a default style
+// (`known` false) get 0. The CMTs of the driven parts take this mix of
+// speaker embeddings, so a reference moves content as well as style toward
+// the person it shows (docs/model.md, "Style from a reference"). Needs at
+// least one known speaker and one driven part.
+torch::Tensor ReferenceSpeakerWeights(const torch::Tensor& reference_style, const std::vector<bool>& driven,
+                                      const torch::Tensor& default_styles, const std::vector<bool>& known,
+                                      double temperature);
 
 // Motion features (B, W, 421), denormalised, from tokens.
 torch::Tensor DecodeTokens(nn::PersonaNet& net, const std::vector<torch::Tensor>& content_tokens,

@@ -26,18 +26,27 @@ namespace {
 constexpr int kMelBins = 80;
 constexpr int kMaxStyleFrames = 30 * 120;  // Two minutes of reference motion.
 
-// Global style tokens per styled part, and which parts the references
-// drove (the others take the speaker's own style at generation).
+// How sharply a reference picks its nearest known speakers for the CMTs
+// (ReferenceSpeakerWeights): at 0.1 a reference a tenth of the speakers'
+// typical squared distance nearer to one speaker than to the next weighs it
+// e (2.7) times more.
+constexpr double kReferenceSpeakerTemperature = 0.1;
+
+// Global style tokens per styled part, which parts the references drove
+// (the others take the speaker's own style at generation), and the mix of
+// known speakers the driven parts' CMTs are conditioned on.
 class TorchStyleCondition : public StyleCondition {
  public:
-  TorchStyleCondition(torch::Tensor global_style, StyledParts driven)
-      : global_style_(std::move(global_style)), driven_(driven) {}
+  TorchStyleCondition(torch::Tensor global_style, StyledParts driven, torch::Tensor speaker_weights)
+      : global_style_(std::move(global_style)), driven_(driven), speaker_weights_(std::move(speaker_weights)) {}
   const torch::Tensor& global_style() const { return global_style_; }  // (3, d), CPU float
   bool drives(int part) const { return driven_[part]; }
+  const torch::Tensor& speaker_weights() const { return speaker_weights_; }  // (speakers), CPU float
 
  private:
   torch::Tensor global_style_;
   StyledParts driven_;
+  torch::Tensor speaker_weights_;
 };
 
 // Runs libtorch's operators on the calling thread alone while in scope (when
@@ -146,7 +155,15 @@ class TorchGestureModel : public GestureModel {
       for (int part = 0; part < nn::kNumStyledParts; ++part) {
         if (!driven[part]) parts[part] = torch::zeros_like(parts[first_driven]);
       }
-      return std::make_shared<TorchStyleCondition>(torch::stack(parts), driven);
+      auto global = torch::stack(parts);
+      std::vector<bool> known, driven_parts(driven.begin(), driven.begin() + nn::kNumStyledParts);
+      for (const SpeakerEntry& speaker : config().speakers) known.push_back(speaker.has_default_style);
+      torch::Tensor weights;
+      if (std::find(known.begin(), known.end(), true) != known.end()) {
+        weights = ReferenceSpeakerWeights(global, driven_parts, net_->default_style.to(torch::kCPU), known,
+                                          kReferenceSpeakerTemperature);
+      }
+      return std::make_shared<TorchStyleCondition>(std::move(global), driven, std::move(weights));
     } catch (const std::exception& e) {
       return absl::InternalError(absl::StrCat("style encoding failed: ", e.what()));
     }
@@ -283,6 +300,8 @@ class TorchGestureModel : public GestureModel {
       GenerationBatch input;
       std::vector<torch::Tensor> features, words, styles;
       std::vector<int64_t> speakers;
+      std::vector<torch::Tensor> cmt_speakers;  // per request (parts, speakers)
+      bool any_mixed_speaker = false;
       std::vector<bool> has_style;
       bool any_words = false;
       int64_t mel_rows = 0;
@@ -314,8 +333,15 @@ class TorchGestureModel : public GestureModel {
           mels.push_back(mel);
         }
         speakers.push_back(r.speaker_index);
+        auto speaker_rows = torch::zeros({motion::kNumBodyParts, c.num_speakers()});
+        speaker_rows.select(1, r.speaker_index).fill_(1);
         if (r.style != nullptr) {
           const auto* style = static_cast<const TorchStyleCondition*>(r.style.get());
+          for (int part = 0; part < nn::kNumStyledParts; ++part) {
+            if (!style->drives(part) || !style->speaker_weights().defined()) continue;
+            speaker_rows[part].copy_(style->speaker_weights());
+            any_mixed_speaker = true;
+          }
           auto global = style->global_style();
           for (int part = 0; part < nn::kNumStyledParts; ++part) {
             if (style->drives(part)) continue;
@@ -329,6 +355,7 @@ class TorchGestureModel : public GestureModel {
           styles.push_back(net_->default_style[r.speaker_index].to(torch::kCPU, torch::kFloat32));
           has_style.push_back(speaker_style);
         }
+        cmt_speakers.push_back(speaker_rows);
         for (int part = 0; part < motion::kNumBodyParts; ++part) {
           auto row = torch::full({tokens}, -1, torch::kLong);
           const auto& given = r.locked_tokens[part];
@@ -348,6 +375,7 @@ class TorchGestureModel : public GestureModel {
       if (any_words) input.word_ids = torch::stack(words).to(device_);
       if (needs_mel()) input.mel = torch::stack(mels).to(device_);
       input.speaker = torch::tensor(speakers, torch::kLong).to(device_);
+      if (any_mixed_speaker) input.cmt_speaker_weights = torch::stack(cmt_speakers, 1).to(device_);
       input.global_style = torch::stack(styles).to(device_);
       auto style_flags = torch::zeros({batch}, torch::kBool);
       for (int64_t b = 0; b < batch; ++b) style_flags[b] = static_cast<bool>(has_style[b]);

@@ -179,7 +179,8 @@ torch::Tensor PhonemeLoss(const torch::Tensor& logits, const torch::Tensor& phon
 }
 
 MaskedInput SemanticAwareMask(const torch::Tensor& ids, const torch::Tensor& semantic_score, int64_t mask_id,
-                              int64_t num_codes, double random_share, at::Generator& generator) {
+                              int64_t num_codes, double random_share, at::Generator& generator,
+                              double continuation_share) {
   const int64_t batch = ids.size(0), tokens = ids.size(1);
   const auto cpu = torch::TensorOptions().dtype(torch::kFloat32);
   auto t = torch::rand({batch}, generator, cpu);
@@ -203,6 +204,12 @@ MaskedInput SemanticAwareMask(const torch::Tensor& ids, const torch::Tensor& sem
   priority = priority.masked_fill(forced, -INFINITY);
   auto priority_rank = (-priority).argsort(int64_t{1}).argsort(int64_t{1});
   auto chosen = forced.logical_or(priority_rank.lt((counts - random_counts).unsqueeze(1)));
+  if (continuation_share > 0 && tokens > 1) {
+    auto continues = torch::rand({batch}, generator, cpu).lt(continuation_share);
+    auto prefix = torch::randint(1, tokens, {batch}, generator, cpu.dtype(torch::kLong));
+    auto after_prefix = torch::arange(tokens, cpu.dtype(torch::kLong)).unsqueeze(0).ge(prefix.unsqueeze(1));
+    chosen = torch::where(continues.unsqueeze(1), after_prefix, chosen);
+  }
 
   auto input = ids.to(torch::kCPU).clone();
   auto use_random = chosen.logical_and(corrupt_draw.lt(kRandomCodeShare));

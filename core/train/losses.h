@@ -81,8 +81,14 @@ struct MaskedInput {
   torch::Tensor input_ids;  // (B, T') long.
   torch::Tensor is_target;  // (B, T') bool: the chosen positions (the loss's).
 };
+// With `continuation_share` > 0 that share of the samples instead chooses
+// every position from a uniform L in [1, T') on (a known prefix, the rest
+// to predict): how the sliding windows decode, a locked prefix of the
+// previous window followed by free tokens, which the scattered choices
+// above almost never show (not in the paper; docs/training.md, "Joins").
 MaskedInput SemanticAwareMask(const torch::Tensor& ids, const torch::Tensor& semantic_score, int64_t mask_id,
-                              int64_t num_codes, double random_share, at::Generator& generator);
+                              int64_t num_codes, double random_share, at::Generator& generator,
+                              double continuation_share = 0.0);
 
 // Per-sample sum of style-layer embeddings below each sample's target
 // layer: layer_embeddings[l] (B, T', d) is layer l's embedding of the

@@ -44,9 +44,6 @@ constexpr char kLogFile[] = "train_log.csv";
 constexpr char kRunConfigFile[] = "run_config.json";
 constexpr char kModelDir[] = "model";
 constexpr int kCheckpointFormatVersion = 1;
-// Default styles use a prefix at the middle of the 25-50 % range the SRT
-// was trained with, so the global style token sees familiar lengths.
-constexpr double kDefaultStylePrefix = 0.375;
 constexpr int kCacheChunk = 32;  // Windows per frozen-RVQ pass when caching tokens.
 constexpr uint64_t kTrainerSeedSalt = 0x5eed0f7a1e5ULL;
 // Which parameters weight decay applies to (TrainOptions::weight_decay).
@@ -224,6 +221,7 @@ json OptionsFingerprint(const TrainOptions& o) {
           {"contrastive_temperature", o.contrastive_temperature},
           {"phoneme_weight", o.phoneme_weight},
           {"mask_random_share", o.mask_random_share},
+          {"mask_continuation_share", o.mask_continuation_share},
           {"style_prefix_min", o.style_prefix_min},
           {"style_prefix_max", o.style_prefix_max},
           {"whisper_weights", o.whisper_weights},
@@ -249,6 +247,9 @@ absl::Status ValidateOptions(const TrainOptions& o) {
   }
   if (o.mask_random_share < 0 || o.mask_random_share > 1) {
     return absl::InvalidArgumentError("mask_random_share must be in [0, 1]");
+  }
+  if (o.mask_continuation_share < 0 || o.mask_continuation_share > 1) {
+    return absl::InvalidArgumentError("mask_continuation_share must be in [0, 1]");
   }
   if (o.keep_checkpoints < 1) return absl::InvalidArgumentError("keep_checkpoints must be >= 1");
   if (!(o.text_dropout >= 0 && o.text_dropout <= 1)) return absl::InvalidArgumentError("text_dropout must be in [0, 1]");
@@ -935,7 +936,8 @@ class Trainer {
       auto& cmt = net_->cmt(part);
       auto ids = cache_.tokens[part].index_select(0, index).select(2, 0);
       MaskedInput masked = SemanticAwareMask(ids, score, cmt->mask_id(), cmt->num_codes(),
-                                             options_.mask_random_share, generator_);
+                                             options_.mask_random_share, generator_,
+                                             options_.mask_continuation_share);
       auto use_condition = torch::rand({batch}, generator_).ge(config_.cmt_cond_drop_prob).to(device_);
       auto is_target = masked.is_target.logical_and(part_known.select(1, part).gt(0.5).unsqueeze(1));
       TokenLoss loss = MaskedTokenLoss(cmt(masked.input_ids, speech, speakers, use_condition), ids, is_target);
@@ -1058,8 +1060,7 @@ class Trainer {
   std::vector<bool> FillDefaultStyles() {
     torch::NoGradGuard no_grad;
     net_->eval();
-    const int64_t tokens = set_->tokens_per_window();
-    const int64_t prefix = std::max<int64_t>(1, std::llround(kDefaultStylePrefix * tokens));
+    const int64_t prefix = model::StyleChunkTokens(config_);
     const int64_t layers_count = config_.rvq.num_style_layers();
     std::vector<bool> filled(config_.speakers.size(), false);
     for (size_t s = 0; s < config_.speakers.size(); ++s) {

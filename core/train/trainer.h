@@ -77,6 +77,9 @@ struct TrainOptions {
   double phoneme_weight = 1.0;
 
   double mask_random_share = 0.2;    // r of the semantic-aware masking.
+  // Share of CMT samples masked as a continuation of a known prefix
+  // (SemanticAwareMask); 0 = the paper's masking only.
+  double mask_continuation_share = 0.0;
   double style_prefix_min = 0.25;    // Style prefix share of the reference.
   double style_prefix_max = 0.5;
 

@@ -38,6 +38,9 @@ ABSL_FLAG(double, srt_lr, 8e-4, "Style Residual Transformer learning rate");
 ABSL_FLAG(double, commit_weight, 0.02, "Weight of the commitment loss");
 ABSL_FLAG(double, contrastive_weight, 0.1,
           "Weight of the InfoNCE loss on style latents (multi-speaker data; the paper's is 1)");
+ABSL_FLAG(double, mask_continuation_share, 0.0,
+          "Share of CMT training samples masked as the continuation of a known prefix, as the sliding "
+          "windows decode (0 = the paper's masking only)");
 ABSL_FLAG(std::string, face_path, "",
           "Generated faces from 'tokens' (the paper) or 'speech' (a regressor from the speech features); "
           "default the preset's");
@@ -119,6 +122,7 @@ int main(int argc, char** argv) {
   options.srt_lr = absl::GetFlag(FLAGS_srt_lr);
   options.commit_weight = absl::GetFlag(FLAGS_commit_weight);
   options.contrastive_weight = absl::GetFlag(FLAGS_contrastive_weight);
+  options.mask_continuation_share = absl::GetFlag(FLAGS_mask_continuation_share);
   options.acceleration_weight = absl::GetFlag(FLAGS_acceleration_weight);
   options.face_path = absl::GetFlag(FLAGS_face_path);
   options.text_dropout = absl::GetFlag(FLAGS_text_dropout);

@@ -101,21 +101,24 @@ GroupedContentTransformer::GroupedContentTransformer(const std::vector<ContentMa
     : w_(AsModules(parts), {"head.dense.weight", "head.dense.bias", "head.norm.weight", "head.norm.bias",
                             "head.out.weight", "head.out.bias"}),
       config_(config),
-      mask_id_(parts.front()->mask_id()) {
+      mask_id_(parts.front()->mask_id()),
+      num_speakers_(w_["speaker_embedding.weight"].size(1)) {
   const auto& weight = w_["speech_projection.weight"];
   positions_ = SinusoidalPositions(4096, config.latent_dim).to(weight.options());
 }
 
 torch::Tensor GroupedContentTransformer::forward(const torch::Tensor& tokens, const torch::Tensor& speech,
-                                                 const torch::Tensor& speaker,
+                                                 const torch::Tensor& speaker_weights,
                                                  const torch::Tensor& use_condition) const {
   const int64_t groups = tokens.size(0), batch = tokens.size(1), length = tokens.size(2);
   const int64_t dim = config_.latent_dim;
   const auto options = w_["speech_projection.weight"].options();
   auto positions = positions_.narrow(0, 0, length);
   auto condition = use_condition.view({1, batch, 1});
-  auto speaker_token = torch::where(condition, w_["speaker_embedding.weight"].index_select(1, speaker),
-                                    w_["null_speaker"].unsqueeze(1));  // (P, B, d)
+  // One-hot rows select a speaker's embedding exactly (fp32 or bf16).
+  const auto& speaker_embedding = w_["speaker_embedding.weight"];  // (P, speakers, d)
+  auto mixed_speaker = torch::bmm(speaker_weights.to(speaker_embedding.dtype()), speaker_embedding);
+  auto speaker_token = torch::where(condition, mixed_speaker, w_["null_speaker"].unsqueeze(1));  // (P, B, d)
   auto projected = Linear(speech.to(options.dtype()).reshape({1, batch * length, -1}).expand({groups, -1, -1}),
                           w_["speech_projection.weight"], w_["speech_projection.bias"])
                        .view({groups, batch, length, dim});

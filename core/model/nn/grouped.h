@@ -46,16 +46,20 @@ class GroupedContentTransformer {
  public:
   GroupedContentTransformer(const std::vector<ContentMaskedTransformer>& parts, const TransformerConfig& config);
 
-  // tokens (P, B, T) long; speech (B, T, speech_dim); speaker (B) long;
-  // use_condition (B) bool. Returns logits (P, B, T, codes).
-  torch::Tensor forward(const torch::Tensor& tokens, const torch::Tensor& speech, const torch::Tensor& speaker,
-                        const torch::Tensor& use_condition) const;
+  // tokens (P, B, T) long; speech (B, T, speech_dim); speaker_weights
+  // (P, B, speakers) float: each part's speaker token is this mix of its
+  // speaker embeddings (one-hot for a speaker id); use_condition (B) bool.
+  // Returns logits (P, B, T, codes).
+  torch::Tensor forward(const torch::Tensor& tokens, const torch::Tensor& speech,
+                        const torch::Tensor& speaker_weights, const torch::Tensor& use_condition) const;
   int64_t mask_id() const { return mask_id_; }
+  int64_t num_speakers() const { return num_speakers_; }
 
  private:
   StackedParameters w_;
   TransformerConfig config_;
   int64_t mask_id_;
+  int64_t num_speakers_;
   torch::Tensor positions_;
 };
 

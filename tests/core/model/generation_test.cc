@@ -264,8 +264,9 @@ TEST_F(GenerationTest, GuidanceEqualsUncondPlusScaleTimesDifference) {
   auto ids = torch::randint(0, c.rvq.num_codes + 1, {nn::kNumParts, 3, tokens}, torch::kLong);
   auto speech = torch::randn({3, tokens, c.rvq.code_dim});
   auto speaker = torch::tensor({0, 1, 0}, torch::kLong);
+  auto weights = OneHotSpeakerWeights(speaker, c.num_speakers(), nn::kNumParts);
   // The logits decoding uses: one batched forward of both halves, mixed.
-  auto guided = GuidedContentLogits(grouped, ids, speech, speaker, 4.0);
+  auto guided = GuidedContentLogits(grouped, ids, speech, weights, 4.0);
   for (int part = 0; part < nn::kNumParts; ++part) {
     auto conditional = net_->cmt(part)(ids[part], speech, speaker, torch::ones({3}, torch::kBool));
     auto unconditional = net_->cmt(part)(ids[part], speech, speaker, torch::zeros({3}, torch::kBool));
@@ -273,7 +274,7 @@ TEST_F(GenerationTest, GuidanceEqualsUncondPlusScaleTimesDifference) {
         << "part " << part;
     EXPECT_FALSE(torch::allclose(conditional, unconditional)) << "the condition must matter";
   }
-  auto plain = GuidedContentLogits(grouped, ids, speech, speaker, 1.0);
+  auto plain = GuidedContentLogits(grouped, ids, speech, weights, 1.0);
   EXPECT_TRUE(torch::allclose(plain[1], net_->cmt(1)(ids[1], speech, speaker, torch::ones({3}, torch::kBool)),
                               1e-4, 1e-5));
   EXPECT_TRUE(GuidanceMix(torch::full({2}, 3.0), torch::full({2}, 1.0), 4.0).equal(torch::full({2}, 9.0)));
@@ -292,11 +293,21 @@ TEST_F(GenerationTest, GroupedTransformersMatchThePerPartModules) {
   auto speech = torch::randn({batch, tokens, c.rvq.code_dim});
   auto speaker = torch::tensor({0, 1, 1}, torch::kLong);
   auto condition = torch::tensor({true, false, true});
-  auto grouped = grouped_cmt.forward(ids, speech, speaker, condition);
+  // Each part may take its own speaker: part 0's first sample takes
+  // speaker 1, a one-hot row of the weights.
+  auto weights = OneHotSpeakerWeights(speaker, c.num_speakers(), nn::kNumParts);
+  weights[0][0] = torch::tensor({0.0f, 1.0f});
+  auto grouped = grouped_cmt.forward(ids, speech, weights, condition);
   for (int part = 0; part < nn::kNumParts; ++part) {
-    auto single = net_->cmt(part)(ids[part], speech, speaker, condition);
+    auto part_speaker = part == 0 ? torch::tensor({1, 1, 1}, torch::kLong) : speaker;
+    auto single = net_->cmt(part)(ids[part], speech, part_speaker, condition);
     EXPECT_TRUE(torch::allclose(grouped[part], single, 1e-4, 1e-5)) << "cmt part " << part;
   }
+  // A mix of speakers is the mix of their embeddings: halfway between two
+  // speakers' tokens in the input, so logits between theirs in general.
+  weights[1][0] = torch::tensor({0.5f, 0.5f});
+  auto halfway = grouped_cmt.forward(ids, speech, weights, condition)[1][0];
+  EXPECT_FALSE(torch::allclose(halfway, grouped[1][0], 1e-4, 1e-5)) << "the mix must change the condition";
   std::vector<nn::StyleResidualTransformer> srts;
   for (int part = 0; part < nn::kNumStyledParts; ++part) srts.push_back(net_->srt(part));
   nn::GroupedStyleTransformer grouped_srt(srts, c.srt);
@@ -500,6 +511,83 @@ TEST_F(GenerationTest, ReferenceStyleConditionsTheStyleTransformer) {
   auto with_calm = srt(input, layer, calm.select(1, 0), yes);
   auto with_lively = srt(input, layer, lively.select(1, 0), yes);
   EXPECT_FALSE(torch::allclose(with_calm, with_lively)) << "style must change the logits";
+}
+
+// A reference picks the known speakers whose default style it is nearest,
+// over the parts it drives only, scale-free, and never an unknown speaker.
+TEST(ReferenceSpeakerWeightsTest, PicksTheNearestKnownSpeakerOverTheDrivenParts) {
+  torch::manual_seed(3);
+  const int64_t d = 8;
+  auto defaults = torch::randn({4, nn::kNumStyledParts, d});
+  const std::vector<bool> known = {true, true, true, false};
+  const std::vector<bool> all_parts = {true, true, true};
+  // Speaker 2's style on upper and hands, speaker 0's on lower.
+  auto reference = defaults[2].clone();
+  reference[2].copy_(defaults[0][2]);
+  auto weights = ReferenceSpeakerWeights(reference, {true, true, false}, defaults, known, 0.1);
+  ASSERT_EQ(weights.sizes(), (std::vector<int64_t>{4}));
+  EXPECT_NEAR(weights.sum().item<double>(), 1.0, 1e-6);
+  EXPECT_GT(weights[2].item<double>(), 0.99);
+  EXPECT_GT(ReferenceSpeakerWeights(reference, {false, false, true}, defaults, known, 0.1)[0].item<double>(), 0.99);
+  // Speaker 3 has no default style: even its exact style does not pick it.
+  auto unknown = ReferenceSpeakerWeights(defaults[3], all_parts, defaults, known, 0.1);
+  EXPECT_EQ(unknown[3].item<double>(), 0.0);
+  EXPECT_NEAR(unknown.sum().item<double>(), 1.0, 1e-6);
+  // Halfway between two speakers weighs them alike; scaling every style by
+  // 100 changes nothing (distances are in units of the speakers' spread).
+  auto halfway = (defaults[0] + defaults[1]) / 2;
+  auto mixed = ReferenceSpeakerWeights(halfway, all_parts, defaults, {true, true, false, false}, 0.1);
+  EXPECT_NEAR(mixed[0].item<double>(), 0.5, 1e-5);
+  auto scaled = ReferenceSpeakerWeights(reference * 100, {true, true, false}, defaults * 100, known, 0.1);
+  EXPECT_TRUE(torch::allclose(scaled, weights, 1e-5, 1e-6));
+  // A higher temperature blends more.
+  EXPECT_LT(ReferenceSpeakerWeights(reference, {true, true, false}, defaults, known, 10.0)[2].item<double>(),
+            weights[2].item<double>());
+}
+
+// A reference clip of a known speaker conditions the driven parts' CMTs on
+// that speaker, whatever speaker_id the session names: a reference of
+// speaker 1 given to a session of speaker 0 draws speaker 1's content tokens
+// for the parts it drives, and speaker 0's for the rest (the face).
+TEST(GestureModelTest, AReferenceConditionsTheDrivenPartsContentOnItsNearestSpeaker) {
+  ModelConfig config = testing::TinyConfig();
+  for (SpeakerEntry& speaker : config.speakers) speaker.has_default_style = true;
+  torch::manual_seed(11);
+  nn::PersonaNet net(config);
+  net->eval();
+  const motion::MotionClip reference = SyntheticClip(96, 0.6f, 2.5f);
+  {
+    torch::InferenceMode guard;
+    auto normalized = [&](const motion::MotionClip& clip) {
+      motion::FeatureSequence f = motion::ClipToFeatures(clip);
+      return net->Normalize(
+          torch::from_blob(f.values.data(), {1, clip.num_frames, motion::kFrameFeatureDims}).clone());
+    };
+    net->default_style[0].copy_(EncodeGlobalStyle(net, normalized(SyntheticClip(96, 0.05f, 0.1f)))[0]);
+    net->default_style[1].copy_(EncodeGlobalStyle(net, normalized(reference))[0]);
+  }
+  const std::string dir = persona::testing::MakeTempDir("reference_speaker_model");
+  PERSONA_ASSERT_OK(SaveModelDirectory(net, dir, "# card\n"));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, LoadGestureModel(dir, {}));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto style, model->EncodeStyle(reference));
+  auto generate = [&](int speaker, std::shared_ptr<const StyleCondition> condition) {
+    std::vector<WindowRequest> requests = Requests(config, 1);
+    requests[0].speaker_index = speaker;
+    requests[0].style = std::move(condition);
+    requests[0].decoding.topk_filter = 0.0f;  // Let the random model's condition show.
+    auto result = model->GenerateWindows(requests, nullptr);
+    EXPECT_TRUE(result.ok()) << result.status();
+    return result.ok() ? (*result)[0] : WindowResult();
+  };
+  const WindowResult as_zero = generate(0, style), as_one = generate(1, style), plain_zero = generate(0, nullptr);
+  constexpr int kFace = static_cast<int>(motion::BodyPart::kFace);
+  bool speaker_matters = false;
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    EXPECT_EQ(as_zero.content_tokens[part], as_one.content_tokens[part]) << "part " << part;
+    speaker_matters = speaker_matters || as_zero.content_tokens[part] != plain_zero.content_tokens[part];
+  }
+  EXPECT_TRUE(speaker_matters) << "the reference did not move any driven part's content";
+  EXPECT_EQ(as_zero.content_tokens[kFace], plain_zero.content_tokens[kFace]) << "the face is never styled";
 }
 
 class CheckpointTest : public ::testing::Test {

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include <torch/torch.h>
 
 #include "core/motion/smplx_layout.h"
@@ -82,6 +84,57 @@ TEST(MaskedTokenLossTest, NoTargetsGiveAFiniteZero) {
   EXPECT_EQ(none.loss.item<float>(), 0.0f);
   none.loss.backward();
   EXPECT_TRUE(torch::isfinite(logits.grad()).all().item<bool>());
+}
+
+// The paper's masking: every sample predicts between 1 and T' positions, and
+// only chosen positions are corrupted.
+TEST(SemanticAwareMaskTest, ChoosesTargetsAndCorruptsOnlyThem) {
+  at::Generator generator = at::make_generator<at::CPUGeneratorImpl>(5);
+  const int64_t batch = 400, tokens = 32, codes = 64;
+  auto ids = torch::randint(0, codes, {batch, tokens}, torch::kLong);
+  auto score = torch::rand({batch, tokens});
+  MaskedInput masked = SemanticAwareMask(ids, score, codes, codes, 0.2, generator);
+  auto counts = masked.is_target.sum(1);
+  EXPECT_GE(counts.min().item<int64_t>(), 1);
+  EXPECT_LE(counts.max().item<int64_t>(), tokens);
+  EXPECT_TRUE(masked.input_ids.masked_select(masked.is_target.logical_not())
+                  .equal(ids.masked_select(masked.is_target.logical_not())));
+  const double mask_share = masked.input_ids.eq(codes).to(torch::kFloat64).sum().item<double>() /
+                            counts.sum().item<double>();
+  EXPECT_NEAR(mask_share, 0.9 * 0.88, 0.03);
+}
+
+// Continuation masking: a known prefix of random length, every later
+// position a target, as a sliding window decodes after its locked prefix.
+TEST(SemanticAwareMaskTest, ContinuationSamplesPredictEverythingAfterAKnownPrefix) {
+  at::Generator generator = at::make_generator<at::CPUGeneratorImpl>(6);
+  const int64_t batch = 300, tokens = 32, codes = 64;
+  auto ids = torch::randint(0, codes, {batch, tokens}, torch::kLong);
+  auto score = torch::rand({batch, tokens});
+  MaskedInput masked = SemanticAwareMask(ids, score, codes, codes, 0.2, generator, /*continuation_share=*/1.0);
+  std::set<int64_t> prefixes;
+  for (int64_t b = 0; b < batch; ++b) {
+    auto row = masked.is_target[b];
+    const int64_t prefix = tokens - row.sum().item<int64_t>();
+    ASSERT_GE(prefix, 1) << "sample " << b;
+    ASSERT_LT(prefix, tokens) << "sample " << b;
+    EXPECT_FALSE(row.narrow(0, 0, prefix).any().item<bool>()) << "sample " << b << ": a target inside the prefix";
+    EXPECT_TRUE(masked.input_ids[b].narrow(0, 0, prefix).equal(ids[b].narrow(0, 0, prefix)));
+    prefixes.insert(prefix);
+  }
+  EXPECT_GT(prefixes.size(), 20u) << "prefix lengths should cover [1, T')";
+  // At a share of 0.3 about 30 % of the samples continue a prefix.
+  at::Generator again = at::make_generator<at::CPUGeneratorImpl>(7);
+  MaskedInput mixed = SemanticAwareMask(ids, score, codes, codes, 0.2, again, 0.3);
+  int64_t suffixes = 0;
+  for (int64_t b = 0; b < batch; ++b) {
+    auto row = mixed.is_target[b];
+    const int64_t prefix = tokens - row.sum().item<int64_t>();
+    const bool suffix = prefix >= 1 && !row.narrow(0, 0, prefix).any().item<bool>() &&
+                        row.narrow(0, prefix, tokens - prefix).all().item<bool>();
+    suffixes += suffix;
+  }
+  EXPECT_NEAR(static_cast<double>(suffixes) / batch, 0.3, 0.1);
 }
 
 }  // namespace
