@@ -7,6 +7,8 @@
 #include "absl/flags/flag.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
 #include "absl/time/clock.h"
 #include "core/util/file_io.h"
@@ -89,6 +91,15 @@ std::vector<std::string> StyledPartNames(const persona::v1::SessionStarted& star
     names.emplace_back(absl::StripPrefix(name, "body_part_"));
   }
   return names;
+}
+
+std::string ResembledSpeakersText(const persona::v1::StreamSummary& summary) {
+  std::vector<std::string> entries;
+  for (const persona::v1::SpeakerWeight& speaker : summary.style_speakers()) {
+    entries.push_back(absl::StrFormat("%s %.2f", speaker.name().empty() ? speaker.speaker_id() : speaker.name(),
+                                      speaker.weight()));
+  }
+  return absl::StrJoin(entries, ", ");
 }
 
 absl::Status FillGenerationOptions(persona::v1::GenerationOptions* options) {

@@ -37,6 +37,10 @@ absl::Status ReadStyleReference(const std::string& path, persona::v1::StyleRefer
 // lower-case names ("upper", "hands", "lower").
 std::vector<std::string> StyledPartNames(const persona::v1::SessionStarted& started);
 
+// The known speakers a style reference resembled, "oliver 0.62, seth 0.21"
+// (StreamSummary.style_speakers), or "" without them.
+std::string ResembledSpeakersText(const persona::v1::StreamSummary& summary);
+
 // True with --json: the command prints one JSON object as its last line.
 bool JsonOutput();
 

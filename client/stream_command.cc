@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "absl/flags/flag.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/synchronization/mutex.h"
@@ -65,6 +66,15 @@ std::string ToF32le(const float* samples, size_t count) {
 // max_chunk_bytes (1 MiB).
 constexpr int64_t kMaxChunkBytes = 512 << 10;
 constexpr int kMaxServerChannels = 8;
+
+// StreamSummary.style_speakers as [{"id", "name", "weight"}].
+nlohmann::json StyleSpeakersJson(const persona::v1::StreamSummary& summary) {
+  nlohmann::json speakers = nlohmann::json::array();
+  for (const persona::v1::SpeakerWeight& speaker : summary.style_speakers()) {
+    speakers.push_back({{"id", speaker.speaker_id()}, {"name", speaker.name()}, {"weight", speaker.weight()}});
+  }
+  return speakers;
+}
 
 }  // namespace
 
@@ -214,10 +224,12 @@ int RunStream() {
   std::fprintf(stderr,
                "session %s: %lld frames for %.2f s of audio -> %s\n"
                "first-frame latency %.3f s, lag p50 %.3f s p95 %.3f s p99 %.3f s, real-time factor %.3f, wall %.2f s\n"
-               "style from the reference: %s\n",
+               "style from the reference: %s%s\n",
                session_id.c_str(), static_cast<long long>(output.frames()), duration, out_path.c_str(),
                first_frame_latency, Percentile(lags, 50), Percentile(lags, 95), Percentile(lags, 99), rtf, wall,
-               style_parts.empty() ? "none (the speaker's own style)" : absl::StrJoin(style_parts, ", ").c_str());
+               style_parts.empty() ? "none (the speaker's own style)" : absl::StrJoin(style_parts, ", ").c_str(),
+               summary.style_speakers().empty() ? ""
+                                                : absl::StrCat("; it resembles ", ResembledSpeakersText(summary)).c_str());
   if (JsonOutput()) {
     nlohmann::json json = {{"command", "stream"},
                            {"session_id", session_id},
@@ -231,6 +243,7 @@ int RunStream() {
                            {"server_compute_seconds", summary.compute_seconds()},
                            {"wall_seconds", wall},
                            {"style_parts", style_parts},
+                           {"style_speakers", StyleSpeakersJson(summary)},
                            {"out", out_path}};
     std::printf("%s\n", json.dump().c_str());
   }

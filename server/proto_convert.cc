@@ -1,5 +1,6 @@
 #include "server/proto_convert.h"
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 #include <string>
@@ -323,12 +324,25 @@ void AppendFrames(const std::vector<engine::OutputFrame>& frames, const OutputOp
   }
 }
 
-persona::v1::StreamSummary MakeSummary(const engine::SessionSummary& summary) {
+persona::v1::StreamSummary MakeSummary(const engine::SessionSummary& summary, const model::ModelConfig& config) {
   persona::v1::StreamSummary proto;
   proto.set_frames(static_cast<uint64_t>(summary.frames));
   proto.set_audio_seconds(summary.audio_seconds);
   proto.set_compute_seconds(summary.compute_seconds);
   proto.set_first_frame_latency_seconds(summary.first_frame_latency_seconds);
+  constexpr float kSmallestReportedWeight = 0.01f;
+  std::vector<int> speakers;
+  const std::vector<float>& weights = summary.style_resembled_speakers;
+  for (int s = 0; s < static_cast<int>(weights.size()) && s < config.num_speakers(); ++s) {
+    if (weights[s] >= kSmallestReportedWeight) speakers.push_back(s);
+  }
+  std::stable_sort(speakers.begin(), speakers.end(), [&](int a, int b) { return weights[a] > weights[b]; });
+  for (int s : speakers) {
+    persona::v1::SpeakerWeight* entry = proto.add_style_speakers();
+    entry->set_speaker_id(config.speakers[s].id);
+    entry->set_name(config.speakers[s].name);
+    entry->set_weight(weights[s]);
+  }
   return proto;
 }
 

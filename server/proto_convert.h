@@ -45,7 +45,7 @@ persona::v1::SessionStarted MakeSessionStarted(const std::string& session_id, co
 void AppendFrames(const std::vector<engine::OutputFrame>& frames, const persona::v1::OutputOptions& output,
                   persona::v1::MotionFrames* out);
 
-persona::v1::StreamSummary MakeSummary(const engine::SessionSummary& summary);
+persona::v1::StreamSummary MakeSummary(const engine::SessionSummary& summary, const model::ModelConfig& config);
 
 persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerOptions& options);
 

@@ -281,7 +281,7 @@ class SessionStream : public engine::FrameSink,
   }
   virtual void OnSessionFinished(const engine::SessionSummary& summary) {
     Response response;
-    *response.mutable_summary() = MakeSummary(summary);
+    *response.mutable_summary() = MakeSummary(summary, context_->engine->model_config());
     Send(std::move(response));
     Finish(absl::OkStatus());
   }

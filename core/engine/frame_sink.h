@@ -25,6 +25,9 @@ struct SessionSummary {
   double audio_seconds = 0;
   double compute_seconds = 0;             // This session's share of model time.
   double first_frame_latency_seconds = 0; // First audio received -> first frame.
+  // The style references' model::StyleCondition::resembled_speakers (empty
+  // without a reference).
+  std::vector<float> style_resembled_speakers;
 };
 
 // Receives a session's output. Calls come from the engine's threads, one at

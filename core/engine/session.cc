@@ -434,6 +434,7 @@ void Session::EmitFinalLocked() {
     finished.summary.audio_seconds = SamplesToSeconds(features_.total_samples());
     finished.summary.compute_seconds = compute_seconds_;
     finished.summary.first_frame_latency_seconds = first_frame_latency_;
+    if (style_ != nullptr) finished.summary.style_resembled_speakers = style_->resembled_speakers();
     outbox_.push_back(std::move(finished));
     CloseLocked(SessionOutcome::kCompleted);
   }

@@ -65,29 +65,44 @@ torch::Tensor OneHotSpeakerWeights(const torch::Tensor& speaker, int64_t num_spe
   return torch::one_hot(speaker, num_speakers).to(torch::kFloat32).unsqueeze(0).expand({parts, -1, -1}).contiguous();
 }
 
-torch::Tensor ReferenceSpeakerWeights(const torch::Tensor& reference_style, const std::vector<bool>& driven,
-                                      const torch::Tensor& default_styles, const std::vector<bool>& known,
-                                      double temperature) {
-  std::vector<int64_t> part_index, speaker_index;
-  for (size_t part = 0; part < driven.size(); ++part) {
-    if (driven[part]) part_index.push_back(static_cast<int64_t>(part));
+torch::Tensor MeanPoseOfParts(nn::PersonaNet& net, const torch::Tensor& normalized_features,
+                              const std::vector<bool>& parts) {
+  auto split = net->SplitParts(normalized_features.mean(1, /*keepdim=*/true));
+  std::vector<torch::Tensor> chosen;
+  for (size_t part = 0; part < parts.size() && part < split.size(); ++part) {
+    if (parts[part]) chosen.push_back(split[part].flatten(1));
   }
+  return torch::cat(chosen, 1);
+}
+
+torch::Tensor ReferenceSpeakerWeights(const torch::Tensor& reference, const torch::Tensor& speakers,
+                                      const std::vector<bool>& known, double temperature) {
+  std::vector<int64_t> known_index;
   for (size_t speaker = 0; speaker < known.size(); ++speaker) {
-    if (known[speaker]) speaker_index.push_back(static_cast<int64_t>(speaker));
+    if (known[speaker]) known_index.push_back(static_cast<int64_t>(speaker));
   }
-  const auto parts = torch::tensor(part_index, torch::kLong);
-  const auto speakers = torch::tensor(speaker_index, torch::kLong);
-  auto reference = reference_style.to(torch::kFloat32).index_select(0, parts).flatten();  // (parts d)
-  auto defaults = default_styles.to(torch::kFloat32).index_select(0, speakers).index_select(1, parts).flatten(1);
-  auto distance = (defaults - reference.unsqueeze(0)).pow(2).sum(1);  // (known)
-  const int64_t count = defaults.size(0);
+  const auto index = torch::tensor(known_index, torch::kLong);
+  auto candidates = speakers.to(torch::kFloat32).index_select(0, index);
+  auto distance = (candidates - reference.to(torch::kFloat32).view({1, -1})).pow(2).sum(1);  // (known)
+  const int64_t count = candidates.size(0);
   double scale = 1.0;
   if (count > 1) {
-    auto between = torch::cdist(defaults.unsqueeze(0), defaults.unsqueeze(0)).squeeze(0).pow(2);
-    scale = between.sum().item<double>() / static_cast<double>(count * (count - 1));
+    // The typical squared distance from a speaker to its nearest other one
+    // (the median: one outlying speaker does not blur the rest).
+    auto between = torch::cdist(candidates.unsqueeze(0), candidates.unsqueeze(0)).squeeze(0).pow(2);
+    between = between + torch::diag(torch::full({count}, INFINITY));
+    scale = std::get<0>(between.min(1)).median().item<double>();
   }
   auto weights = torch::softmax(-distance / std::max(temperature * scale, 1e-12), 0);
-  return torch::zeros({static_cast<int64_t>(known.size())}).index_copy(0, speakers, weights);
+  return torch::zeros({static_cast<int64_t>(known.size())}).index_copy(0, index, weights);
+}
+
+torch::Tensor ResembledSpeakers(nn::PersonaNet& net, const torch::Tensor& normalized_features,
+                                const std::vector<bool>& parts, const std::vector<bool>& known) {
+  auto speaker_poses = net->Normalize(net->speaker_rest_pose.unsqueeze(1));  // (speakers, 1, 421)
+  return ReferenceSpeakerWeights(MeanPoseOfParts(net, normalized_features, parts)[0].cpu(),
+                                 MeanPoseOfParts(net, speaker_poses, parts).cpu(), known,
+                                 kReferenceSpeakerTemperature);
 }
 
 torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,

@@ -139,19 +139,37 @@ torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normal
 // unchanged for sigma 0 (DecodingOptions::smoothing_frames).
 torch::Tensor SmoothBody(const torch::Tensor& features, double sigma_frames);
 
-// How much a reference clip's style resembles each known speaker's: weights
+// The mean over time of normalised features (B, T, 421), restricted to
+// the dims of `parts` (per styled part, motion::BodyPart order): (B, dims).
+torch::Tensor MeanPoseOfParts(nn::PersonaNet& net, const torch::Tensor& normalized_features,
+                              const std::vector<bool>& parts);
+
+// How much a reference clip resembles each known speaker: weights
 // (speakers) summing to 1, a softmax of minus the squared distance between
-// the reference's global style tokens (3, d) and each speaker's default
-// style (speakers, 3, d) over the `driven` parts, in units of
-// `temperature` times the mean squared distance between the known speakers'
-// defaults (so it is scale-free). Speakers without a default style
-// (`known` false) get 0. The CMTs of the driven parts take this mix of
-// speaker embeddings, so a reference moves content as well as style toward
-// the person it shows (docs/model.md, "Style from a reference"). Needs at
-// least one known speaker and one driven part.
-torch::Tensor ReferenceSpeakerWeights(const torch::Tensor& reference_style, const std::vector<bool>& driven,
-                                      const torch::Tensor& default_styles, const std::vector<bool>& known,
-                                      double temperature);
+// the reference's descriptor (D) and each speaker's (speakers, D), in units
+// of `temperature` times the median squared distance from a known speaker
+// to its nearest other one (so it is scale-free). Speakers not `known`
+// get 0. The descriptor the model uses is the mean pose of the parts a
+// reference drives (MeanPoseOfParts) against each speaker's mean training
+// pose: posture tells the six training speakers apart where their global
+// style tokens barely do (docs/model.md, "Style from a reference"). Needs
+// at least one known speaker.
+torch::Tensor ReferenceSpeakerWeights(const torch::Tensor& reference, const torch::Tensor& speakers,
+                                      const std::vector<bool>& known, double temperature);
+
+// How sharply a reference picks its nearest known speakers: a reference
+// nearer to one speaker than to another by the typical squared gap between
+// neighbouring speakers weighs it e^4 (55) times more, by a tenth of that
+// gap 1.5 times: decisive for a clip of a known person, a blend for
+// someone between them.
+inline constexpr double kReferenceSpeakerTemperature = 0.25;
+
+// The model's judgement of whom a reference clip (normalised features
+// (1, T, 421)) resembles over `parts`: ReferenceSpeakerWeights of its
+// MeanPoseOfParts against each speaker's mean training pose
+// (speaker_rest_pose), at kReferenceSpeakerTemperature. (speakers) on CPU.
+torch::Tensor ResembledSpeakers(nn::PersonaNet& net, const torch::Tensor& normalized_features,
+                                const std::vector<bool>& parts, const std::vector<bool>& known);
 
 // Motion features (B, W, 421), denormalised, from tokens.
 torch::Tensor DecodeTokens(nn::PersonaNet& net, const std::vector<torch::Tensor>& content_tokens,

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -22,10 +23,23 @@
 namespace persona::model {
 
 // A session's encoded style reference (e.g. the global style tokens of a
-// reference clip). Opaque to the engine; immutable and shareable.
+// reference clip). Opaque to the engine but for the speakers it resembles;
+// immutable and shareable.
 class StyleCondition {
  public:
   virtual ~StyleCondition() = default;
+  // The weight of each of the model's speakers (ModelConfig::speakers
+  // order, summing to 1) in the content of the parts the references drive:
+  // how closely their style resembles each speaker's. Empty when the model
+  // has no speaker styles to compare with.
+  const std::vector<float>& resembled_speakers() const { return resembled_speakers_; }
+
+ protected:
+  explicit StyleCondition(std::vector<float> resembled_speakers = {})
+      : resembled_speakers_(std::move(resembled_speakers)) {}
+
+ private:
+  std::vector<float> resembled_speakers_;
 };
 
 // The parts a style reference gives the style of (indexed by

@@ -26,24 +26,32 @@ namespace {
 constexpr int kMelBins = 80;
 constexpr int kMaxStyleFrames = 30 * 120;  // Two minutes of reference motion.
 
-// How sharply a reference picks its nearest known speakers for the CMTs
-// (ReferenceSpeakerWeights): at 0.1 a reference a tenth of the speakers'
-// typical squared distance nearer to one speaker than to the next weighs it
-// e (2.7) times more.
-constexpr double kReferenceSpeakerTemperature = 0.1;
-
 // Global style tokens per styled part, which parts the references drove
 // (the others take the speaker's own style at generation), and the mix of
 // known speakers the driven parts' CMTs are conditioned on.
 class TorchStyleCondition : public StyleCondition {
  public:
   TorchStyleCondition(torch::Tensor global_style, StyledParts driven, torch::Tensor speaker_weights)
-      : global_style_(std::move(global_style)), driven_(driven), speaker_weights_(std::move(speaker_weights)) {}
+      : StyleCondition(MeanOverDriven(speaker_weights, driven)), global_style_(std::move(global_style)), driven_(driven),
+        speaker_weights_(std::move(speaker_weights)) {}
   const torch::Tensor& global_style() const { return global_style_; }  // (3, d), CPU float
   bool drives(int part) const { return driven_[part]; }
-  const torch::Tensor& speaker_weights() const { return speaker_weights_; }  // (speakers), CPU float
+  // (3, speakers) CPU float: the driven parts' CMT speaker mix; undefined
+  // when the model has no known speakers.
+  const torch::Tensor& speaker_weights() const { return speaker_weights_; }
 
  private:
+  // What the driven parts resemble on average, for the session summary.
+  static std::vector<float> MeanOverDriven(const torch::Tensor& weights, const StyledParts& driven) {
+    if (!weights.defined()) return {};
+    std::vector<int64_t> rows;
+    for (int part = 0; part < nn::kNumStyledParts; ++part) {
+      if (driven[part]) rows.push_back(part);
+    }
+    auto mean = weights.index_select(0, torch::tensor(rows, torch::kLong)).mean(0).contiguous();
+    return std::vector<float>(mean.data_ptr<float>(), mean.data_ptr<float>() + mean.numel());
+  }
+
   torch::Tensor global_style_;
   StyledParts driven_;
   torch::Tensor speaker_weights_;
@@ -136,18 +144,30 @@ class TorchGestureModel : public GestureModel {
     }
     try {
       torch::InferenceMode guard;
-      std::vector<torch::Tensor> parts(nn::kNumStyledParts);
+      std::vector<torch::Tensor> parts(nn::kNumStyledParts), part_weights(nn::kNumStyledParts);
       StyledParts driven{};
+      std::vector<bool> known;
+      for (const SpeakerEntry& speaker : config().speakers) known.push_back(speaker.has_default_style);
+      const bool any_known = std::find(known.begin(), known.end(), true) != known.end();
       for (size_t i = 0; i < references.size(); ++i) {
         const int usable = std::min(references[i].clip.num_frames, kMaxStyleFrames) / 4 * 4;
         auto tensor = torch::from_blob(features[i].values.data(), {1, usable, motion::kFrameFeatureDims},
                                        torch::kFloat32)
                           .to(device_);
-        auto global = EncodeGlobalStyle(net_, net_->Normalize(tensor)).squeeze(0).to(torch::kCPU, torch::kFloat32);
+        auto normalized = net_->Normalize(tensor);
+        auto global = EncodeGlobalStyle(net_, normalized).squeeze(0).to(torch::kCPU, torch::kFloat32);
+        std::vector<bool> drives(nn::kNumStyledParts, false);
         for (int part = 0; part < nn::kNumStyledParts; ++part) {
           if (driven[part] || !references[i].parts[part]) continue;
           parts[part] = global[part].clone();
-          driven[part] = true;
+          driven[part] = drives[part] = true;
+        }
+        if (!any_known || std::find(drives.begin(), drives.end(), true) == drives.end()) continue;
+        // The parts this reference drives follow the speakers its posture
+        // there resembles, judged over those parts together.
+        auto weights = ResembledSpeakers(net_, normalized, drives, known);
+        for (int part = 0; part < nn::kNumStyledParts; ++part) {
+          if (drives[part]) part_weights[part] = weights;
         }
       }
       // Undriven rows are placeholders; generation uses the speaker's style.
@@ -155,15 +175,14 @@ class TorchGestureModel : public GestureModel {
       for (int part = 0; part < nn::kNumStyledParts; ++part) {
         if (!driven[part]) parts[part] = torch::zeros_like(parts[first_driven]);
       }
-      auto global = torch::stack(parts);
-      std::vector<bool> known, driven_parts(driven.begin(), driven.begin() + nn::kNumStyledParts);
-      for (const SpeakerEntry& speaker : config().speakers) known.push_back(speaker.has_default_style);
-      torch::Tensor weights;
-      if (std::find(known.begin(), known.end(), true) != known.end()) {
-        weights = ReferenceSpeakerWeights(global, driven_parts, net_->default_style.to(torch::kCPU), known,
-                                          kReferenceSpeakerTemperature);
+      torch::Tensor weights;  // (3, speakers); rows of undriven parts unused
+      if (any_known) {
+        for (int part = 0; part < nn::kNumStyledParts; ++part) {
+          if (!part_weights[part].defined()) part_weights[part] = torch::zeros({config().num_speakers()});
+        }
+        weights = torch::stack(part_weights);
       }
-      return std::make_shared<TorchStyleCondition>(std::move(global), driven, std::move(weights));
+      return std::make_shared<TorchStyleCondition>(torch::stack(parts), driven, std::move(weights));
     } catch (const std::exception& e) {
       return absl::InternalError(absl::StrCat("style encoding failed: ", e.what()));
     }
@@ -339,7 +358,7 @@ class TorchGestureModel : public GestureModel {
           const auto* style = static_cast<const TorchStyleCondition*>(r.style.get());
           for (int part = 0; part < nn::kNumStyledParts; ++part) {
             if (!style->drives(part) || !style->speaker_weights().defined()) continue;
-            speaker_rows[part].copy_(style->speaker_weights());
+            speaker_rows[part].copy_(style->speaker_weights()[part]);
             any_mixed_speaker = true;
           }
           auto global = style->global_style();

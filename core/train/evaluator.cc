@@ -23,6 +23,7 @@
 #include "core/engine/offline_stream.h"
 #include "core/engine/window_plan.h"
 #include "core/model/checkpoint.h"
+#include "core/model/generation.h"
 #include "core/model/nn/persona_net.h"
 #include "core/model/torch_device.h"
 #include "core/model/torch_gesture_model.h"
@@ -1053,6 +1054,34 @@ class Evaluator {
     }
   }
 
+  // model::ResembledSpeakers of a reference, as the served model judges it,
+  // as text: the speakers at 0.01 or more, largest first.
+  std::string Resembles(const motion::MotionClip& clip, const model::StyledParts& parts) {
+    torch::NoGradGuard no_grad;
+    const model::ModelConfig& config = net_->config();
+    std::vector<bool> drives(parts.begin(), parts.begin() + model::nn::kNumStyledParts), known;
+    for (const model::SpeakerEntry& speaker : config.speakers) known.push_back(speaker.has_default_style);
+    if (std::find(known.begin(), known.end(), true) == known.end() ||
+        std::find(drives.begin(), drives.end(), true) == drives.end()) {
+      return "n/a";
+    }
+    motion::FeatureSequence features = motion::ClipToFeatures(clip);
+    auto normalized = net_->Normalize(FromFloats(features.values.data(), {1, features.num_frames, kFeatureDims})
+                                          .to(device_));
+    auto weights = model::ResembledSpeakers(net_, normalized, drives, known);
+    std::vector<int> order;
+    for (int s = 0; s < config.num_speakers(); ++s) {
+      if (weights[s].item<double>() >= 0.01) order.push_back(s);
+    }
+    std::sort(order.begin(), order.end(),
+              [&](int a, int b) { return weights[a].item<double>() > weights[b].item<double>(); });
+    std::vector<std::string> entries;
+    for (int s : order) {
+      entries.push_back(absl::StrFormat("%s %.2f", config.speakers[s].name, weights[s].item<double>()));
+    }
+    return absl::StrJoin(entries, ", ");
+  }
+
   std::vector<float> NormalisedFeatures(const motion::MotionClip& clip) const {
     motion::FeatureSequence features = motion::ClipToFeatures(clip);
     normalizer_->Normalize(&features);
@@ -1191,6 +1220,7 @@ class Evaluator {
       entry.name = data_config_.speakers[speaker].name;
       entry.reference_clip = reference->id;
       entry.parts = absl::StrJoin(part_names, ", ");
+      entry.resembles = Resembles(reference->motion, style.parts);
       PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> runs,
                                GenerateRuns(*audio, quality_profile_, audio->audio, {}, {style}, kStyleProbeRuns));
       std::vector<const motion::MotionClip*> generated_clips;
@@ -1444,15 +1474,18 @@ std::string EvalReport::Markdown() const {
         absl::StrFormat("%.3f", style_probe.real_accuracy),
         "). Generated as each speaker instead (its speaker_id, no reference): ",
         absl::StrFormat("%.3f", style_probe.id_accuracy),
-        ". Statistics: wrist speed (m/s), wrist height over the pelvis (m), wrist spread (m), real / with the "
-        "reference / without; `closer`: how many of the three the reference moved toward the real ones.\n\n"
-        "| reference | parts | windows | labelled as it | as its speaker_id | speed | height | spread | closer |\n"
-        "|---|---|---|---|---|---|---|---|---|\n");
+        ". `resembles`: the known speakers the model judged the reference to resemble (its driven parts' content "
+        "follows them; docs/model.md). Statistics: wrist speed (m/s), wrist height over the pelvis (m), wrist "
+        "spread (m), real / with the reference / without; `closer`: how many of the three the reference moved "
+        "toward the real ones.\n\n"
+        "| reference | parts | resembles | windows | labelled as it | as its speaker_id | speed | height | spread | "
+        "closer |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for (const StyleProbeResult::Speaker& s : style_probe.speakers) {
       auto triple = [](double real, double with, double without) {
         return absl::StrFormat("%.3f / %.3f / %.3f", real, with, without);
       };
-      absl::StrAppend(&md, "| ", s.name, " (`", s.reference_clip, "`) | ", s.parts, " | ", s.windows, " | ",
+      absl::StrAppend(&md, "| ", s.name, " (`", s.reference_clip, "`) | ", s.parts, " | ", s.resembles, " | ",
+                      s.windows, " | ",
                       absl::StrFormat("%.3f", s.accuracy), " | ", absl::StrFormat("%.3f", s.id_accuracy), " | ",
                       triple(s.real.wrist_speed, s.referenced.wrist_speed, s.unreferenced.wrist_speed), " | ",
                       triple(s.real.hand_height, s.referenced.hand_height, s.unreferenced.hand_height), " | ",
@@ -1523,6 +1556,7 @@ std::string EvalReport::Json() const {
   };
   for (const StyleProbeResult::Speaker& s : style_probe.speakers) {
     style_json["speakers"].push_back({{"name", s.name}, {"reference_clip", s.reference_clip}, {"parts", s.parts},
+                                      {"resembles", s.resembles},
                                       {"windows", s.windows}, {"accuracy", s.accuracy},
                                       {"id_accuracy", s.id_accuracy},
                                       {"real", stats_json(s.real)}, {"referenced", stats_json(s.referenced)},

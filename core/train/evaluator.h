@@ -120,6 +120,9 @@ struct StyleProbeResult {
     std::string name;
     std::string reference_clip;  // Held-out clip used as the reference.
     std::string parts;           // The styled parts it drives, e.g. "upper, lower".
+    // Whom the model judged the reference to resemble (the speakers the
+    // driven parts' CMTs follow), e.g. "oliver 0.98, chemistry 0.01".
+    std::string resembles;
     int windows = 0;             // Generated windows classified.
     double accuracy = 0;         // Share labelled as this speaker.
     // The same audio generated as this speaker (its speaker_id, no

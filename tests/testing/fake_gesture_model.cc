@@ -12,7 +12,10 @@
 namespace persona::testing {
 namespace {
 
-class FakeStyle : public model::StyleCondition {};
+class FakeStyle : public model::StyleCondition {
+ public:
+  explicit FakeStyle(std::vector<float> resembles) : StyleCondition(std::move(resembles)) {}
+};
 
 uint32_t HashBytes(const void* data, size_t size) {
   uint32_t hash = 2166136261u;
@@ -50,7 +53,7 @@ absl::StatusOr<std::shared_ptr<const model::StyleCondition>> FakeGestureModel::E
   for (const model::StyleReference& reference : references) {
     if (reference.clip.num_frames < 4) return absl::InvalidArgumentError("style reference needs at least 4 frames");
   }
-  return std::make_shared<FakeStyle>();
+  return std::make_shared<FakeStyle>(options_.style_resembles);
 }
 
 void FakeGestureModel::FrameFor(const float* audio_features, float jitter, std::vector<float>* out) {

@@ -40,6 +40,9 @@ class FakeGestureModel : public model::GestureModel {
     // Requests with this speaker index fail the call (INVALID_ARGUMENT), as
     // a request the real model rejects would; -1 = none.
     int refused_speaker_index = -1;
+    // What every encoded style reference resembles
+    // (StyleCondition::resembled_speakers); empty = nothing.
+    std::vector<float> style_resembles;
   };
 
   // What one call saw, for assertions.

@@ -177,6 +177,7 @@ TEST(EngineTest, EveryThirtiethOfASecondYieldsExactlyOneFrame) {
       }
       EXPECT_EQ(sink->summary().frames, expected);
       EXPECT_NEAR(sink->summary().audio_seconds, seconds, 1e-4);
+      EXPECT_TRUE(sink->summary().style_resembled_speakers.empty()) << "no reference, no resemblance";
     }
   }
   EXPECT_EQ(harness.engine->active_sessions(), 0);
@@ -559,8 +560,11 @@ TEST(EngineTest, NoSessionStarvesUnderLoad) {
   for (auto& sink : sinks) ASSERT_TRUE(sink->WaitDone());
 }
 
+// ... and the speakers it resembles reach the session's summary.
 TEST(EngineTest, StyleReferenceIsEncodedOncePerSession) {
-  EngineHarness harness;
+  FakeGestureModel::Options fake;
+  fake.style_resembles = {0.25f, 0.75f};
+  EngineHarness harness(fake);
   auto options = harness.Options();
   options.style_references = {{motion::ZeroMotionClip(60)}};
   auto sink = std::make_shared<RecordingSink>();
@@ -568,6 +572,7 @@ TEST(EngineTest, StyleReferenceIsEncodedOncePerSession) {
   std::mt19937 rng(1);
   StreamInChunks(*session, AsF32Bytes(TestAudio(15.0)), rng);
   ASSERT_TRUE(sink->WaitDone());
+  EXPECT_EQ(sink->summary().style_resembled_speakers, (std::vector<float>{0.25f, 0.75f}));
   absl::MutexLock lock(&harness.log->mu);
   EXPECT_EQ(harness.log->style_encodings, 1);
   size_t windows = 0;

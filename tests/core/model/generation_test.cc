@@ -513,36 +513,39 @@ TEST_F(GenerationTest, ReferenceStyleConditionsTheStyleTransformer) {
   EXPECT_FALSE(torch::allclose(with_calm, with_lively)) << "style must change the logits";
 }
 
-// A reference picks the known speakers whose default style it is nearest,
-// over the parts it drives only, scale-free, and never an unknown speaker.
-TEST(ReferenceSpeakerWeightsTest, PicksTheNearestKnownSpeakerOverTheDrivenParts) {
+// A reference picks the known speakers whose descriptor it is nearest,
+// scale-free, and never an unknown speaker.
+TEST(ReferenceSpeakerWeightsTest, PicksTheNearestKnownSpeaker) {
   torch::manual_seed(3);
-  const int64_t d = 8;
-  auto defaults = torch::randn({4, nn::kNumStyledParts, d});
+  auto speakers = torch::randn({4, 12});
   const std::vector<bool> known = {true, true, true, false};
-  const std::vector<bool> all_parts = {true, true, true};
-  // Speaker 2's style on upper and hands, speaker 0's on lower.
-  auto reference = defaults[2].clone();
-  reference[2].copy_(defaults[0][2]);
-  auto weights = ReferenceSpeakerWeights(reference, {true, true, false}, defaults, known, 0.1);
+  auto weights = ReferenceSpeakerWeights(speakers[2], speakers, known, 0.25);
   ASSERT_EQ(weights.sizes(), (std::vector<int64_t>{4}));
   EXPECT_NEAR(weights.sum().item<double>(), 1.0, 1e-6);
   EXPECT_GT(weights[2].item<double>(), 0.99);
-  EXPECT_GT(ReferenceSpeakerWeights(reference, {false, false, true}, defaults, known, 0.1)[0].item<double>(), 0.99);
-  // Speaker 3 has no default style: even its exact style does not pick it.
-  auto unknown = ReferenceSpeakerWeights(defaults[3], all_parts, defaults, known, 0.1);
+  // Speaker 3 is not known: even its exact descriptor does not pick it.
+  auto unknown = ReferenceSpeakerWeights(speakers[3], speakers, known, 0.25);
   EXPECT_EQ(unknown[3].item<double>(), 0.0);
   EXPECT_NEAR(unknown.sum().item<double>(), 1.0, 1e-6);
-  // Halfway between two speakers weighs them alike; scaling every style by
-  // 100 changes nothing (distances are in units of the speakers' spread).
-  auto halfway = (defaults[0] + defaults[1]) / 2;
-  auto mixed = ReferenceSpeakerWeights(halfway, all_parts, defaults, {true, true, false, false}, 0.1);
-  EXPECT_NEAR(mixed[0].item<double>(), 0.5, 1e-5);
-  auto scaled = ReferenceSpeakerWeights(reference * 100, {true, true, false}, defaults * 100, known, 0.1);
-  EXPECT_TRUE(torch::allclose(scaled, weights, 1e-5, 1e-6));
+  // Halfway between two speakers weighs them alike; scaling everything by
+  // 100 changes nothing (distances are in units of the speakers' gaps).
+  auto halfway = ReferenceSpeakerWeights((speakers[0] + speakers[1]) / 2, speakers, {true, true, false, false}, 0.25);
+  EXPECT_NEAR(halfway[0].item<double>(), 0.5, 1e-5);
+  auto near_two = speakers[2] + 0.3 * (speakers[0] - speakers[2]);
+  auto base = ReferenceSpeakerWeights(near_two, speakers, known, 0.25);
+  EXPECT_TRUE(torch::allclose(ReferenceSpeakerWeights(near_two * 100, speakers * 100, known, 0.25), base, 1e-5, 1e-6));
   // A higher temperature blends more.
-  EXPECT_LT(ReferenceSpeakerWeights(reference, {true, true, false}, defaults, known, 10.0)[2].item<double>(),
-            weights[2].item<double>());
+  EXPECT_LT(ReferenceSpeakerWeights(near_two, speakers, known, 10.0)[2].item<double>(), base[2].item<double>());
+}
+
+// The descriptor: the mean over time of the chosen parts' dims.
+TEST_F(GenerationTest, MeanPoseOfPartsAveragesTheChosenPartsOverTime) {
+  torch::InferenceMode guard;
+  auto features = torch::randn({2, 8, motion::kFrameFeatureDims});
+  auto parts = net_->SplitParts(features.mean(1, true));
+  auto upper_lower = MeanPoseOfParts(net_, features, {true, false, true});
+  EXPECT_TRUE(torch::allclose(upper_lower, torch::cat({parts[0].flatten(1), parts[2].flatten(1)}, 1)));
+  EXPECT_EQ(MeanPoseOfParts(net_, features, {false, true, false}).size(1), parts[1].flatten(1).size(1));
 }
 
 // A reference clip of a known speaker conditions the driven parts' CMTs on
@@ -563,13 +566,20 @@ TEST(GestureModelTest, AReferenceConditionsTheDrivenPartsContentOnItsNearestSpea
       return net->Normalize(
           torch::from_blob(f.values.data(), {1, clip.num_frames, motion::kFrameFeatureDims}).clone());
     };
-    net->default_style[0].copy_(EncodeGlobalStyle(net, normalized(SyntheticClip(96, 0.05f, 0.1f)))[0]);
-    net->default_style[1].copy_(EncodeGlobalStyle(net, normalized(reference))[0]);
+    // Speaker 1 holds itself as the reference does on average, speaker 0
+    // as a calm clip does.
+    auto mean_pose = [&](const motion::MotionClip& clip) {
+      return net->Denormalize(normalized(clip).mean(1)).squeeze(0);
+    };
+    net->speaker_rest_pose[0].copy_(mean_pose(SyntheticClip(96, 0.05f, 0.1f)));
+    net->speaker_rest_pose[1].copy_(mean_pose(reference));
   }
   const std::string dir = persona::testing::MakeTempDir("reference_speaker_model");
   PERSONA_ASSERT_OK(SaveModelDirectory(net, dir, "# card\n"));
   PERSONA_ASSERT_OK_AND_ASSIGN(auto model, LoadGestureModel(dir, {}));
   PERSONA_ASSERT_OK_AND_ASSIGN(auto style, model->EncodeStyle(reference));
+  ASSERT_EQ(style->resembled_speakers().size(), 2u);
+  EXPECT_GT(style->resembled_speakers()[1], 0.95f) << "the reference is speaker 1's posture exactly";
   auto generate = [&](int speaker, std::shared_ptr<const StyleCondition> condition) {
     std::vector<WindowRequest> requests = Requests(config, 1);
     requests[0].speaker_index = speaker;
