@@ -85,7 +85,12 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   if (options.max_sessions < 1) return fail("max_sessions", "must be >= 1");
   if (options.max_batch_size < 1) return fail("max_batch_size", "must be >= 1");
   if (options.max_queue_delay_ms < 0) return fail("max_queue_delay_ms", "must be >= 0");
-  if (options.max_queued_windows < 1) return fail("max_queued_windows", "must be >= 1");
+  if (options.max_queued_windows < options.max_sessions) {
+    // A session has at most one job (its style, or its next window) waiting:
+    // a smaller bound would fail running streams instead of refusing new ones.
+    return fail("max_queued_windows", absl::StrCat("(", options.max_queued_windows, ") must be at least --max_sessions (",
+                                                   options.max_sessions, "): each session has one window waiting"));
+  }
   // Above two windows of audio (2 x 4.27 s), so a paused session always has
   // a window it can run.
   if (options.max_buffered_audio_seconds < 10) return fail("max_buffered_audio_seconds", "must be >= 10");

@@ -30,8 +30,15 @@ absl::Status ValidateSessionOptions(const SessionOptions& options, const model::
 absl::StatusOr<std::unique_ptr<Engine>> Engine::Create(std::unique_ptr<model::GestureModel> model,
                                                        const EngineOptions& options, EngineObserver* observer) {
   if (model == nullptr) return absl::InvalidArgumentError("no model");
-  if (options.max_sessions < 1 || options.worker.max_batch_size < 1 || options.worker.max_queued_jobs < 1) {
-    return absl::InvalidArgumentError("max_sessions, max_batch_size and max_queued_jobs must be >= 1");
+  if (options.max_sessions < 1 || options.worker.max_batch_size < 1) {
+    return absl::InvalidArgumentError("max_sessions and max_batch_size must be >= 1");
+  }
+  // Each session has at most one job waiting (its style, then one window at
+  // a time), so admission at max_sessions keeps the queue within its bound:
+  // a full queue never fails a running session.
+  if (options.worker.max_queued_jobs < options.max_sessions) {
+    return absl::InvalidArgumentError(absl::StrCat("max_queued_jobs (", options.worker.max_queued_jobs,
+                                                   ") must be at least max_sessions (", options.max_sessions, ")"));
   }
   for (const StreamProfile& profile : BuiltInProfiles(model->config())) {
     PERSONA_RETURN_IF_ERROR(Annotate(profile.plan.Validate(), absl::StrCat("profile ", profile.name())));

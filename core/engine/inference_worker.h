@@ -5,7 +5,8 @@
 // session starves: each session has at most one window queued at a time.
 //
 // The job queue is bounded: a submit beyond max_queued_jobs returns
-// RESOURCE_EXHAUSTED instead of growing. Callbacks run on the worker thread
+// RESOURCE_EXHAUSTED instead of growing (the Engine keeps the bound at least
+// its session limit, so through it the bound is never reached). Callbacks run on the worker thread
 // after the model call, outside the worker's lock (except those of jobs still
 // queued at destruction, which get UNAVAILABLE on the destroying thread).
 //

@@ -95,6 +95,11 @@ TEST_F(ServerBinaryTest, RefusesAChunkBoundPastWhatGrpcCanReceive) {
   ExpectRefusesToStart("--max_chunk_bytes=2147483648", "max_chunk_bytes");
 }
 
+TEST_F(ServerBinaryTest, RefusesAQueueBoundBelowTheSessionLimit) {
+  // Default --max_sessions is 64: a 32-window queue could fail running streams.
+  ExpectRefusesToStart("--max_queued_windows=32", "--max_queued_windows (32) must be at least --max_sessions (64)");
+}
+
 TEST_F(ServerBinaryTest, SigtermMidStreamStillDeliversEveryOwedFrame) {
   // Six seconds of speech-like tone, streamed at real-time pace.
   audio::AudioBuffer audio{16000, 1, {}};

@@ -6,6 +6,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -15,6 +16,7 @@
 #include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "core/audio/features.h"
+#include "core/engine/inference_worker.h"
 #include "core/motion/motion_clip.h"
 #include "tests/testing/fake_gesture_model.h"
 #include "tests/testing/status_matchers.h"
@@ -131,16 +133,6 @@ struct EngineHarness {
 // Lets a FakeGestureModel's style encodings finish (once).
 void OpenGate(absl::Notification& gate) {
   if (!gate.HasBeenNotified()) gate.Notify();
-}
-
-// Waits until the worker has taken every queued job; false after 30 s.
-bool WaitForEmptyQueue(Engine& engine) {
-  const absl::Time deadline = absl::Now() + absl::Seconds(30);
-  while (engine.queue_depth() > 0) {
-    if (absl::Now() > deadline) return false;
-    absl::SleepFor(absl::Milliseconds(1));
-  }
-  return true;
 }
 
 // Streams `bytes` in random chunk sizes (odd splits included) and ends.
@@ -436,33 +428,49 @@ TEST(EngineTest, AWindowTheModelRefusesFailsOnlyItsOwnSession) {
   EXPECT_GE(largest, 2u) << "the two sessions' windows should have shared a call";
 }
 
-TEST(EngineTest, AStyleEncodedIntoAFullQueueEndsItsSessionWithTheError) {
+// A session has one job waiting at a time (its style, then one window), so
+// a queue bound of max_sessions holds every session at once: even with every
+// session's style encoding held up and audio for many windows sent, no
+// running session is failed by a full queue.
+TEST(EngineTest, AQueueAsLargeAsTheSessionLimitNeverFailsARunningSession) {
   EngineOptions options;
-  options.worker.max_queued_jobs = 1;
+  options.max_sessions = 3;
+  options.worker.max_queued_jobs = 3;
   options.worker.max_batch_size = 1;
   absl::Notification style_gate;
-  FakeGestureModel::Options fake;
+  FakeGestureModel::Options fake = Slow(absl::Milliseconds(20));
   fake.style_gate = &style_gate;
   EngineHarness harness(fake, options);
   absl::Cleanup open_gate = [&] { OpenGate(style_gate); };  // Before the worker joins, whatever fails.
-  SessionOptions styled_options = harness.Options();
-  styled_options.style_references = {{motion::ZeroMotionClip(60)}};
-  auto styled_sink = std::make_shared<RecordingSink>();
-  auto other_sink = std::make_shared<RecordingSink>();
-  auto styled = *harness.engine->OpenSession(styled_options, styled_sink);
-  ASSERT_TRUE(WaitForEmptyQueue(*harness.engine));  // The worker is encoding the style ...
-  const std::string audio = AsF32Bytes(TestAudio(5.0));
-  bool pause = false;
-  ASSERT_TRUE(styled->PushAudio(audio, &pause).ok());
-  ASSERT_TRUE(styled->EndOfAudio().ok());  // ... after which this session has nobody to tell.
-  auto other = *harness.engine->OpenSession(harness.Options(), other_sink);
-  ASSERT_TRUE(other->PushAudio(audio, &pause).ok());  // Its window fills the queue.
+  std::vector<std::shared_ptr<RecordingSink>> sinks;
+  std::vector<std::shared_ptr<Session>> sessions;
+  const std::string audio = AsF32Bytes(TestAudio(8.0));
+  for (int s = 0; s < 3; ++s) {
+    SessionOptions session_options = harness.Options();
+    if (s < 2) session_options.style_references = {{motion::ZeroMotionClip(60)}};
+    sinks.push_back(std::make_shared<RecordingSink>());
+    sessions.push_back(*harness.engine->OpenSession(session_options, sinks.back()));
+    bool pause = false;
+    ASSERT_TRUE(sessions.back()->PushAudio(audio, &pause).ok()) << "session " << s;
+    ASSERT_TRUE(sessions.back()->EndOfAudio().ok()) << "session " << s;
+  }
   OpenGate(style_gate);
-  ASSERT_TRUE(styled_sink->WaitDone(absl::Seconds(30))) << "the session closed without telling its sink";
-  EXPECT_THAT(styled_sink->error(), StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue full")));
-  ASSERT_TRUE(other->EndOfAudio().ok());
-  ASSERT_TRUE(other_sink->WaitDone());
-  EXPECT_TRUE(other_sink->finished()) << other_sink->error();
+  for (int s = 0; s < 3; ++s) {
+    ASSERT_TRUE(sinks[s]->WaitDone(absl::Seconds(30))) << "session " << s;
+    EXPECT_TRUE(sinks[s]->finished()) << "session " << s << ": " << sinks[s]->error();
+    EXPECT_EQ(sinks[s]->frame_count(), 240u) << "session " << s;
+  }
+  EXPECT_LE(harness.engine->queue_depth(), 3);
+}
+
+// A bound below the session limit could fail running sessions: refused.
+TEST(EngineTest, AQueueBoundBelowTheSessionLimitIsRefused) {
+  EngineOptions options;
+  options.max_sessions = 4;
+  options.worker.max_queued_jobs = 3;
+  EXPECT_THAT(Engine::Create(std::make_unique<FakeGestureModel>(), options, nullptr),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("max_queued_jobs (3) must be at least max_sessions (4)")));
 }
 
 TEST(EngineTest, AudioPausesWhileTheStyleIsStillBeingEncoded) {
@@ -499,26 +507,29 @@ TEST(EngineTest, DroppingTheLastReferenceFreesTheSlot) {
   EXPECT_EQ(harness.engine->active_sessions(), 0);
 }
 
-TEST(EngineTest, FullQueueRefusesWorkWithResourceExhausted) {
-  EngineOptions options;
-  options.worker.max_queued_jobs = 1;
-  options.worker.max_batch_size = 1;
-  EngineHarness harness(Slow(absl::Milliseconds(200)), options);
-  std::vector<std::shared_ptr<RecordingSink>> sinks;
-  std::vector<std::shared_ptr<Session>> sessions;
-  int refused = 0;
-  for (int s = 0; s < 4; ++s) {
-    sinks.push_back(std::make_shared<RecordingSink>());
-    sessions.push_back(*harness.engine->OpenSession(harness.Options(), sinks.back()));
-    bool pause = false;
-    const absl::Status status = sessions.back()->PushAudio(AsF32Bytes(TestAudio(4.5)), &pause);
-    if (!status.ok()) {
-      EXPECT_THAT(status, StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue full")));
-      ++refused;
-    }
-  }
-  EXPECT_GE(refused, 1);
-  EXPECT_LE(harness.engine->queue_depth(), 1) << "the queue never grows past its bound";
+// The worker's own bound (what the Engine sizes to its session limit).
+TEST(InferenceWorkerTest, AFullQueueRefusesWorkWithResourceExhausted) {
+  WorkerOptions options;
+  options.max_queued_jobs = 1;
+  options.max_batch_size = 1;
+  absl::Notification style_gate;
+  FakeGestureModel::Options fake;
+  fake.style_gate = &style_gate;
+  InferenceWorker worker(std::make_unique<FakeGestureModel>(fake), options, nullptr);
+  absl::Cleanup open_gate = [&] { OpenGate(style_gate); };
+  std::atomic<int> done{0};
+  auto count = [&](auto) { ++done; };
+  const std::vector<model::StyleReference> references = {{motion::ZeroMotionClip(60)}};
+  ASSERT_TRUE(worker.SubmitStyle(1, references, count).ok());  // Taken by the worker, held at the gate ...
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (worker.queue_depth() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
+  ASSERT_TRUE(worker.SubmitStyle(2, references, count).ok());  // ... this one waits ...
+  EXPECT_THAT(worker.SubmitStyle(3, references, count),        // ... and this one is over the bound.
+              StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue full")));
+  EXPECT_EQ(worker.queue_depth(), 1) << "the queue never grows past its bound";
+  OpenGate(style_gate);
+  while (done < 2 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
+  EXPECT_EQ(done, 2);
 }
 
 TEST(EngineTest, SessionLimitAndDrainingRefuseNewSessions) {
