@@ -3,8 +3,11 @@
 // Why not prometheus::Exposer: Debian's civetweb starts its threads with a
 // 100 KiB stack, and once libtorch is loaded its static TLS no longer fits,
 // so pthread_create fails with EINVAL ("null context when constructing
-// CivetServer"). This is a deliberately small HTTP/1.1 responder: one thread,
-// one request per connection, bounded request size and socket timeouts.
+// CivetServer"). This is a deliberately small HTTP/1.1 responder: one thread
+// polling every open connection (so a slow or silent peer never holds up a
+// scrape), one request per connection, a bounded request size, a deadline
+// for each whole exchange and a bounded number of open connections (the
+// oldest is dropped for a newcomer). IPv4 and IPv6; "::" is dual-stack.
 // Start/Stop from one thread; serving runs on its own thread.
 #ifndef PERSONA_SERVER_METRICS_HTTP_SERVER_H_
 #define PERSONA_SERVER_METRICS_HTTP_SERVER_H_
@@ -14,6 +17,7 @@
 #include <thread>
 
 #include "absl/status/statusor.h"
+#include "absl/time/time.h"
 
 namespace prometheus {
 class Registry;
@@ -21,11 +25,19 @@ class Registry;
 
 namespace persona::server {
 
+struct MetricsHttpOptions {
+  // From accept to the last response byte; a peer slower than this is cut.
+  absl::Duration exchange_deadline = absl::Seconds(5);
+  int max_connections = 32;  // Open at once; the oldest is closed for a new one.
+};
+
 class MetricsHttpServer {
  public:
-  // Binds `address:port` (port 0 picks a free one) and starts serving.
-  static absl::StatusOr<std::unique_ptr<MetricsHttpServer>> Start(
-      const std::string& address, int port, std::shared_ptr<prometheus::Registry> registry);
+  // Binds `address:port` (an IPv4 or IPv6 literal; port 0 picks a free one)
+  // and starts serving.
+  static absl::StatusOr<std::unique_ptr<MetricsHttpServer>> Start(const std::string& address, int port,
+                                                                  std::shared_ptr<prometheus::Registry> registry,
+                                                                  const MetricsHttpOptions& options = {});
 
   MetricsHttpServer(const MetricsHttpServer&) = delete;
   MetricsHttpServer& operator=(const MetricsHttpServer&) = delete;
@@ -34,14 +46,23 @@ class MetricsHttpServer {
   int port() const { return port_; }
 
  private:
-  MetricsHttpServer(int listen_fd, int port, std::shared_ptr<prometheus::Registry> registry);
+  struct Connection;
+
+  MetricsHttpServer(int listen_fd, int port, std::shared_ptr<prometheus::Registry> registry,
+                    const MetricsHttpOptions& options);
   void Serve();
-  void HandleConnection(int fd);
+  // Reads what `connection` sent; once its request is complete, queues the
+  // response. False when the connection is done with (closed by the peer,
+  // malformed, or answered in full).
+  bool OnReadable(Connection& connection);
+  bool OnWritable(Connection& connection);
+  std::string Respond(const std::string& request) const;
 
   int listen_fd_;
   int port_;
   int stop_pipe_[2] = {-1, -1};
   std::shared_ptr<prometheus::Registry> registry_;
+  MetricsHttpOptions options_;
   std::thread thread_;
 };
 

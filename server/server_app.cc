@@ -6,6 +6,7 @@
 #include <grpcpp/security/server_credentials.h>
 #include <prometheus/registry.h>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "core/model/torch_gesture_model.h"
@@ -32,6 +33,12 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials(const Serve
     ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
   }
   return grpc::SslServerCredentials(ssl);
+}
+
+// gRPC's listen address: an IPv6 literal in brackets ("[::]:50051").
+std::string HostPort(const std::string& address, int port) {
+  if (absl::StrContains(address, ':')) return absl::StrCat("[", address, "]:", port);
+  return absl::StrCat(address, ":", port);
 }
 
 }  // namespace
@@ -104,7 +111,7 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(absl::StrCat(options.listen_address, ":", options.port), credentials, &app->grpc_port_);
+  builder.AddListeningPort(HostPort(options.listen_address, options.port), credentials, &app->grpc_port_);
   builder.RegisterService(app->service_.get());
   // Room for a style clip in the config and a full audio chunk.
   builder.SetMaxReceiveMessageSize(static_cast<int>(std::max<int64_t>(2 * options.max_chunk_bytes, 16 << 20)));
@@ -113,7 +120,7 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   app->server_ = builder.BuildAndStart();
   if (app->server_ == nullptr || app->grpc_port_ == 0) {
-    return absl::UnavailableError(absl::StrCat("cannot bind gRPC port ", options.listen_address, ":", options.port));
+    return absl::UnavailableError(absl::StrCat("cannot bind gRPC port ", HostPort(options.listen_address, options.port)));
   }
   grpc::HealthCheckServiceInterface* health = app->server_->GetHealthCheckService();
   health->SetServingStatus("", true);

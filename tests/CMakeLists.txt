@@ -3,12 +3,14 @@
 
 add_library(persona_testing STATIC
   testing/fixtures.cc
+  testing/http_get.cc
   testing/subprocess.cc)
 persona_target_defaults(persona_testing)
 target_compile_definitions(persona_testing PRIVATE
   PERSONA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   PERSONA_BINARY_DIR="${PROJECT_BINARY_DIR}/bin")
-target_link_libraries(persona_testing PUBLIC GTest::gtest GTest::gmock absl::time absl::strings)
+target_link_libraries(persona_testing PUBLIC GTest::gtest GTest::gmock absl::time absl::strings absl::status
+  absl::statusor)
 
 # persona_add_tests(<name> SOURCES ... LIBS ... [LABELS ...])
 function(persona_add_tests name)
@@ -34,7 +36,7 @@ persona_add_tests(util_tests
 
 persona_add_tests(server_tests
   SOURCES server/server_integration_test.cc server/tls_test.cc server/flow_control_test.cc
-    server/work_queue_test.cc server/proto_convert_test.cc
+    server/work_queue_test.cc server/proto_convert_test.cc server/metrics_http_server_test.cc
   LIBS persona::server persona_random_model persona_fake_model
   LABELS integration)
 

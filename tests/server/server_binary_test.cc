@@ -12,6 +12,7 @@
 #include "core/audio/audio_file.h"
 #include "core/motion/motion_clip.h"
 #include "tests/testing/fixtures.h"
+#include "tests/testing/http_get.h"
 #include "tests/testing/random_model.h"
 #include "tests/testing/subprocess.h"
 
@@ -84,6 +85,28 @@ void ExpectRefusesToStart(const std::string& flag, const std::string& cause) {
   for (const std::string& line : server.stderr_lines()) named = named || line.find(cause) != std::string::npos;
   while (auto line = server.ReadStderrLine(absl::Milliseconds(100))) named = named || line->find(cause) != std::string::npos;
   EXPECT_TRUE(named) << flag << ": the error should name " << cause;
+}
+
+// --listen_address=:: is dual-stack for gRPC and metrics alike.
+TEST_F(ServerBinaryTest, ListensOnIpv6AndIpv4AtOnce) {
+  std::unique_ptr<testing::Subprocess> server;
+  const std::string first = StartServer(&server, {"--listen_address=::"});
+  const int grpc_port = FieldInt(first, "grpc_port"), metrics_port = FieldInt(first, "metrics_port");
+  ASSERT_GT(grpc_port, 0) << first;
+  ASSERT_GT(metrics_port, 0) << first;
+  for (const std::string& host : {absl::StrCat("[::1]:", grpc_port), absl::StrCat("127.0.0.1:", grpc_port)}) {
+    const testing::CommandResult health = testing::RunCommand(
+        {testing::BinaryDir() + "/persona-client", "health", "--server=" + host}, absl::Seconds(30));
+    EXPECT_EQ(health.exit_code, 0) << host << ": " << health.stderr_text;
+    EXPECT_THAT(health.stdout_text, HasSubstr("SERVING")) << host;
+  }
+  for (const std::string address : {"::1", "127.0.0.1"}) {
+    absl::StatusOr<std::string> scrape = testing::HttpGet(address, metrics_port, "/metrics");
+    ASSERT_TRUE(scrape.ok()) << address << ": " << scrape.status();
+    EXPECT_THAT(*scrape, HasSubstr("persona_build_info")) << address;
+  }
+  server->Signal(SIGTERM);
+  EXPECT_TRUE(server->Wait(absl::Seconds(60)).has_value());
 }
 
 TEST_F(ServerBinaryTest, RefusesToStartWithABadModelDirectory) {
