@@ -1,5 +1,7 @@
 #include "server/metrics.h"
 
+#include "server/status_conversion.h"
+
 namespace persona::server {
 namespace {
 
@@ -35,6 +37,10 @@ ServerMetrics::ServerMetrics(std::shared_ptr<prometheus::Registry> registry, con
                       .Name("persona_rpc_errors_total")
                       .Help("RPCs finished with a non-OK status, by RPC and gRPC code.")
                       .Register(*registry_)),
+      rpcs_total_(BuildCounter()
+                      .Name("persona_rpcs_total")
+                      .Help("Session RPCs finished, by RPC and gRPC code (OK included).")
+                      .Register(*registry_)),
       frames_(Counter(*registry_, "persona_frames_total", "Motion frames delivered.")),
       audio_seconds_(Counter(*registry_, "persona_audio_seconds_total", "Audio received, in seconds.")),
       compute_seconds_(Counter(*registry_, "persona_compute_seconds_total", "Model time spent, in seconds.")),
@@ -64,6 +70,23 @@ ServerMetrics::ServerMetrics(std::shared_ptr<prometheus::Registry> registry, con
       .Set(1);
   Gauge(*registry_, "persona_sessions_max", "The --max_sessions limit.").Set(max_sessions);
   for (const char* outcome : {"completed", "cancelled", "failed"}) sessions_total_.Add({{"outcome", outcome}});
+  absl::MutexLock lock(&mu_);
+  for (const char* rpc : {"StreamGestures", "Generate"}) {
+    for (int code = 0; code <= static_cast<int>(grpc::StatusCode::UNAUTHENTICATED); ++code) {
+      const std::string name = GrpcCodeName(static_cast<grpc::StatusCode>(code));
+      CountersLocked(rpc, name);
+    }
+  }
+}
+
+std::pair<prometheus::Counter*, prometheus::Counter*> ServerMetrics::CountersLocked(const std::string& rpc,
+                                                                                   const std::string& code_name) {
+  auto& slot = rpc_counters_[rpc + "/" + code_name];
+  if (slot.first == nullptr) {
+    slot.first = &rpcs_total_.Add({{"rpc", rpc}, {"code", code_name}});
+    if (code_name != "OK") slot.second = &rpc_errors_.Add({{"rpc", rpc}, {"code", code_name}});
+  }
+  return slot;
 }
 
 void ServerMetrics::OnBatch(int batch_size, double compute_seconds) {
@@ -97,15 +120,14 @@ void ServerMetrics::OnSessionEnded(engine::SessionOutcome outcome, double, doubl
   sessions_total_.Add({{"outcome", name}}).Increment();
 }
 
-void ServerMetrics::OnRpcError(const std::string& rpc, const std::string& code_name) {
-  prometheus::Counter* counter = nullptr;
+void ServerMetrics::OnRpcFinished(const std::string& rpc, const std::string& code_name) {
+  std::pair<prometheus::Counter*, prometheus::Counter*> counters;
   {
     absl::MutexLock lock(&mu_);
-    auto& slot = error_counters_[rpc + "/" + code_name];
-    if (slot == nullptr) slot = &rpc_errors_.Add({{"rpc", rpc}, {"code", code_name}});
-    counter = slot;
+    counters = CountersLocked(rpc, code_name);
   }
-  counter->Increment();
+  counters.first->Increment();
+  if (counters.second != nullptr) counters.second->Increment();
 }
 
 void ServerMetrics::SetDraining(bool draining) { draining_.Set(draining ? 1 : 0); }

@@ -15,6 +15,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
@@ -42,8 +43,10 @@ class ServerMetrics : public engine::EngineObserver {
   void OnActiveSessions(int count) override;
   void OnSessionEnded(engine::SessionOutcome outcome, double audio_seconds, double compute_seconds) override;
 
-  // An RPC ended with a non-OK status (`code_name`, e.g. "INVALID_ARGUMENT").
-  void OnRpcError(const std::string& rpc, const std::string& code_name);
+  // A session RPC (StreamGestures, Generate) ended with `code_name` ("OK",
+  // "INVALID_ARGUMENT", ...): counted in persona_rpcs_total and, unless OK,
+  // persona_rpc_errors_total.
+  void OnRpcFinished(const std::string& rpc, const std::string& code_name);
   void SetDraining(bool draining);
   // Recomputes the one-minute real-time factor; called about once a second.
   void Tick(absl::Time now);
@@ -55,6 +58,7 @@ class ServerMetrics : public engine::EngineObserver {
   prometheus::Gauge& sessions_active_;
   prometheus::Family<prometheus::Counter>& sessions_total_;
   prometheus::Family<prometheus::Counter>& rpc_errors_;
+  prometheus::Family<prometheus::Counter>& rpcs_total_;
   prometheus::Counter& frames_;
   prometheus::Counter& audio_seconds_;
   prometheus::Counter& compute_seconds_;
@@ -67,8 +71,15 @@ class ServerMetrics : public engine::EngineObserver {
   prometheus::Gauge& realtime_factor_;
   prometheus::Gauge& draining_;
 
+  std::pair<prometheus::Counter*, prometheus::Counter*> CountersLocked(const std::string& rpc,
+                                                                      const std::string& code_name)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
   mutable absl::Mutex mu_;
-  std::map<std::string, prometheus::Counter*> error_counters_ ABSL_GUARDED_BY(mu_);
+  // "rpc/code" -> (persona_rpcs_total, persona_rpc_errors_total or null for
+  // OK); every session RPC x code is created at 0 up front, so rate() sees
+  // a series before its first increment.
+  std::map<std::string, std::pair<prometheus::Counter*, prometheus::Counter*>> rpc_counters_ ABSL_GUARDED_BY(mu_);
   // (time, audio seconds total, compute seconds total) samples, last minute.
   std::deque<std::tuple<absl::Time, double, double>> samples_ ABSL_GUARDED_BY(mu_);
   int active_ ABSL_GUARDED_BY(mu_) = 0;

@@ -204,9 +204,7 @@ class SessionStream : public engine::FrameSink,
   void OnDone() {
     CancelSession();
     const grpc::Status status = core_.finish_status();
-    if (!status.ok() && context_->metrics != nullptr) {
-      context_->metrics->OnRpcError(rpc_name_, GrpcCodeName(status.error_code()));
-    }
+    if (context_->metrics != nullptr) context_->metrics->OnRpcFinished(rpc_name_, GrpcCodeName(status.error_code()));
     std::string id;
     {
       absl::MutexLock lock(&mu_);

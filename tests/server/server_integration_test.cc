@@ -505,12 +505,21 @@ TEST_F(ServerIntegrationTest, MetricsParseAndCountWhatHappened) {
   auto bad = RunStream(*stub_, {Config(96000)});
   ASSERT_EQ(bad.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   const std::string errors = "persona_rpc_errors_total{code=\"INVALID_ARGUMENT\",rpc=\"StreamGestures\"}";
-  const double errors_before = before.count(errors) ? before.at(errors) : 0;
-  // OnDone, which counts the error, may trail the client's view slightly.
+  const std::string handled_ok = "persona_rpcs_total{code=\"OK\",rpc=\"StreamGestures\"}";
+  const std::string handled_bad = "persona_rpcs_total{code=\"INVALID_ARGUMENT\",rpc=\"StreamGestures\"}";
+  // Every session RPC x code series exists before its first count, at 0
+  // unless an earlier test counted it.
+  for (const std::string& series :
+       {errors, handled_ok, handled_bad, std::string("persona_rpc_errors_total{code=\"DATA_LOSS\",rpc=\"Generate\"}"),
+        std::string("persona_rpcs_total{code=\"UNAUTHENTICATED\",rpc=\"Generate\"}")}) {
+    EXPECT_EQ(before.count(series), 1u) << series;
+  }
+  EXPECT_EQ(before.count("persona_rpc_errors_total{code=\"OK\",rpc=\"Generate\"}"), 0u) << "OK is no error";
+  // OnDone, which counts the RPCs, may trail the client's view slightly.
   std::map<std::string, double> after;
   for (int attempt = 0; attempt < 100; ++attempt) {
     after = ParseMetrics(HttpGet(app_->metrics_port(), "/metrics"));
-    if (after[errors] > errors_before) break;
+    if (after[errors] > before.at(errors) && after[handled_ok] > before.at(handled_ok)) break;
     absl::SleepFor(absl::Milliseconds(20));
   }
   auto delta = [&](const std::string& name) {
@@ -525,6 +534,8 @@ TEST_F(ServerIntegrationTest, MetricsParseAndCountWhatHappened) {
   EXPECT_GE(delta("persona_window_compute_seconds_count"), 1);
   EXPECT_EQ(delta("persona_batch_size_count"), delta("persona_window_compute_seconds_count"));
   EXPECT_EQ(delta(errors), 1);
+  EXPECT_EQ(delta(handled_ok), 1);
+  EXPECT_EQ(delta(handled_bad), 1);
   EXPECT_EQ(after["persona_sessions_max"], 16);
   EXPECT_EQ(after.count("persona_build_info{device=\"cpu\",model=\"persona-small-random\",precision=\"fp32\",version=\"0.1.0\"}"), 1u);
 }

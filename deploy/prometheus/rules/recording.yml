@@ -42,21 +42,23 @@ groups:
 
 - name: persona-errors
   rules:
-  # Failed session RPCs per ended session. persona_sessions_total counts every
-  # StreamGestures and Generate session once when it ends; GetModelInfo is
-  # left out of the numerator because it opens no session.
+  # Failed session RPCs per session RPC handled. persona_rpcs_total counts
+  # every StreamGestures and Generate call once when it ends, OK or not,
+  # refused ones too (a call refused at the session limit opens no session,
+  # so dividing by persona_sessions_total could give +Inf); every rpc x code
+  # series exists from the start at 0.
   - record: job:persona_rpc_errors:ratio_rate5m
     expr: |
       sum by (job) (rate(persona_rpc_errors_total{rpc=~"StreamGestures|Generate"}[5m]))
         /
-      sum by (job) (rate(persona_sessions_total[5m]))
+      sum by (job) (rate(persona_rpcs_total{rpc=~"StreamGestures|Generate"}[5m]))
   # Only the codes that mean the server failed (not the client's bad input,
   # cancellation or deadline, nor the session limit).
   - record: job:persona_rpc_server_errors:ratio_rate5m
     expr: |
       sum by (job) (rate(persona_rpc_errors_total{rpc=~"StreamGestures|Generate",code=~"INTERNAL|UNKNOWN|DATA_LOSS|UNIMPLEMENTED"}[5m]))
         /
-      sum by (job) (rate(persona_sessions_total[5m]))
+      sum by (job) (rate(persona_rpcs_total{rpc=~"StreamGestures|Generate"}[5m]))
 
 - name: persona-saturation
   rules:

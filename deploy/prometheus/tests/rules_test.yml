@@ -90,15 +90,20 @@ tests:
 - name: error ratio counts session RPCs only
   interval: 1m
   input_series:
-  - series: 'persona_sessions_total{job="persona-server",instance="a:9464",outcome="completed"}'
-    values: '0+48x20'
-  - series: 'persona_sessions_total{job="persona-server",instance="a:9464",outcome="failed"}'
-    values: '0+16x20'
+  # 64 session RPCs a minute: 48 OK, 8 INTERNAL, 8 INVALID_ARGUMENT.
+  - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="OK"}'
+    values: '0+40x20'
+  - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="Generate",code="OK"}'
+    values: '0+8x20'
+  - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="INTERNAL"}'
+    values: '0+8x20'
+  - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="Generate",code="INVALID_ARGUMENT"}'
+    values: '0+8x20'
   - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="INTERNAL"}'
     values: '0+8x20'
   - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="Generate",code="INVALID_ARGUMENT"}'
     values: '0+8x20'
-  # Not a session: left out of the ratio.
+  # Not a session RPC: left out of the ratio.
   - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="GetModelInfo",code="INTERNAL"}'
     values: '0+50x20'
   promql_expr_test:
@@ -124,6 +129,64 @@ tests:
         description: >-
           12.5% of sessions ended with INTERNAL, UNKNOWN, DATA_LOSS or
           UNIMPLEMENTED over 5 minutes. Read the server logs (level=error).
+  - alertname: PersonaHighErrorRatio
+    eval_time: 15m
+    exp_alerts:
+    - exp_labels:
+        severity: warning
+        job: persona-server
+      exp_annotations:
+        summary: "More than 5% of persona sessions end in an error"
+        description: >-
+          25% of StreamGestures and Generate sessions ended with a non-OK status over 5 minutes.
+          The "Errors by code" panel tells client errors (INVALID_ARGUMENT, CANCELLED) from
+          capacity (RESOURCE_EXHAUSTED) and server faults.
+
+# A pod at its session limit refuses every new call: no session opens or
+# ends, yet the ratio is finite (every refused call is an RPC handled), and
+# the warning fires; the series exist at 0 from start-up, so rate() sees the
+# first refusals.
+- name: refused calls open no session but count in the error ratio
+  interval: 1m
+  input_series:
+  - series: 'persona_sessions_total{job="persona-server",instance="a:9464",outcome="completed"}'
+    values: '0+0x20'
+  - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="OK"}'
+    values: '0+0x20'
+  - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="RESOURCE_EXHAUSTED"}'
+    values: '0+0x3 0+30x16'
+  - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="RESOURCE_EXHAUSTED"}'
+    values: '0+0x3 0+30x16'
+  # Created at 0 with the others: the server-error ratio is 0, not absent.
+  - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="INTERNAL"}'
+    values: '0+0x20'
+  promql_expr_test:
+  - expr: job:persona_rpc_errors:ratio_rate5m
+    eval_time: 15m
+    exp_samples:
+    - labels: 'job:persona_rpc_errors:ratio_rate5m{job="persona-server"}'
+      value: 1
+  - expr: job:persona_rpc_server_errors:ratio_rate5m
+    eval_time: 15m
+    exp_samples:
+    - labels: 'job:persona_rpc_server_errors:ratio_rate5m{job="persona-server"}'
+      value: 0
+  alert_rule_test:
+  - alertname: PersonaHighErrorRatio
+    eval_time: 16m
+    exp_alerts:
+    - exp_labels:
+        severity: warning
+        job: persona-server
+      exp_annotations:
+        summary: "More than 5% of persona sessions end in an error"
+        description: >-
+          100% of StreamGestures and Generate sessions ended with a non-OK status over 5 minutes.
+          The "Errors by code" panel tells client errors (INVALID_ARGUMENT, CANCELLED) from
+          capacity (RESOURCE_EXHAUSTED) and server faults.
+  - alertname: PersonaServerErrors
+    eval_time: 16m
+    exp_alerts: []
 
 - name: saturation near the session limit
   interval: 1m
