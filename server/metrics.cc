@@ -113,14 +113,13 @@ int ServerMetrics::active_sessions() const {
   return active_;
 }
 
-void ServerMetrics::OnSessionEnded(engine::SessionOutcome outcome, double, double) {
-  const char* name = outcome == engine::SessionOutcome::kCompleted   ? "completed"
-                     : outcome == engine::SessionOutcome::kCancelled ? "cancelled"
-                                                                     : "failed";
-  sessions_total_.Add({{"outcome", name}}).Increment();
-}
-
-void ServerMetrics::OnRpcFinished(const std::string& rpc, const std::string& code_name) {
+void ServerMetrics::OnRpcFinished(const std::string& rpc, const std::string& code_name, bool opened_session) {
+  if (opened_session) {
+    // One outcome per status code, whatever the engine saw: a session that
+    // generated every frame but whose reader stalled ended DEADLINE_EXCEEDED.
+    const char* outcome = code_name == "OK" ? "completed" : code_name == "CANCELLED" ? "cancelled" : "failed";
+    sessions_total_.Add({{"outcome", outcome}}).Increment();
+  }
   std::pair<prometheus::Counter*, prometheus::Counter*> counters;
   {
     absl::MutexLock lock(&mu_);

@@ -41,12 +41,13 @@ class ServerMetrics : public engine::EngineObserver {
   void OnFirstFrame(double latency_seconds) override;
   void OnAudioReceived(double seconds) override;
   void OnActiveSessions(int count) override;
-  void OnSessionEnded(engine::SessionOutcome outcome, double audio_seconds, double compute_seconds) override;
 
   // A session RPC (StreamGestures, Generate) ended with `code_name` ("OK",
-  // "INVALID_ARGUMENT", ...): counted in persona_rpcs_total and, unless OK,
-  // persona_rpc_errors_total.
-  void OnRpcFinished(const std::string& rpc, const std::string& code_name);
+  // "INVALID_ARGUMENT", ...): counted in persona_rpcs_total, unless OK in
+  // persona_rpc_errors_total, and when it had opened a session in
+  // persona_sessions_total by the code's outcome (OK completed, CANCELLED
+  // cancelled, any other failed).
+  void OnRpcFinished(const std::string& rpc, const std::string& code_name, bool opened_session);
   void SetDraining(bool draining);
   // Recomputes the one-minute real-time factor; called about once a second.
   void Tick(absl::Time now);

@@ -204,11 +204,13 @@ class SessionStream : public engine::FrameSink,
   void OnDone() {
     CancelSession();
     const grpc::Status status = core_.finish_status();
-    if (context_->metrics != nullptr) context_->metrics->OnRpcFinished(rpc_name_, GrpcCodeName(status.error_code()));
     std::string id;
     {
       absl::MutexLock lock(&mu_);
       id = session_id_;
+    }
+    if (context_->metrics != nullptr) {
+      context_->metrics->OnRpcFinished(rpc_name_, GrpcCodeName(status.error_code()), /*opened_session=*/!id.empty());
     }
     PERSONA_LOG(Info) << "rpc ended" << LogField("rpc", rpc_name_) << LogField("session", id.empty() ? "-" : id)
                       << LogField("code", GrpcCodeName(status.error_code()))

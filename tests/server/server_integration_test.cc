@@ -502,8 +502,19 @@ TEST_F(ServerIntegrationTest, ModelInfoAndHealthDescribeTheServer) {
 TEST_F(ServerIntegrationTest, MetricsParseAndCountWhatHappened) {
   const auto before = ParseMetrics(HttpGet(app_->metrics_port(), "/metrics"));
   ExpectContiguous(RunStream(*stub_, Chunked(Config(), S16(Tone(4.0)), 3200)), 120);
-  auto bad = RunStream(*stub_, {Config(96000)});
+  auto bad = RunStream(*stub_, {Config(96000)});  // Refused before a session opens.
   ASSERT_EQ(bad.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  const float nan = std::nanf("");
+  auto nan_stream = RunStream(*stub_, {Config(16000, persona::v1::AUDIO_ENCODING_PCM_F32LE),
+                                       Audio(std::string(reinterpret_cast<const char*>(&nan), 4))});
+  ASSERT_EQ(nan_stream.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);  // A session that failed ...
+  StreamGesturesRequest bad_words;
+  persona::v1::WordTiming* word = bad_words.mutable_words()->add_words();
+  word->set_word("backwards");
+  word->set_start_seconds(2.0);
+  word->set_end_seconds(1.0);
+  auto words_stream = RunStream(*stub_, {Config(), Audio(S16(Tone(0.5))), bad_words});
+  ASSERT_EQ(words_stream.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);  // ... and another.
   const std::string errors = "persona_rpc_errors_total{code=\"INVALID_ARGUMENT\",rpc=\"StreamGestures\"}";
   const std::string handled_ok = "persona_rpcs_total{code=\"OK\",rpc=\"StreamGestures\"}";
   const std::string handled_bad = "persona_rpcs_total{code=\"INVALID_ARGUMENT\",rpc=\"StreamGestures\"}";
@@ -519,7 +530,7 @@ TEST_F(ServerIntegrationTest, MetricsParseAndCountWhatHappened) {
   std::map<std::string, double> after;
   for (int attempt = 0; attempt < 100; ++attempt) {
     after = ParseMetrics(HttpGet(app_->metrics_port(), "/metrics"));
-    if (after[errors] > before.at(errors) && after[handled_ok] > before.at(handled_ok)) break;
+    if (after[errors] > before.at(errors) + 2 && after[handled_ok] > before.at(handled_ok)) break;
     absl::SleepFor(absl::Milliseconds(20));
   }
   auto delta = [&](const std::string& name) {
@@ -528,14 +539,16 @@ TEST_F(ServerIntegrationTest, MetricsParseAndCountWhatHappened) {
   };
   EXPECT_EQ(delta("persona_frames_total"), 120);
   EXPECT_EQ(delta("persona_sessions_total{outcome=\"completed\"}"), 1);
+  EXPECT_EQ(delta("persona_sessions_total{outcome=\"failed\"}"), 2) << "NaN, bad word times; the refused call opened none";
+  EXPECT_EQ(delta("persona_sessions_total{outcome=\"cancelled\"}"), 0);
   EXPECT_EQ(delta("persona_first_frame_latency_seconds_count"), 1);
   EXPECT_EQ(delta("persona_audio_to_frame_lag_seconds_count"), 120);
-  EXPECT_NEAR(delta("persona_audio_seconds_total"), 4.0, 1e-6);
+  EXPECT_NEAR(delta("persona_audio_seconds_total"), 4.5, 1e-6) << "the good stream's 4 s and the bad words' 0.5 s";
   EXPECT_GE(delta("persona_window_compute_seconds_count"), 1);
   EXPECT_EQ(delta("persona_batch_size_count"), delta("persona_window_compute_seconds_count"));
-  EXPECT_EQ(delta(errors), 1);
+  EXPECT_EQ(delta(errors), 3);
   EXPECT_EQ(delta(handled_ok), 1);
-  EXPECT_EQ(delta(handled_bad), 1);
+  EXPECT_EQ(delta(handled_bad), 3);
   EXPECT_EQ(after["persona_sessions_max"], 16);
   EXPECT_EQ(after.count("persona_build_info{device=\"cpu\",model=\"persona-small-random\",precision=\"fp32\",version=\"0.1.0\"}"), 1u);
 }
