@@ -43,11 +43,11 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::Create(std::unique_ptr<model::Ge
   for (const StreamProfile& profile : BuiltInProfiles(model->config())) {
     PERSONA_RETURN_IF_ERROR(Annotate(profile.plan.Validate(), absl::StrCat("profile ", profile.name())));
   }
-  auto worker = std::make_unique<InferenceWorker>(std::move(model), options.worker, observer);
+  auto worker = std::make_shared<InferenceWorker>(std::move(model), options.worker, observer);
   return std::unique_ptr<Engine>(new Engine(std::move(worker), options, observer));
 }
 
-Engine::Engine(std::unique_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer)
+Engine::Engine(std::shared_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer)
     : options_(options),
       observer_(observer),
       worker_(std::move(worker)),
@@ -65,6 +65,9 @@ Engine::~Engine() {
   }
   // Outside the registry lock: cancelling calls back into it.
   for (auto& session : open) session->Cancel();
+  // Joined here, while the Engine still owns the worker: the last owner
+  // (perhaps a session) then never destroys it from its own thread.
+  worker_->Stop();
 }
 
 StreamProfile Engine::Profile(ProfileKind kind) const { return BuiltInProfile(worker_->model_config(), kind); }
@@ -100,7 +103,7 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
     shared->open.erase(closed_id);
     if (observer != nullptr) observer->OnActiveSessions(remaining);
   };
-  auto session = std::make_shared<Session>(id, std::move(options), options_.session, worker_.get(),
+  auto session = std::make_shared<Session>(id, std::move(options), options_.session, worker_,
                                            std::move(sink), observer_, on_closed);
   {
     absl::MutexLock lock(&registry_->mu);

@@ -3,8 +3,10 @@
 // session limit and refuses new sessions while draining.
 //
 // Thread-safe. Sessions may outlive the Engine (their RPCs still running):
-// destroying the Engine cancels every open session first, after which their
-// calls return FAILED_PRECONDITION.
+// destroying the Engine cancels every open session and stops the worker,
+// after which the sessions' calls return FAILED_PRECONDITION. Each session
+// shares ownership of the (stopped) worker, so none ever calls into a freed
+// one, however its destruction races the Engine's.
 #ifndef PERSONA_CORE_ENGINE_ENGINE_H_
 #define PERSONA_CORE_ENGINE_ENGINE_H_
 
@@ -61,11 +63,11 @@ class Engine {
   const EngineOptions& options() const { return options_; }
 
  private:
-  Engine(std::unique_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer);
+  Engine(std::shared_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer);
 
   const EngineOptions options_;
   EngineObserver* const observer_;
-  const std::unique_ptr<InferenceWorker> worker_;
+  const std::shared_ptr<InferenceWorker> worker_;
   const std::vector<StreamProfile> profiles_;
   // Shared with the sessions' close callbacks, which may run after ~Engine.
   struct Registry {

@@ -23,12 +23,15 @@ InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, con
   thread_ = std::thread([this] { Run(); });
 }
 
-InferenceWorker::~InferenceWorker() {
+InferenceWorker::~InferenceWorker() { Stop(); }
+
+void InferenceWorker::Stop() {
   std::deque<Job> abandoned;
   {
     absl::MutexLock lock(&mu_);
     stopping_ = true;
   }
+  if (!thread_.joinable()) return;
   thread_.join();
   {
     absl::MutexLock lock(&mu_);

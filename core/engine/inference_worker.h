@@ -54,8 +54,13 @@ class InferenceWorker {
                   EngineObserver* observer);
   InferenceWorker(const InferenceWorker&) = delete;
   InferenceWorker& operator=(const InferenceWorker&) = delete;
-  // Stops the thread; jobs still queued get UNAVAILABLE.
+  // Stop()s if not yet stopped.
   ~InferenceWorker();
+
+  // Stops the thread (joined on return); jobs still queued get UNAVAILABLE
+  // and later submits UNAVAILABLE. Idempotent. Never from a callback (the
+  // worker thread cannot join itself).
+  void Stop();
 
   // Queues a window of session `owner`. RESOURCE_EXHAUSTED when the queue is
   // full, UNAVAILABLE when stopping; the callback is then never called.

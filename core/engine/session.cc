@@ -27,12 +27,13 @@ uint64_t WindowSeed(uint64_t session_seed, int64_t window) {
 
 }  // namespace
 
-Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limits, InferenceWorker* worker,
-                 std::shared_ptr<FrameSink> sink, EngineObserver* observer, std::function<void(uint64_t)> on_closed)
+Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limits,
+                 std::shared_ptr<InferenceWorker> worker, std::shared_ptr<FrameSink> sink, EngineObserver* observer,
+                 std::function<void(uint64_t)> on_closed)
     : id_(id),
       options_(std::move(options)),
       limits_(limits),
-      worker_(worker),
+      worker_(std::move(worker)),
       sink_(std::move(sink)),
       observer_(observer),
       text_buckets_(worker_->model_config().text_buckets),

@@ -78,7 +78,7 @@ class Session {
   // Use Engine::OpenSession. `on_closed` runs once, after the last sink call
   // or cancellation.
   Session(uint64_t id, SessionOptions options, const SessionLimits& limits,
-          InferenceWorker* worker, std::shared_ptr<FrameSink> sink, EngineObserver* observer,
+          std::shared_ptr<InferenceWorker> worker, std::shared_ptr<FrameSink> sink, EngineObserver* observer,
           std::function<void(uint64_t)> on_closed);
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
@@ -156,7 +156,8 @@ class Session {
   const SessionLimits limits_;
   // Used only while the session is open; the Engine cancels every open
   // session before the worker goes away.
-  InferenceWorker* const worker_;
+  // Shared with the Engine, which stops it before letting go (engine.h).
+  const std::shared_ptr<InferenceWorker> worker_;
   const std::shared_ptr<FrameSink> sink_;
   EngineObserver* const observer_;  // Must outlive the session (the Engine's owner's).
   const int text_buckets_;

@@ -1,6 +1,8 @@
 // Structured logging in logfmt ("ts=... level=info msg=\"...\" key=value").
 //
-//   PERSONA_LOG(Info) << "session started" << LogField("session", id);
+//   PERSONA_LOG(Info) << "session started" << persona::LogField("session", id);
+//
+// (inside namespace persona, plain LogField).
 //
 // A line is assembled in the LogLine object and written to stderr with one
 // write() when the statement ends, so lines from different threads never

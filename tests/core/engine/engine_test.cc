@@ -496,6 +496,38 @@ TEST(EngineTest, AudioPausesWhileTheStyleIsStillBeingEncoded) {
   EXPECT_GE(sink->capacity_calls(), 1) << "the pause was lifted";
 }
 
+// Sessions held by their RPCs outlive the Engine: once it is gone they
+// refuse work with an error, and letting go of them (here from many threads
+// at once, one mid-window) touches nothing freed.
+TEST(EngineTest, SessionsOutliveTheirEngineSafely) {
+  auto harness = std::make_unique<EngineHarness>(Slow(absl::Milliseconds(50)));
+  std::vector<std::shared_ptr<Session>> sessions;
+  std::vector<std::shared_ptr<RecordingSink>> sinks;
+  for (int s = 0; s < 4; ++s) {
+    SessionOptions options = harness->Options();
+    if (s == 0) options.style_references = {{motion::ZeroMotionClip(60)}};
+    sinks.push_back(std::make_shared<RecordingSink>());
+    sessions.push_back(*harness->engine->OpenSession(options, sinks.back()));
+    bool pause = false;
+    ASSERT_TRUE(sessions.back()->PushAudio(AsF32Bytes(TestAudio(5.0)), &pause).ok());
+  }
+  harness.reset();  // Mid-window for some of them.
+  for (int s = 0; s < 4; ++s) {
+    bool pause = false;
+    EXPECT_THAT(sessions[s]->PushAudio(AsF32Bytes(TestAudio(0.1)), &pause),
+                StatusIs(absl::StatusCode::kFailedPrecondition))
+        << "session " << s;
+  }
+  std::vector<std::thread> releasers;
+  for (auto& session : sessions) {
+    releasers.emplace_back([held = std::move(session)]() mutable {
+      held->Cancel();
+      held.reset();
+    });
+  }
+  for (std::thread& t : releasers) t.join();
+}
+
 TEST(EngineTest, DroppingTheLastReferenceFreesTheSlot) {
   EngineHarness harness;
   {

@@ -2,6 +2,15 @@
 
 #include <gtest/gtest.h>
 
+// The usage line of log.h, outside namespace persona, as a caller writes it.
+TEST(LogUsageTest, TheHeadersExampleCompilesAndLogs) {
+  const std::string id = "s-42";
+  ::testing::internal::CaptureStderr();
+  PERSONA_LOG(Info) << "session started" << persona::LogField("session", id);
+  const std::string out = ::testing::internal::GetCapturedStderr();
+  EXPECT_NE(out.find("msg=\"session started\" session=s-42"), std::string::npos) << out;
+}
+
 namespace persona {
 namespace {
 
