@@ -131,7 +131,7 @@ add_library(persona_engine STATIC
   engine/window_plan.cc)
 persona_target_defaults(persona_engine)
 target_link_libraries(persona_engine PUBLIC persona_model_api persona_audio persona_motion
-  absl::synchronization absl::time absl::status absl::statusor)
+  absl::synchronization absl::time absl::status absl::statusor absl::hash)
 add_library(persona::engine ALIAS persona_engine)
 
 # persona_train: the training pipeline and the evaluation metrics behind

@@ -4,6 +4,7 @@
 
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
+#include "core/model/gesture_model.h"
 
 ABSL_FLAG(std::string, listen_address, "0.0.0.0", "Address to bind gRPC and metrics on");
 ABSL_FLAG(int, port, 50051, "gRPC port; 0 picks a free one");
@@ -31,7 +32,7 @@ ABSL_FLAG(double, max_stream_audio_seconds, 4 * 3600.0, "Most audio per stream; 
 ABSL_FLAG(int64_t, max_upload_bytes, int64_t{256} << 20, "Largest audio file a Generate call may upload");
 ABSL_FLAG(int64_t, max_total_upload_bytes, int64_t{1} << 30,
           "Bytes all Generate uploads may buffer at once; beyond it uploads get RESOURCE_EXHAUSTED");
-ABSL_FLAG(int, max_style_frames, 30 * 120, "Longest style reference clip in frames");
+ABSL_FLAG(int, max_style_frames, 30 * 120, "Longest style reference clip in frames (at most 3600: two minutes)");
 ABSL_FLAG(int, max_queued_style_imports, 16,
           "Session configs with a style reference waiting to be parsed (one thread parses them); beyond it "
           "RESOURCE_EXHAUSTED");
@@ -105,7 +106,10 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   if (options.max_total_upload_bytes < options.max_upload_bytes) {
     return fail("max_total_upload_bytes", "must be >= max_upload_bytes");
   }
-  if (options.max_style_frames < 4) return fail("max_style_frames", "must be >= 4");
+  if (options.max_style_frames < 4 || options.max_style_frames > model::kMaxStyleReferenceFrames) {
+    return fail("max_style_frames", absl::StrCat("must be in [4, ", model::kMaxStyleReferenceFrames,
+                                                 "]: the model encodes at most two minutes"));
+  }
   if (options.max_queued_style_imports < 1) return fail("max_queued_style_imports", "must be >= 1");
   if (options.drain_deadline_seconds < 0) return fail("drain_deadline_seconds", "must be >= 0");
   if (options.torch_threads < 0 || options.blas_threads < 0) return fail("threads", "must be >= 0");

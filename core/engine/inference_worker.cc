@@ -2,6 +2,7 @@
 
 #include <utility>
 
+#include "absl/hash/hash.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 
@@ -148,11 +149,38 @@ void InferenceWorker::Run() {
     }
     if (observer_ != nullptr) observer_->OnQueueDepth(depth);
     if (batch.front().is_style) {
-      batch.front().style_done(model_->EncodeStyles(batch.front().style_references));
+      batch.front().style_done(EncodeStyles(batch.front().style_references));
     } else {
       RunWindows(std::move(batch));
     }
   }
+}
+
+absl::StatusOr<std::shared_ptr<const model::StyleCondition>> InferenceWorker::EncodeStyles(
+    const std::vector<model::StyleReference>& references) {
+  if (options_.style_cache_entries <= 0) return model_->EncodeStyles(references);
+  // absl::Hash is seeded per process, so nobody can craft a collision with
+  // another session's reference in advance.
+  size_t hash = 0;
+  std::vector<int> frames;
+  for (const model::StyleReference& reference : references) {
+    const motion::MotionClip& clip = reference.clip;
+    hash = absl::HashOf(hash, clip.num_frames, clip.frame_rate_hz, clip.poses, clip.trans, clip.expressions, clip.betas,
+                        reference.parts);
+    frames.push_back(clip.num_frames);
+  }
+  for (auto it = style_cache_.begin(); it != style_cache_.end(); ++it) {
+    if (it->hash != hash || it->frames != frames) continue;
+    CachedStyle hit = std::move(*it);
+    style_cache_.erase(it);
+    style_cache_.push_back(std::move(hit));
+    return style_cache_.back().style;
+  }
+  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style = model_->EncodeStyles(references);
+  if (!style.ok()) return style;
+  if (static_cast<int>(style_cache_.size()) >= options_.style_cache_entries) style_cache_.pop_front();
+  style_cache_.push_back({hash, std::move(frames), *style});
+  return style;
 }
 
 void InferenceWorker::RunWindows(std::vector<Job> jobs) {

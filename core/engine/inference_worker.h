@@ -34,6 +34,10 @@ struct WorkerOptions {
   int max_batch_size = 16;                              // Windows per model call.
   absl::Duration max_queue_delay = absl::Milliseconds(5);  // Wait for a fuller batch.
   int max_queued_jobs = 256;                            // Then RESOURCE_EXHAUSTED.
+  // Encoded style references kept for reuse, by content (the same avatar
+  // clip for many sessions is encoded once; a 2-minute clip costs the paper
+  // preset about 1.4 s of the worker). 0 = no cache.
+  int style_cache_entries = 16;
 };
 
 // What the worker reports with each finished window.
@@ -92,6 +96,9 @@ class InferenceWorker {
   };
 
   absl::Status Enqueue(Job job);
+  // The encoded style of `references`, from the cache or the model.
+  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyles(
+      const std::vector<model::StyleReference>& references);
   void Run();
   // Jobs batchable with the queue head (same decoding options), in order.
   int CountBatchableLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -106,6 +113,14 @@ class InferenceWorker {
   const bool needs_mel_;
   std::vector<std::vector<float>> speaker_betas_;
   std::vector<std::vector<float>> rest_poses_;
+
+  // Worker thread only: (content hash, frames) -> encoding, newest last.
+  struct CachedStyle {
+    size_t hash = 0;
+    std::vector<int> frames;
+    std::shared_ptr<const model::StyleCondition> style;
+  };
+  std::deque<CachedStyle> style_cache_;
 
   mutable absl::Mutex mu_;
   std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);

@@ -47,6 +47,11 @@ class StyleCondition {
 using StyledParts = std::array<bool, motion::kNumBodyParts>;
 inline constexpr StyledParts kAllStyledParts = {true, true, true, false};
 
+// The longest style reference a model encodes: two minutes at 30 fps.
+// Longer clips are refused (INVALID_ARGUMENT), never cut; a server's
+// --max_style_frames may only be lower.
+inline constexpr int kMaxStyleReferenceFrames = 30 * 120;
+
 // A clip whose gestural style some parts follow.
 struct StyleReference {
   motion::MotionClip clip;
@@ -115,7 +120,7 @@ class GestureModel {
   // hands, lower) takes its style from the first reference that drives it;
   // parts none drives keep the speaker's own style. INVALID_ARGUMENT for no
   // references, a reference that drives no styled part, or a clip too short
-  // (< 4 frames).
+  // (< 4 frames) or too long (> kMaxStyleReferenceFrames).
   virtual absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyles(
       absl::Span<const StyleReference> references) = 0;
 

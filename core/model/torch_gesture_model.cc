@@ -24,7 +24,6 @@ namespace persona::model {
 namespace {
 
 constexpr int kMelBins = 80;
-constexpr int kMaxStyleFrames = 30 * 120;  // Two minutes of reference motion.
 
 // Global style tokens per styled part, which parts the references drove
 // (the others take the speaker's own style at generation), and the mix of
@@ -137,6 +136,10 @@ class TorchGestureModel : public GestureModel {
         return absl::InvalidArgumentError(
             absl::StrCat(name, " has ", clip.num_frames, " frames; at least 4 are needed"));
       }
+      if (clip.num_frames > kMaxStyleReferenceFrames) {
+        return absl::InvalidArgumentError(absl::StrCat(name, " has ", clip.num_frames, " frames; at most ",
+                                                       kMaxStyleReferenceFrames, " (two minutes) are encoded"));
+      }
       bool drives_any = false;
       for (int part = 0; part < nn::kNumStyledParts; ++part) drives_any = drives_any || references[i].parts[part];
       if (!drives_any) return absl::InvalidArgumentError(absl::StrCat(name, " drives no styled part"));
@@ -150,7 +153,7 @@ class TorchGestureModel : public GestureModel {
       for (const SpeakerEntry& speaker : config().speakers) known.push_back(speaker.has_default_style);
       const bool any_known = std::find(known.begin(), known.end(), true) != known.end();
       for (size_t i = 0; i < references.size(); ++i) {
-        const int usable = std::min(references[i].clip.num_frames, kMaxStyleFrames) / 4 * 4;
+        const int usable = references[i].clip.num_frames / 4 * 4;
         auto tensor = torch::from_blob(features[i].values.data(), {1, usable, motion::kFrameFeatureDims},
                                        torch::kFloat32)
                           .to(device_);

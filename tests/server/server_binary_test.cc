@@ -118,6 +118,10 @@ TEST_F(ServerBinaryTest, RefusesAChunkBoundPastWhatGrpcCanReceive) {
   ExpectRefusesToStart("--max_chunk_bytes=2147483648", "max_chunk_bytes");
 }
 
+TEST_F(ServerBinaryTest, RefusesAStyleLimitPastWhatTheModelEncodes) {
+  ExpectRefusesToStart("--max_style_frames=4000", "max_style_frames must be in [4, 3600]");
+}
+
 TEST_F(ServerBinaryTest, RefusesAQueueBoundBelowTheSessionLimit) {
   // Default --max_sessions is 64: a 32-window queue could fail running streams.
   ExpectRefusesToStart("--max_queued_windows=32", "--max_queued_windows (32) must be at least --max_sessions (64)");

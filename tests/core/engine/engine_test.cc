@@ -628,6 +628,40 @@ TEST(EngineTest, StyleReferenceIsEncodedOncePerSession) {
   EXPECT_GE(windows, 4u);
 }
 
+// The worker keeps encodings by content: sessions sharing a reference clip
+// cost one encoding; another clip, or the same clip driving other parts, its
+// own; the cache is bounded.
+TEST(EngineTest, AReferenceSharedBySessionsIsEncodedOnce) {
+  WorkerOptions worker;
+  worker.style_cache_entries = 2;
+  EngineOptions options;
+  options.worker = worker;
+  EngineHarness harness({}, options);
+  motion::MotionClip calm = motion::ZeroMotionClip(60), other = motion::ZeroMotionClip(60);
+  other.poses[10] = 0.5f;
+  motion::MotionClip third = motion::ZeroMotionClip(64);
+  model::StyledParts upper_only{};
+  upper_only[0] = true;
+  auto run = [&](std::vector<model::StyleReference> references) {
+    SessionOptions session_options = harness.Options();
+    session_options.style_references = std::move(references);
+    auto sink = std::make_shared<RecordingSink>();
+    auto session = *harness.engine->OpenSession(session_options, sink);
+    std::mt19937 rng(1);
+    StreamInChunks(*session, AsF32Bytes(TestAudio(1.0)), rng);
+    EXPECT_TRUE(sink->WaitDone());
+    EXPECT_TRUE(sink->finished()) << sink->error();
+    absl::MutexLock lock(&harness.log->mu);
+    return harness.log->style_encodings;
+  };
+  EXPECT_EQ(run({{calm}}), 1);
+  EXPECT_EQ(run({{calm}}), 1) << "the same clip again: from the cache";
+  EXPECT_EQ(run({{other}}), 2) << "one pose value differs: another clip";
+  EXPECT_EQ(run({{calm, upper_only}}), 3) << "the same clip driving other parts";
+  EXPECT_EQ(run({{third}}), 4);
+  EXPECT_EQ(run({{calm}}), 5) << "evicted: the cache holds the last 2";
+}
+
 TEST(EngineTest, InLongSilenceTheAvatarSettlesTowardsItsRestPoseWithoutFreezingAndComesBack) {
   FakeGestureModel::Options fake;
   fake.jitter = 0.05f;

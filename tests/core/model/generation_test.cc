@@ -427,6 +427,9 @@ TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
   EXPECT_EQ(a[0].motion_features, b[0].motion_features);
   EXPECT_THAT(model->EncodeStyle(SyntheticClip(3, 0.1f, 0.1f)),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("at least 4")));
+  // Longer than the model encodes: refused, not cut.
+  EXPECT_THAT(model->EncodeStyle(SyntheticClip(kMaxStyleReferenceFrames + 1, 0.1f, 0.1f)),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("at most 3600")));
 }
 
 // Part-wise mixing: each styled part follows the reference that drives it,
