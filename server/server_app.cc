@@ -183,9 +183,13 @@ void ServerApp::DrainAndStop() {
   }
   PERSONA_LOG(Info) << "draining" << LogField("active_sessions", engine_->active_sessions())
                     << LogField("deadline_seconds", options_.drain_deadline_seconds);
-  // Shutdown refuses new RPCs, waits for in-flight ones until the deadline,
-  // then cancels what is left.
-  server_->Shutdown(absl::ToChronoTime(absl::Now() + absl::Seconds(options_.drain_deadline_seconds)));
+  // The port stays open while sessions finish: a new call gets UNAVAILABLE
+  // "draining" and health answers NOT_SERVING, where a closed port would
+  // read as a crash. Then Shutdown lets the last RPCs send their final
+  // messages until the deadline and cancels what is left.
+  const absl::Time deadline = absl::Now() + absl::Seconds(options_.drain_deadline_seconds);
+  while (engine_->active_sessions() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(50));
+  server_->Shutdown(absl::ToChronoTime(deadline));
   server_->Wait();
   // Every RPC is over: queued imports find their streams ended (and cancel
   // any session they open), and every job's session is cancelled or done.

@@ -146,6 +146,21 @@ TEST_F(ServerBinaryTest, SigtermMidStreamStillDeliversEveryOwedFrame) {
                               absl::StrCat("--server=127.0.0.1:", grpc_port), "--audio=" + wav, "--out=" + out});
   absl::SleepFor(absl::Seconds(2));
   server->Signal(SIGTERM);  // Mid-stream: four seconds of audio still to come.
+  // While it drains the port stays open: readiness answers NOT_SERVING and a
+  // new stream is refused UNAVAILABLE 'draining' (not "connection refused").
+  absl::SleepFor(absl::Milliseconds(300));
+  const testing::CommandResult readiness = testing::RunCommand(
+      {testing::BinaryDir() + "/persona-client", "health", absl::StrCat("--server=127.0.0.1:", grpc_port),
+       "--service=persona.v1.GestureService"},
+      absl::Seconds(30));
+  EXPECT_THAT(readiness.stdout_text, HasSubstr("NOT_SERVING")) << readiness.stderr_text;
+  const testing::CommandResult refused = testing::RunCommand(
+      {testing::BinaryDir() + "/persona-client", "stream", absl::StrCat("--server=127.0.0.1:", grpc_port),
+       "--audio=" + wav, "--out=" + dir_ + "/refused.npz", "--as_fast_as_possible"},
+      absl::Seconds(30));
+  EXPECT_NE(refused.exit_code, 0);
+  EXPECT_THAT(refused.stderr_text, HasSubstr("UNAVAILABLE")) << refused.stderr_text;
+  EXPECT_THAT(refused.stderr_text, HasSubstr("draining")) << refused.stderr_text;
   auto client_code = client.Wait(absl::Seconds(120));
   ASSERT_TRUE(client_code.has_value());
   std::string client_log;
@@ -155,6 +170,32 @@ TEST_F(ServerBinaryTest, SigtermMidStreamStillDeliversEveryOwedFrame) {
   auto clip = motion::ReadBeat2Npz(out);
   ASSERT_TRUE(clip.ok()) << clip.status();
   EXPECT_EQ(clip->num_frames, 180) << "every owed frame arrives despite the drain";
+  auto server_code = server->Wait(absl::Seconds(60));
+  ASSERT_TRUE(server_code.has_value());
+  EXPECT_EQ(*server_code, 0);
+}
+
+// A stream still running at the drain deadline ends UNAVAILABLE (gRPC's
+// shutdown), as docs/api.md says; the client keeps the frames it got.
+TEST_F(ServerBinaryTest, AStreamPastTheDrainDeadlineEndsUnavailable) {
+  audio::AudioBuffer audio{16000, 1, std::vector<float>(8 * 16000, 0.1f)};
+  const std::string wav = dir_ + "/long.wav";
+  ASSERT_TRUE(audio::WriteAudioFile(wav, audio, audio::AudioFileFormat::kWavPcm16).ok());
+  std::unique_ptr<testing::Subprocess> server;
+  const int grpc_port = FieldInt(StartServer(&server, {"--drain_deadline_seconds=1"}), "grpc_port");
+  ASSERT_GT(grpc_port, 0);
+  testing::Subprocess client({testing::BinaryDir() + "/persona-client", "stream",
+                              absl::StrCat("--server=127.0.0.1:", grpc_port), "--audio=" + wav,
+                              "--out=" + dir_ + "/cut.npz"});
+  absl::SleepFor(absl::Seconds(1));
+  server->Signal(SIGTERM);  // Seven seconds of real-time audio left, one of drain.
+  auto client_code = client.Wait(absl::Seconds(60));
+  ASSERT_TRUE(client_code.has_value());
+  EXPECT_NE(*client_code, 0);
+  std::string client_log;
+  while (auto line = client.ReadStderrLine(absl::Milliseconds(100))) client_log += *line + "\n";
+  for (const auto& line : client.stderr_lines()) client_log += line + "\n";
+  EXPECT_THAT(client_log, HasSubstr("stream failed: UNAVAILABLE")) << client_log;
   auto server_code = server->Wait(absl::Seconds(60));
   ASSERT_TRUE(server_code.has_value());
   EXPECT_EQ(*server_code, 0);
