@@ -90,19 +90,21 @@ tests:
 - name: error ratio counts session RPCs only
   interval: 1m
   input_series:
-  # 64 session RPCs a minute: 48 OK, 8 INTERNAL, 8 INVALID_ARGUMENT.
+  # 240 session RPCs a minute: 180 OK, 30 INTERNAL, 30 INVALID_ARGUMENT
+  # (per-second rates that are exact binary fractions, so the sums do not
+  # depend on the order Prometheus adds the series in).
   - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="OK"}'
-    values: '0+40x20'
+    values: '0+120x20'
   - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="Generate",code="OK"}'
-    values: '0+8x20'
+    values: '0+60x20'
   - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="INTERNAL"}'
-    values: '0+8x20'
+    values: '0+30x20'
   - series: 'persona_rpcs_total{job="persona-server",instance="a:9464",rpc="Generate",code="INVALID_ARGUMENT"}'
-    values: '0+8x20'
+    values: '0+30x20'
   - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="StreamGestures",code="INTERNAL"}'
-    values: '0+8x20'
+    values: '0+30x20'
   - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="Generate",code="INVALID_ARGUMENT"}'
-    values: '0+8x20'
+    values: '0+30x20'
   # Not a session RPC: left out of the ratio.
   - series: 'persona_rpc_errors_total{job="persona-server",instance="a:9464",rpc="GetModelInfo",code="INTERNAL"}'
     values: '0+50x20'
