@@ -111,15 +111,6 @@ void GenerateStream::OnHalfClose() {
   context_->jobs->Start([self] { self->RunJob(); });
 }
 
-bool GenerateStream::WaitForOutputRoom() {
-  // The client reads at its own pace; the engine must not run ahead of it.
-  while (pending_responses() > static_cast<size_t>(context_->options.max_pending_responses)) {
-    if (session() == nullptr) return false;
-    absl::SleepFor(absl::Milliseconds(10));
-  }
-  return session() != nullptr;
-}
-
 absl::Status GenerateStream::FeedSession() {
   std::string bytes, name;
   bool npz;
@@ -168,14 +159,15 @@ absl::Status GenerateStream::FeedSession() {
     } else if (absl::Status processed = (*resampler)->Process(mono, &resampled); !processed.ok()) {
       return processed;
     }
-    if (!WaitForOutputRoom()) return absl::OkStatus();  // Cancelled: nothing to report.
+    // The client reads at its own pace; the engine must not run ahead of it.
+    if (!AwaitOutputRoom()) return absl::OkStatus();  // Cancelled: nothing to report.
     bool pause = false;
     const uint64_t signals = capacity_signals();
     auto live = session();
     if (live == nullptr) return absl::OkStatus();
     if (absl::Status pushed = live->PushSamples(resampled, &pause); !pushed.ok()) return pushed;
     // Wait for the engine's capacity signal (or the end of the session).
-    while (pause && capacity_signals() == signals && session() != nullptr) absl::SleepFor(absl::Milliseconds(10));
+    if (pause && !AwaitCapacitySince(signals)) return absl::OkStatus();
   }
   if (auto live = session()) return live->EndOfAudio();
   return absl::OkStatus();
@@ -215,7 +207,8 @@ void GenerateStream::SendNpz() {
   {
     absl::MutexLock lock(&mu_);
     // Until the engine has delivered everything (or the session is gone).
-    while (!finished_ && session_open_locked()) mu_.AwaitWithTimeout(absl::Condition(&finished_), absl::Milliseconds(100));
+    auto done = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return finished_ || !session_open_locked(); };
+    mu_.Await(absl::Condition(&done));
     if (!finished_) return;
     frames.swap(npz_frames_);
     betas = betas_;
@@ -229,7 +222,7 @@ void GenerateStream::SendNpz() {
     return;
   }
   for (size_t offset = 0; offset < bytes->size(); offset += kNpzChunkBytes) {
-    if (!WaitForOutputRoom()) return;
+    if (!AwaitOutputRoom()) return;
     persona::v1::GenerateResponse response;
     response.set_npz_chunk(bytes->substr(offset, kNpzChunkBytes));
     Send(std::move(response));

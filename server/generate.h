@@ -42,7 +42,6 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
   absl::Status FeedSession();
   // Waits until the client has read enough of the output; false if the
   // session ended meanwhile.
-  bool WaitForOutputRoom();
   void SendNpz();
   // Frees the buffered upload and gives its bytes back to the server's
   // upload budget. Idempotent.

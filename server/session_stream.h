@@ -191,6 +191,10 @@ class SessionStream : public engine::FrameSink,
 
   void OnWriteDone(bool ok) {
     core_.OnWriteDone(ok);
+    {
+      absl::MutexLock lock(&mu_);
+      ++write_completions_;  // Wakes AwaitOutputRoom.
+    }
     if (!ok) CancelSession();
     // Output drained below the limit: audio may flow again.
     ResumeReading();
@@ -347,6 +351,34 @@ class SessionStream : public engine::FrameSink,
     if (capacity_signals_ == signals_before) engine_paused_ = true;
   }
   size_t pending_responses() const { return core_.pending(); }
+  // For job threads, never a callback: blocks until at most
+  // max_pending_responses responses wait to be written, or the session is
+  // gone. Woken by each write completion and by the session closing (both
+  // pass through mu_), not by polling. True when there is room and the
+  // session is open.
+  bool AwaitOutputRoom() {
+    absl::MutexLock lock(&mu_);
+    const size_t limit = static_cast<size_t>(context_->options.max_pending_responses);
+    while (session_ != nullptr && core_.pending() > limit) {  // mu_ before the core's leaf lock.
+      const uint64_t seen = write_completions_;
+      auto changed = [this, seen]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+        return write_completions_ != seen || session_ == nullptr;
+      };
+      mu_.Await(absl::Condition(&changed));
+    }
+    return session_ != nullptr;
+  }
+  // For job threads: blocks until the engine's capacity signal comes after
+  // `signals_before` or the session is gone. True when signalled with the
+  // session open.
+  bool AwaitCapacitySince(uint64_t signals_before) {
+    absl::MutexLock lock(&mu_);
+    auto signalled = [this, signals_before]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+      return capacity_signals_ != signals_before || session_ == nullptr;
+    };
+    mu_.Await(absl::Condition(&signalled));
+    return session_ != nullptr;
+  }
   void CancelSession() {
     std::shared_ptr<engine::Session> session;
     {
@@ -389,6 +421,7 @@ class SessionStream : public engine::FrameSink,
   persona::v1::OutputOptions output_ ABSL_GUARDED_BY(mu_);
   bool engine_paused_ ABSL_GUARDED_BY(mu_) = false;
   uint64_t capacity_signals_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t write_completions_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 // The gRPC reactor: forwards reactions to its SessionStream and deletes

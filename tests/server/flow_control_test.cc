@@ -172,6 +172,35 @@ TEST(FlowControlTest, GenerateCompletesWithTheSmallestAudioBuffer) {
   EXPECT_TRUE(contiguous);
 }
 
+// A Generate client that stops reading makes the job wait for output room
+// (woken by write completions, not polling); cancelling wakes it, the job
+// ends, and the server stops cleanly with nothing left running.
+TEST(FlowControlTest, AGenerateJobWaitingForTheReaderEndsWhenTheClientCancels) {
+  ServerOptions options;
+  options.max_pending_responses = 2;
+  auto app = StartServer(options);
+  ASSERT_NE(app, nullptr);
+  auto stub = Stub(*app);
+  auto file = audio::EncodeAudio(audio::AudioBuffer{16000, 1, Speech(60.0, 16000)}, audio::AudioFileFormat::kFlac);
+  ASSERT_TRUE(file.ok());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(2));
+  auto stream = stub->Generate(&context);
+  persona::v1::GenerateConfig config;
+  config.set_result_format(persona::v1::RESULT_FORMAT_FRAMES);
+  ASSERT_TRUE(UploadForGeneration(*stream, config, *file, 100000));
+  persona::v1::GenerateResponse response;
+  int frame_messages = 0;
+  while (frame_messages < 3 && stream->Read(&response)) frame_messages += response.has_frames();
+  ASSERT_EQ(frame_messages, 3) << "the job should have started sending";
+  absl::SleepFor(absl::Milliseconds(500));  // The job fills the output bound and waits.
+  context.TryCancel();
+  while (stream->Read(&response)) {
+  }
+  EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  app.reset();  // Joins the job thread: hangs here if the wait never woke.
+}
+
 // The length check happens on the header, before decoding.
 TEST(FlowControlTest, GenerateRefusesAFileLongerThanTheStreamLimit) {
   ServerOptions options;
