@@ -60,6 +60,21 @@ void SendAudioAndEnd(ClientStream& stream, const std::vector<float>& samples, si
   stream.WritesDone();
 }
 
+// Opens a Generate call asking for frames (2-minute deadline) and uploads
+// `samples` at `rate_hz` as a FLAC file; null if that failed.
+std::unique_ptr<GenerateStream> StartFramesGenerate(persona::v1::GestureService::Stub& stub,
+                                                    grpc::ClientContext& context, std::vector<float> samples,
+                                                    int rate_hz) {
+  auto file = audio::EncodeAudio(audio::AudioBuffer{rate_hz, 1, std::move(samples)}, audio::AudioFileFormat::kFlac);
+  if (!file.ok()) return nullptr;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(2));
+  auto stream = stub.Generate(&context);
+  persona::v1::GenerateConfig config;
+  config.set_result_format(persona::v1::RESULT_FORMAT_FRAMES);
+  if (!UploadForGeneration(*stream, config, *file, 100000)) return nullptr;
+  return stream;
+}
+
 // A client that stops reading for longer than the idle timeout while the
 // server holds its output is slowed down (the server stops reading its
 // audio), not failed with DEADLINE_EXCEEDED.
@@ -147,14 +162,9 @@ TEST(FlowControlTest, GenerateCompletesWithTheSmallestAudioBuffer) {
   auto app = StartServer(options);
   ASSERT_NE(app, nullptr);
   auto stub = Stub(*app);
-  auto file = audio::EncodeAudio(audio::AudioBuffer{22050, 1, Speech(45.0, 22050)}, audio::AudioFileFormat::kFlac);
-  ASSERT_TRUE(file.ok());
   grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(2));
-  auto stream = stub->Generate(&context);
-  persona::v1::GenerateConfig config;
-  config.set_result_format(persona::v1::RESULT_FORMAT_FRAMES);
-  ASSERT_TRUE(UploadForGeneration(*stream, config, *file, 100000));
+  auto stream = StartFramesGenerate(*stub, context, Speech(45.0, 22050), 22050);
+  ASSERT_NE(stream, nullptr);
   persona::v1::GenerateResponse response;
   uint64_t frames = 0, last = 0;
   bool contiguous = true;
@@ -181,14 +191,9 @@ TEST(FlowControlTest, AGenerateJobWaitingForTheReaderEndsWhenTheClientCancels) {
   auto app = StartServer(options);
   ASSERT_NE(app, nullptr);
   auto stub = Stub(*app);
-  auto file = audio::EncodeAudio(audio::AudioBuffer{16000, 1, Speech(60.0, 16000)}, audio::AudioFileFormat::kFlac);
-  ASSERT_TRUE(file.ok());
   grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(2));
-  auto stream = stub->Generate(&context);
-  persona::v1::GenerateConfig config;
-  config.set_result_format(persona::v1::RESULT_FORMAT_FRAMES);
-  ASSERT_TRUE(UploadForGeneration(*stream, config, *file, 100000));
+  auto stream = StartFramesGenerate(*stub, context, Speech(60.0, 16000), 16000);
+  ASSERT_NE(stream, nullptr);
   persona::v1::GenerateResponse response;
   int frame_messages = 0;
   while (frame_messages < 3 && stream->Read(&response)) frame_messages += response.has_frames();
