@@ -62,6 +62,7 @@ ServerApp::ServerApp(const ServerOptions& options)
 ServerApp::~ServerApp() {
   if (server_ != nullptr) {
     options_.drain_deadline_seconds = 0;
+    options_.metrics_linger_seconds = 0;
     DrainAndStop();
   }
 }
@@ -199,6 +200,12 @@ void ServerApp::DrainAndStop() {
   if (housekeeping_.joinable()) housekeeping_.join();
   server_.reset();
   engine_.reset();
+  if (metrics_server_ != nullptr && options_.metrics_linger_seconds > 0) {
+    // The last sessions' counters are in the registry now; give the scraper
+    // an interval to read them before the port closes.
+    PERSONA_LOG(Info) << "drained; metrics linger" << LogField("seconds", options_.metrics_linger_seconds);
+    absl::SleepFor(absl::Seconds(options_.metrics_linger_seconds));
+  }
   metrics_server_.reset();
 }
 

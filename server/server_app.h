@@ -56,8 +56,9 @@ class ServerApp {
   // by max_total_upload_bytes).
   int64_t buffered_upload_bytes() const { return upload_budget_.used_bytes(); }
 
-  // Readiness turns NOT_SERVING, new sessions are refused, in-flight streams
-  // get drain_deadline_seconds to finish (then are cancelled), and the server
+  // Readiness turns NOT_SERVING, new sessions are refused (the port stays
+  // open), in-flight streams get drain_deadline_seconds to finish (then are
+  // cancelled), /metrics answers metrics_linger_seconds more, and the server
   // stops. Idempotent.
   void DrainAndStop();
 

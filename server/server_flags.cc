@@ -38,6 +38,9 @@ ABSL_FLAG(int, max_queued_style_imports, 16,
           "RESOURCE_EXHAUSTED");
 ABSL_FLAG(double, drain_deadline_seconds, 30.0,
           "On SIGTERM, how long in-flight streams may take to finish");
+ABSL_FLAG(double, metrics_linger_seconds, 0.0,
+          "After the drain, how long /metrics keeps answering before the process exits (one scrape interval "
+          "lets Prometheus see the final counters)");
 
 namespace persona::server {
 
@@ -68,6 +71,7 @@ absl::StatusOr<ServerOptions> ServerOptionsFromFlags() {
   options.max_style_frames = absl::GetFlag(FLAGS_max_style_frames);
   options.max_queued_style_imports = absl::GetFlag(FLAGS_max_queued_style_imports);
   options.drain_deadline_seconds = absl::GetFlag(FLAGS_drain_deadline_seconds);
+  options.metrics_linger_seconds = absl::GetFlag(FLAGS_metrics_linger_seconds);
   return ValidateServerOptions(options);
 }
 
@@ -112,6 +116,9 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   }
   if (options.max_queued_style_imports < 1) return fail("max_queued_style_imports", "must be >= 1");
   if (options.drain_deadline_seconds < 0) return fail("drain_deadline_seconds", "must be >= 0");
+  if (!(options.metrics_linger_seconds >= 0 && options.metrics_linger_seconds <= 600)) {
+    return fail("metrics_linger_seconds", "must be in [0, 600]");
+  }
   if (options.torch_threads < 0 || options.blas_threads < 0) return fail("threads", "must be >= 0");
   return options;
 }

@@ -48,6 +48,8 @@ struct ServerOptions {
 
   // Drain on SIGTERM: in-flight streams get this long to finish.
   double drain_deadline_seconds = 30.0;
+  // After the drain, /metrics answers this long more (the final counters).
+  double metrics_linger_seconds = 0.0;
 };
 
 }  // namespace persona::server

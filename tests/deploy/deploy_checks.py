@@ -26,7 +26,7 @@ from deploylib import Checker
 
 READINESS_SERVICE = "persona.v1.GestureService"
 SERVER_DEFAULTS = {"max_sessions": 64, "drain_deadline_seconds": 30.0, "idle_timeout_seconds": 30.0,
-                   "max_stream_audio_seconds": 14400.0}
+                   "max_stream_audio_seconds": 14400.0, "metrics_linger_seconds": 0.0}
 # The series Prometheus itself adds to each scrape; not server metrics.
 SCRAPE_SERIES = {"up"}
 # Labels every scraped series carries (prometheus.yml and the ServiceMonitor).
@@ -267,9 +267,11 @@ def server_deployment(c, where, docs, known_flags, docker_uid):
 
     pre_stop = sleep_seconds(container.get("lifecycle", {}).get("preStop", {}).get("exec", {}).get("command", []))
     drain = float(effective.get("drain_deadline_seconds", SERVER_DEFAULTS["drain_deadline_seconds"]))
+    linger = float(effective.get("metrics_linger_seconds", SERVER_DEFAULTS["metrics_linger_seconds"]))
     grace = spec.get("terminationGracePeriodSeconds", 30)
-    c.check(grace >= pre_stop + drain + 10,
-            f"{where}: terminationGracePeriodSeconds {grace} < preStop {pre_stop:g} + drain deadline {drain:g} + 10 s to exit")
+    c.check(grace >= pre_stop + drain + linger + 10,
+            f"{where}: terminationGracePeriodSeconds {grace} < preStop {pre_stop:g} + drain deadline {drain:g}"
+            f" + metrics linger {linger:g} + 10 s to exit")
     security = spec.get("securityContext", {})
     c.check(security.get("runAsNonRoot") is True, f"{where}: runAsNonRoot must be true")
     c.check(security.get("runAsUser") == docker_uid, f"{where}: runAsUser must be the image's USER {docker_uid}")

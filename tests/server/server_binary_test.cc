@@ -175,6 +175,30 @@ TEST_F(ServerBinaryTest, SigtermMidStreamStillDeliversEveryOwedFrame) {
   EXPECT_EQ(*server_code, 0);
 }
 
+// After the drain /metrics answers --metrics_linger_seconds more, showing
+// the drain, then the process exits cleanly.
+TEST_F(ServerBinaryTest, MetricsLingerAfterTheDrainForTheFinalScrape) {
+  std::unique_ptr<testing::Subprocess> server;
+  const std::string first = StartServer(&server, {"--metrics_linger_seconds=5"});
+  const int metrics_port = FieldInt(first, "metrics_port");
+  ASSERT_GT(metrics_port, 0) << first;
+  server->Signal(SIGTERM);
+  bool lingering = false;
+  while (auto line = server->ReadStderrLine(absl::Seconds(30))) {
+    if (line->find("metrics linger") != std::string::npos) {
+      lingering = true;
+      break;
+    }
+  }
+  ASSERT_TRUE(lingering) << "no linger after the drain";
+  absl::StatusOr<std::string> scrape = testing::HttpGet("127.0.0.1", metrics_port, "/metrics");
+  ASSERT_TRUE(scrape.ok()) << scrape.status();
+  EXPECT_THAT(*scrape, HasSubstr("persona_draining 1"));
+  auto code = server->Wait(absl::Seconds(60));
+  ASSERT_TRUE(code.has_value()) << "the server did not exit after its linger";
+  EXPECT_EQ(*code, 0);
+}
+
 // A stream still running at the drain deadline ends UNAVAILABLE (gRPC's
 // shutdown), as docs/api.md says; the client keeps the frames it got.
 TEST_F(ServerBinaryTest, AStreamPastTheDrainDeadlineEndsUnavailable) {

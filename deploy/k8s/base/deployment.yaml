@@ -35,7 +35,7 @@ spec:
       automountServiceAccountToken: false  # The server never calls the API server.
       enableServiceLinks: false  # No *_SERVICE_HOST variables in the environment.
       # preStop sleep (10 s) + --drain_deadline_seconds (540 s, server.flags)
-      # + 50 s to cancel leftovers and exit, and room for the PersonaDrainTooLong
+      # + --metrics_linger_seconds (15 s) + 35 s to cancel leftovers and exit, and room for the PersonaDrainTooLong
       # alert to fire before the kubelet's SIGKILL. tests/deploy checks the sum.
       terminationGracePeriodSeconds: 600
       securityContext:
