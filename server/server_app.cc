@@ -1,5 +1,7 @@
 #include "server/server_app.h"
 
+#include <malloc.h>
+
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -156,9 +158,17 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
 void ServerApp::Housekeeping() {
   bool ready = true;
   absl::Time last_tick = absl::InfinitePast();
+  int previously_active = 0;
   while (!stop_housekeeping_.WaitForNotificationWithTimeout(absl::Milliseconds(100))) {
     const absl::Time now = absl::Now();
     streams_.CheckIdle(now);
+    // The model keeps freed tensors in the heap (torch_runtime.cc raises
+    // glibc's trim threshold to 512 MiB for speed), so memory would stay at
+    // the highest concurrency ever reached: hand it back once the server
+    // falls idle.
+    const int active = engine_->active_sessions();
+    if (active == 0 && previously_active > 0) malloc_trim(0);
+    previously_active = active;
     if (now - last_tick >= absl::Seconds(1)) {
       metrics_->Tick(now);
       last_tick = now;
