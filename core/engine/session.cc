@@ -218,19 +218,6 @@ double Session::BufferedAudioSecondsLocked() const {
   return SamplesToSeconds(features_.total_samples() - consumed);
 }
 
-double Session::received_audio_seconds() const {
-  absl::MutexLock lock(&mu_);
-  return SamplesToSeconds(features_.total_samples());
-}
-
-size_t Session::RetainedBytes() const {
-  absl::MutexLock lock(&mu_);
-  return features_.frame_features().capacity() * sizeof(float) + features_.mel_frames().capacity() * sizeof(float) +
-         overlap_add_.retained_frames() * motion::kFrameFeatureDims * sizeof(double) +
-         rms_.size() * sizeof(float) + arrivals_.size() * sizeof(arrivals_.front()) +
-         words_.capacity() * sizeof(WordTiming);
-}
-
 absl::StatusOr<model::WindowRequest> Session::BuildRequestLocked(int64_t k) {
   const WindowPlan& plan = options_.profile.plan;
   const int64_t start = plan.WindowStart(k), frames = plan.window_frames;

@@ -109,11 +109,12 @@ class Session {
   void Cancel() ABSL_LOCKS_EXCLUDED(mu_);
 
   uint64_t id() const { return id_; }
-  // Bytes this session holds for audio, features, windows and frames.
-  size_t RetainedBytes() const ABSL_LOCKS_EXCLUDED(mu_);
-  double received_audio_seconds() const ABSL_LOCKS_EXCLUDED(mu_);
 
  private:
+  // Tests read the sizes of the session's buffers through it
+  // (tests/core/engine/session_test_peer.h).
+  friend class SessionTestPeer;
+
   struct Outgoing {
     enum Kind { kFrames, kFinished, kError, kCapacity };
     Outgoing() = default;

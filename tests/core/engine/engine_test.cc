@@ -18,6 +18,7 @@
 #include "core/audio/features.h"
 #include "core/engine/inference_worker.h"
 #include "core/motion/motion_clip.h"
+#include "tests/core/engine/session_test_peer.h"
 #include "tests/testing/fake_gesture_model.h"
 #include "tests/testing/status_matchers.h"
 
@@ -358,12 +359,12 @@ TEST(EngineTest, MemoryIsBoundedWhateverTheStreamLength) {
       ASSERT_TRUE(session->PushAudio(absl::string_view(minute).substr(offset, 32000), &pause).ok());
       // Stay at most 8 s ahead of the model, as a paced client does, so the
       // backlog (and what it holds) does not depend on this machine's speed.
-      while (session->received_audio_seconds() - sink->frame_count() / 30.0 > 8) {
+      while (SessionTestPeer::ReceivedAudioSeconds(*session) - sink->frame_count() / 30.0 > 8) {
         absl::SleepFor(absl::Milliseconds(1));
       }
     }
-    if (m == 0) after_one_minute = session->RetainedBytes();
-    if (m > 0) largest_later = std::max(largest_later, session->RetainedBytes());
+    if (m == 0) after_one_minute = SessionTestPeer::RetainedBytes(*session);
+    if (m > 0) largest_later = std::max(largest_later, SessionTestPeer::RetainedBytes(*session));
   }
   ASSERT_TRUE(session->EndOfAudio().ok());
   ASSERT_TRUE(sink->WaitDone());
