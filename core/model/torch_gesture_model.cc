@@ -31,7 +31,9 @@ constexpr int kMelBins = 80;
 class TorchStyleCondition : public StyleCondition {
  public:
   TorchStyleCondition(torch::Tensor global_style, StyledParts driven, torch::Tensor speaker_weights)
-      : StyleCondition(MeanOverDriven(speaker_weights, driven)), global_style_(std::move(global_style)), driven_(driven),
+      : StyleCondition(MeanOverDriven(speaker_weights, driven)),
+        global_style_(std::move(global_style)),
+        driven_(driven),
         speaker_weights_(std::move(speaker_weights)) {}
   const torch::Tensor& global_style() const { return global_style_; }  // (3, d), CPU float
   bool drives(int part) const { return driven_[part]; }
@@ -322,8 +324,15 @@ class TorchGestureModel : public GestureModel {
       GenerationBatch input;
       std::vector<torch::Tensor> features, words, styles;
       std::vector<int64_t> speakers;
-      std::vector<torch::Tensor> cmt_speakers;  // per request (parts, speakers)
-      bool any_mixed_speaker = false;
+      // Per request (parts, speakers), only when some style reference mixes
+      // speakers for its parts; otherwise generation takes one-hot rows of
+      // `speakers` and nothing is built per window here.
+      std::vector<torch::Tensor> cmt_speakers;
+      bool mixed_speakers = false;
+      for (size_t index : group) {
+        const auto* style = static_cast<const TorchStyleCondition*>(requests[index].style.get());
+        mixed_speakers = mixed_speakers || (style != nullptr && style->speaker_weights().defined());
+      }
       std::vector<bool> has_style;
       bool any_words = false;
       int64_t mel_rows = 0;
@@ -355,15 +364,18 @@ class TorchGestureModel : public GestureModel {
           mels.push_back(mel);
         }
         speakers.push_back(r.speaker_index);
-        auto speaker_rows = torch::zeros({motion::kNumBodyParts, c.num_speakers()});
-        speaker_rows.select(1, r.speaker_index).fill_(1);
+        if (mixed_speakers) {
+          auto rows = torch::zeros({motion::kNumBodyParts, c.num_speakers()});
+          rows.select(1, r.speaker_index).fill_(1);
+          const auto* style = static_cast<const TorchStyleCondition*>(r.style.get());
+          for (int part = 0; style != nullptr && part < nn::kNumStyledParts; ++part) {
+            if (!style->drives(part) || !style->speaker_weights().defined()) continue;
+            rows[part].copy_(style->speaker_weights()[part]);
+          }
+          cmt_speakers.push_back(rows);
+        }
         if (r.style != nullptr) {
           const auto* style = static_cast<const TorchStyleCondition*>(r.style.get());
-          for (int part = 0; part < nn::kNumStyledParts; ++part) {
-            if (!style->drives(part) || !style->speaker_weights().defined()) continue;
-            speaker_rows[part].copy_(style->speaker_weights()[part]);
-            any_mixed_speaker = true;
-          }
           auto global = style->global_style();
           for (int part = 0; part < nn::kNumStyledParts; ++part) {
             if (style->drives(part)) continue;
@@ -377,7 +389,6 @@ class TorchGestureModel : public GestureModel {
           styles.push_back(net_->default_style[r.speaker_index].to(torch::kCPU, torch::kFloat32));
           has_style.push_back(speaker_style);
         }
-        cmt_speakers.push_back(speaker_rows);
         for (int part = 0; part < motion::kNumBodyParts; ++part) {
           auto row = torch::full({tokens}, -1, torch::kLong);
           const auto& given = r.locked_tokens[part];
@@ -397,7 +408,7 @@ class TorchGestureModel : public GestureModel {
       if (any_words) input.word_ids = torch::stack(words).to(device_);
       if (needs_mel()) input.mel = torch::stack(mels).to(device_);
       input.speaker = torch::tensor(speakers, torch::kLong).to(device_);
-      if (any_mixed_speaker) input.cmt_speaker_weights = torch::stack(cmt_speakers, 1).to(device_);
+      if (mixed_speakers) input.cmt_speaker_weights = torch::stack(cmt_speakers, 1).to(device_);
       input.global_style = torch::stack(styles).to(device_);
       auto style_flags = torch::zeros({batch}, torch::kBool);
       for (int64_t b = 0; b < batch; ++b) style_flags[b] = static_cast<bool>(has_style[b]);
