@@ -16,6 +16,7 @@
 #include "absl/time/clock.h"
 #include "client/client_common.h"
 #include "client/commands.h"
+#include "client/motion_files.h"
 #include "core/motion/motion_clip.h"
 #include "core/util/file_io.h"
 #include "nlohmann/json.hpp"
@@ -24,6 +25,7 @@
 ABSL_DECLARE_FLAG(std::string, audio);
 ABSL_DECLARE_FLAG(std::string, out);
 ABSL_FLAG(int, concurrency, 2, "generate: files in flight at once");
+ABSL_FLAG(std::string, format, "npz", "generate into a folder: the motion files' format, npz (BEAT2), bvh or glb");
 
 namespace persona::client {
 namespace {
@@ -45,7 +47,7 @@ struct JobResult {
 };
 
 JobResult RunOne(persona::v1::GestureService::Stub& stub, const fs::path& input, const fs::path& output,
-                 const persona::v1::GenerationOptions& options) {
+                 MotionFileFormat format, const persona::v1::GenerationOptions& options) {
   JobResult result;
   auto bytes = ReadFileToString(input.string());
   if (!bytes.ok()) {
@@ -83,11 +85,13 @@ JobResult RunOne(persona::v1::GestureService::Stub& stub, const fs::path& input,
     return result;
   }
   // Check before writing: a resumed run trusts whatever is in the folder.
-  if (auto clip = motion::ReadBeat2NpzBytes(npz, output.string()); !clip.ok()) {
+  absl::StatusOr<motion::MotionClip> clip = motion::ReadBeat2NpzBytes(npz, output.string());
+  if (!clip.ok()) {
     result.status = clip.status();
     return result;
   }
-  result.status = WriteStringToFile(output.string(), npz);
+  result.status = format == MotionFileFormat::kBeat2Npz ? WriteStringToFile(output.string(), npz)
+                                                        : WriteMotionFile(output.string(), *clip, format);
   return result;
 }
 
@@ -105,19 +109,26 @@ void PrintProgress(int done, int total, int failed, double elapsed) {
 
 int RunGenerate() {
   const fs::path input = absl::GetFlag(FLAGS_audio);
-  const fs::path out_dir = absl::GetFlag(FLAGS_out);
-  if (input.empty() || out_dir.empty()) {
-    std::fprintf(stderr, "generate needs --audio=FILE_OR_DIR and --out=DIR\n");
+  const fs::path out = absl::GetFlag(FLAGS_out);
+  if (input.empty() || out.empty()) {
+    std::fprintf(stderr,
+                 "generate needs --audio=FILE_OR_DIR and --out=DIR (for one file also --out=FILE.npz|.bvh|.glb)\n");
+    return 2;
+  }
+  absl::StatusOr<MotionFileFormat> format = ParseMotionFileFormat(absl::GetFlag(FLAGS_format));
+  if (!format.ok()) {
+    std::fprintf(stderr, "--format: %s\n", std::string(format.status().message()).c_str());
     return 2;
   }
   std::vector<fs::path> files;
   std::error_code error;
+  const bool one_file = fs::is_regular_file(input, error);
   if (fs::is_directory(input, error)) {
     for (const auto& entry : fs::directory_iterator(input, error)) {
       if (entry.is_regular_file() && IsAudioFile(entry.path())) files.push_back(entry.path());
     }
     std::sort(files.begin(), files.end());
-  } else if (fs::is_regular_file(input, error)) {
+  } else if (one_file) {
     files.push_back(input);
   } else {
     std::fprintf(stderr, "%s: no such file or folder\n", input.c_str());
@@ -128,24 +139,30 @@ int RunGenerate() {
     std::fprintf(stderr, "%s\n", status.ToString().c_str());
     return 2;
   }
+  // One audio file and --out naming a motion file: write exactly that file,
+  // in the format its extension names. Otherwise --out is a folder.
+  const absl::StatusOr<MotionFileFormat> out_file_format = MotionFileFormatOfPath(out.string());
+  const bool out_is_file = one_file && out_file_format.ok() && !fs::is_directory(out, error);
+  if (out_is_file) format = *out_file_format;
+  const std::string extension(MotionFileExtension(*format));
   // Each output is named after its input's stem: two inputs that share one
   // (talk.wav, talk.flac) would overwrite each other's result.
   std::map<std::string, fs::path> by_stem;
   for (const fs::path& file : files) {
     auto [it, added] = by_stem.emplace(file.stem().string(), file);
     if (!added) {
-      std::fprintf(stderr, "%s and %s would both write %s.npz; rename one\n", it->second.c_str(), file.c_str(),
-                   it->first.c_str());
+      std::fprintf(stderr, "%s and %s would both write %s%s; rename one\n", it->second.c_str(), file.c_str(),
+                   it->first.c_str(), extension.c_str());
       return 2;
     }
   }
-  fs::create_directories(out_dir, error);
-  // Resumable: outputs that exist and load are kept.
+  if (!out_is_file) fs::create_directories(out, error);
+  // Resumable: in a folder, outputs that exist and load are kept.
   std::vector<std::pair<fs::path, fs::path>> jobs;
   int skipped = 0;
   for (const fs::path& file : files) {
-    const fs::path target = out_dir / (file.stem().string() + ".npz");
-    if (fs::exists(target, error) && motion::ReadBeat2Npz(target.string()).ok()) {
+    const fs::path target = out_is_file ? out : out / (file.stem().string() + extension);
+    if (!out_is_file && fs::exists(target, error) && CheckMotionFile(target.string(), *format).ok()) {
       ++skipped;
       continue;
     }
@@ -168,7 +185,7 @@ int RunGenerate() {
   for (int w = 0; w < concurrency; ++w) {
     workers.emplace_back([&] {
       for (size_t i = next++; i < jobs.size(); i = next++) {
-        JobResult result = RunOne(*stub, jobs[i].first, jobs[i].second, options);
+        JobResult result = RunOne(*stub, jobs[i].first, jobs[i].second, *format, options);
         absl::MutexLock lock(&mu);
         ++done;
         if (!result.status.ok()) {

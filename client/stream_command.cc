@@ -16,6 +16,7 @@
 #include "absl/time/clock.h"
 #include "client/client_common.h"
 #include "client/commands.h"
+#include "client/motion_files.h"
 #include "client/motion_output.h"
 #include "core/audio/audio_file.h"
 #include "core/audio/resampler.h"
@@ -25,7 +26,9 @@
 #include "proto/persona/v1/gesture_service.grpc.pb.h"
 
 ABSL_FLAG(std::string, audio, "", "Audio file (wav, flac, ogg, ...) or, for generate, a folder of them");
-ABSL_FLAG(std::string, out, "", "stream: output BEAT2 npz; generate: output folder");
+ABSL_FLAG(std::string, out, "",
+          "stream: the motion file, by extension .npz (BEAT2), .bvh or .glb (glTF binary); generate: an output "
+          "folder, or with one audio file that file");
 ABSL_FLAG(std::string, jsonl, "", "stream: also write every frame as a JSON line to this file");
 ABSL_FLAG(bool, as_fast_as_possible, false, "stream: send audio as fast as the server takes it, not in real time");
 ABSL_FLAG(int, chunk_ms, 100, "stream: audio per message, in milliseconds");
@@ -81,7 +84,12 @@ nlohmann::json StyleSpeakersJson(const persona::v1::StreamSummary& summary) {
 int RunStream() {
   const std::string path = absl::GetFlag(FLAGS_audio), out_path = absl::GetFlag(FLAGS_out);
   if (path.empty() || out_path.empty()) {
-    std::fprintf(stderr, "stream needs --audio=FILE and --out=FILE.npz\n");
+    std::fprintf(stderr, "stream needs --audio=FILE and --out=FILE.npz|.bvh|.glb\n");
+    return 2;
+  }
+  const absl::StatusOr<MotionFileFormat> out_format = MotionFileFormatOfPath(out_path);
+  if (!out_format.ok()) {
+    std::fprintf(stderr, "--out: %s\n", std::string(out_format.status().message()).c_str());
     return 2;
   }
   const int chunk_ms = absl::GetFlag(FLAGS_chunk_ms);
@@ -204,8 +212,8 @@ int RunStream() {
     // Frames already received are not thrown away, but kept apart from a
     // complete result.
     if (output.frames() > 0 && data_status.ok()) {
-      const std::string partial = out_path + ".partial.npz";
-      if (motion::WriteBeat2Npz(partial, output.clip()).ok()) {
+      const std::string partial = absl::StrCat(out_path, ".partial", MotionFileExtension(*out_format));
+      if (WriteMotionFile(partial, output.clip(), *out_format).ok()) {
         std::fprintf(stderr, "the %lld frames received are in %s\n", static_cast<long long>(output.frames()),
                      partial.c_str());
       }
@@ -216,7 +224,7 @@ int RunStream() {
     std::fprintf(stderr, "bad data from the server: %s\n", data_status.ToString().c_str());
     return EXIT_FAILURE;
   }
-  if (absl::Status written = motion::WriteBeat2Npz(out_path, output.clip()); !written.ok()) {
+  if (absl::Status written = WriteMotionFile(out_path, output.clip(), *out_format); !written.ok()) {
     std::fprintf(stderr, "%s\n", written.ToString().c_str());
     return EXIT_FAILURE;
   }

@@ -78,13 +78,16 @@ add_library(persona::npy ALIAS persona_npy)
 # normalisation and forward kinematics.
 add_library(persona_motion STATIC
   motion/body_parts.cc
+  motion/bvh_export.cc
+  motion/gltf_export.cc
   motion/motion_clip.cc
   motion/normalizer.cc
   motion/rotation.cc
   motion/skeleton.cc)
 persona_target_defaults(persona_motion)
 target_compile_options(persona_motion PRIVATE ${PERSONA_FUZZ_INSTRUMENT})
-target_link_libraries(persona_motion PUBLIC persona_npy persona_util absl::span)
+target_link_libraries(persona_motion PUBLIC persona_npy persona_util absl::span
+  PRIVATE nlohmann_json::nlohmann_json absl::str_format)
 add_library(persona::motion ALIAS persona_motion)
 
 # persona_audio: audio files, resampling, PCM streams and the feature front end.

@@ -49,7 +49,7 @@ add_dependencies(server_binary_tests persona-server persona-client)
 # persona-client's commands as processes against a persona-server process.
 persona_add_tests(client_tests
   SOURCES client/client_test.cc
-  LIBS persona::util persona::audio persona::motion persona_random_model nlohmann_json::nlohmann_json
+  LIBS persona::util persona::audio persona::motion persona::data persona_random_model nlohmann_json::nlohmann_json
   LABELS integration)
 add_dependencies(client_tests persona-server persona-client)
 
@@ -90,12 +90,14 @@ persona_add_tests(engine_tests
 persona_add_tests(motion_tests
   SOURCES
     core/motion/body_parts_test.cc
+    core/motion/bvh_export_test.cc
+    core/motion/gltf_export_test.cc
     core/motion/motion_clip_test.cc
     core/motion/normalizer_test.cc
     core/motion/rotation_test.cc
     core/motion/skeleton_test.cc
     core/motion/smplx_layout_test.cc
-  LIBS persona::motion)
+  LIBS persona::motion persona::data nlohmann_json::nlohmann_json)
 
 persona_add_tests(audio_tests
   SOURCES

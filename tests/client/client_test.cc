@@ -11,6 +11,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "core/audio/audio_file.h"
+#include "core/data/bvh.h"
+#include "core/motion/gltf_export.h"
 #include "core/motion/motion_clip.h"
 #include "core/util/file_io.h"
 #include "nlohmann/json.hpp"
@@ -191,6 +193,50 @@ TEST_F(ClientTest, GenerateDoesAFolderAndAResumedRunSkipsFinishedFiles) {
   EXPECT_EQ(summary["generated"], 0);
 }
 
+TEST_F(ClientTest, StreamAndGenerateWriteBvhAndGlbByExtension) {
+  const std::string wav = WriteAudio("talk.wav", 3.0, 16000, 1);
+  for (const char* name : {"a.npz", "a.bvh", "a.glb"}) {
+    const testing::CommandResult result =
+        Client({"stream", "--audio=" + wav, "--out=" + dir_ + "/" + name, "--as_fast_as_possible", "--seed=7"});
+    ASSERT_EQ(result.exit_code, 0) << name << ": " << result.stderr_text;
+  }
+  absl::StatusOr<motion::MotionClip> npz = motion::ReadBeat2Npz(dir_ + "/a.npz");
+  ASSERT_TRUE(npz.ok()) << npz.status();
+  ASSERT_EQ(npz->num_frames, 90);
+  // The same seed's motion: the BVH's root path is the npz's, in centimetres.
+  absl::StatusOr<std::string> bvh_text = ReadFileToString(dir_ + "/a.bvh");
+  ASSERT_TRUE(bvh_text.ok()) << bvh_text.status();
+  absl::StatusOr<data::BvhMotion> bvh = data::ParseBvh(*bvh_text, "a.bvh");
+  ASSERT_TRUE(bvh.ok()) << bvh.status();
+  EXPECT_EQ(bvh->joints.size(), 55u);
+  ASSERT_EQ(bvh->num_frames, 90);
+  for (int t = 0; t < bvh->num_frames; ++t) {
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_NEAR(bvh->values[t * bvh->channels_per_frame + k], 100.0 * npz->trans[3 * t + k], 1e-3) << t;
+    }
+  }
+  absl::StatusOr<std::string> glb = ReadFileToString(dir_ + "/a.glb");
+  ASSERT_TRUE(glb.ok()) << glb.status();
+  EXPECT_TRUE(motion::CheckGlbContainer(*glb, "a.glb").ok());
+
+  // generate: a folder in one format, or one named file.
+  fs::create_directories(dir_ + "/in");
+  WriteAudio("in/one.wav", 2.0, 16000, 1);
+  testing::CommandResult folder =
+      Client({"generate", "--audio=" + dir_ + "/in", "--out=" + dir_ + "/out", "--format=bvh"});
+  ASSERT_EQ(folder.exit_code, 0) << folder.stderr_text;
+  absl::StatusOr<std::string> one = ReadFileToString(dir_ + "/out/one.bvh");
+  ASSERT_TRUE(one.ok()) << one.status();
+  absl::StatusOr<data::BvhMotion> one_bvh = data::ParseBvh(*one, "one.bvh");
+  ASSERT_TRUE(one_bvh.ok()) << one_bvh.status();
+  EXPECT_EQ(one_bvh->num_frames, 60);
+  testing::CommandResult file = Client({"generate", "--audio=" + dir_ + "/in/one.wav", "--out=" + dir_ + "/one.glb"});
+  ASSERT_EQ(file.exit_code, 0) << file.stderr_text;
+  absl::StatusOr<std::string> one_glb = ReadFileToString(dir_ + "/one.glb");
+  ASSERT_TRUE(one_glb.ok()) << one_glb.status();
+  EXPECT_TRUE(motion::CheckGlbContainer(*one_glb, "one.glb").ok());
+}
+
 TEST_F(ClientTest, InfoAndHealthDescribeTheServer) {
   testing::CommandResult info = Client({"info", "--json"});
   ASSERT_EQ(info.exit_code, 0) << info.stderr_text;
@@ -242,6 +288,8 @@ TEST_F(ClientTest, BadInputFailsWithAMessageNamingWhatIsWrong) {
       {{"stream", "--audio=" + wav, "--out=" + dir_ + "/no/such/dir/x.npz"}, 1, "no directory"},
       {{"stream", "--audio=" + wav, "--out=" + dir_ + "/x.npz", "--chunk_ms=0"}, 2, "--chunk_ms"},
       {{"stream", "--audio=" + wav, "--out=" + dir_ + "/x.npz", "--tls_cert=" + wav}, 1, "--tls_key"},
+      {{"stream", "--audio=" + wav, "--out=" + dir_ + "/x.fbx"}, 2, "must end in .npz (BEAT2), .bvh or .glb"},
+      {{"generate", "--audio=" + wav, "--out=" + dir_ + "/out", "--format=fbx"}, 2, "unknown motion format 'fbx'"},
       {{"dance"}, 2, "unknown command 'dance'"},
   };
   for (const Case& c : cases) {
