@@ -18,6 +18,7 @@
 #include "core/util/log.h"
 #include "core/util/status_macros.h"
 #include "core/util/version.h"
+#include "proto/grpc/health/v1/health.pb.h"
 #include "server/embedded_model.h"
 #include "server/gesture_service.h"
 
@@ -112,6 +113,11 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
 
   PERSONA_ASSIGN_OR_RETURN(auto credentials, Credentials(options));
   grpc::EnableDefaultHealthCheckService(true);
+  // gRPC's built-in health service encodes its messages without protobuf, so
+  // reflection finds grpc.health.v1 only if this binary links the generated
+  // descriptor: touching it does, and grpcurl can then check health with no
+  // .proto file (tests/clients/python checks it the way grpcurl does).
+  (void)grpc::health::v1::HealthCheckRequest::descriptor();
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(HostPort(options.listen_address, options.port), credentials, &app->grpc_port_);

@@ -159,3 +159,13 @@ add_dependencies(tools_tests persona-train persona-eval persona-import persona-b
 add_test(NAME checkpoint_doc_test
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/docs/checkpoint_doc_test.sh
           $<TARGET_FILE:persona_describe_checkpoint> ${PROJECT_SOURCE_DIR}/docs/checkpoint.md)
+
+# The Python client (clients/python) against a persona-server process, and
+# health described through server reflection alone. Debian's interpreter on
+# purpose: it has python3-grpcio (scripts/packages/test.txt); exit 77 skips.
+add_test(NAME python_client
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/clients/python/test_python_client.py
+          --bin-dir ${PROJECT_BINARY_DIR}/bin)
+set_tests_properties(python_client PROPERTIES
+  LABELS integration TIMEOUT 600 SKIP_RETURN_CODE 77
+  ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1")

@@ -481,9 +481,24 @@ absl::StatusOr<ImportedMotion> RetargetBvhToSmplx(const BvhMotion& bvh, absl::st
   }
   std::array<int, kNumJoints> source{};
   source.fill(-1);
+  // A rig named as SMPL-X itself (persona-client's BVH export, SMPL-X
+  // tooling) maps one to one, and must: its "left_shoulder" is the upper arm,
+  // where Mixamo's "LeftShoulder" (the same normalised name) is the collar.
+  absl::flat_hash_map<std::string, int> exact_index;
+  for (size_t j = 0; j < bvh.joints.size(); ++j) {
+    exact_index.emplace(absl::AsciiStrToLower(bvh.joints[j].name), static_cast<int>(j));
+  }
+  bool smplx_named = exact_index.contains("left_collar") && exact_index.contains("right_collar");
+  for (int k = 0; k < kNumJoints && smplx_named; ++k) {
+    smplx_named = AlwaysRests(k) || Optional(k) || exact_index.contains(JointName(k));
+  }
   std::vector<std::string> missing;
   for (int k = 0; k < kNumJoints; ++k) {
     if (AlwaysRests(k)) continue;
+    if (smplx_named) {
+      if (auto it = exact_index.find(JointName(k)); it != exact_index.end()) source[k] = it->second;
+      continue;
+    }
     const JointNames* names = nullptr;
     for (const JointNames& entry : MappingTable()) {
       if (absl::string_view(entry.smplx) == JointName(k)) names = &entry;

@@ -12,6 +12,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "core/motion/bvh_export.h"
 #include "core/motion/skeleton.h"
 #include "core/motion/smplx_layout.h"
 #include "core/util/file_io.h"
@@ -476,6 +477,36 @@ TEST(BvhRetargetTest, ZeggsCaptureBecomesUprightSpeakerMotion) {
   for (int t = 0; t < clip.num_frames; ++t) left_x += at(t, 1, 0) - at(t, 2, 0);
   EXPECT_GT(left_x / clip.num_frames, 0.05);
 }
+
+// persona-client's own BVH export (SMPL-X joint names, where "left_shoulder"
+// is the upper arm, not Mixamo's collar) comes back as the motion it was.
+TEST(BvhRetargetTest, TheProjectsOwnExportReimportsAsTheSameMotion) {
+  PERSONA_REQUIRE_FIXTURE(npz, "2_scott_0_1_1.npz");
+  PERSONA_ASSERT_OK_AND_ASSIGN(motion::MotionClip full, motion::ReadBeat2Npz(npz));
+  const motion::MotionClip clip = motion::SliceMotionClip(full, 0, 90);
+  PERSONA_ASSERT_OK_AND_ASSIGN(std::string bvh, motion::MotionClipToBvh(clip));
+  absl::StatusOr<ImportedMotion> imported = ReadBvhBytes(bvh, "export.bvh");
+  ASSERT_THAT(imported, IsOk());
+  EXPECT_TRUE(imported->Known(motion::BodyPart::kHands));
+  ASSERT_EQ(imported->clip.num_frames, clip.num_frames);
+  const motion::SmplxSkeleton& skeleton = motion::SmplxSkeleton::Default();
+  const std::vector<float> expected = skeleton.ForwardKinematics(clip);
+  const std::vector<float> actual = skeleton.ForwardKinematics(imported->clip);
+  // Joint positions relative to the pelvis (the import re-roots the path).
+  double worst = 0;
+  for (int t = 0; t < clip.num_frames; ++t) {
+    const float* e = &expected[3 * motion::kNumJoints * t];
+    const float* a = &actual[3 * motion::kNumJoints * t];
+    for (int k = 0; k < motion::kNumJoints; ++k) {
+      if (k == motion::kJawJoint || k == motion::kLeftEyeJoint || k == motion::kRightEyeJoint) continue;
+      for (int i = 0; i < 3; ++i) {
+        worst = std::max<double>(worst, std::abs((a[3 * k + i] - a[i]) - (e[3 * k + i] - e[i])));
+      }
+    }
+  }
+  EXPECT_LT(worst, 1e-3) << "metres, worst joint relative to the pelvis";
+}
+
 
 }  // namespace
 }  // namespace persona::data
