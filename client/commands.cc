@@ -101,7 +101,8 @@ int RunCommand(const std::string& command) {
   if (command == "generate") return RunGenerate();
   if (command == "info") return RunInfo();
   if (command == "health") return RunHealth();
-  std::fprintf(stderr, "unknown command '%s' (stream, generate, info, health)\n", command.c_str());
+  if (command == "preview") return RunPreview();
+  std::fprintf(stderr, "unknown command '%s' (stream, generate, info, health, preview)\n", command.c_str());
   return 2;
 }
 

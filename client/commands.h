@@ -8,13 +8,15 @@
 
 namespace persona::client {
 
-// Runs `command`: "stream", "generate", "info" or "health".
+// Runs `command`: "stream", "generate", "info", "health" or "preview".
 int RunCommand(const std::string& command);
 
 int RunStream();
 int RunGenerate();
 int RunInfo();
 int RunHealth();
+// Needs no server: writes the browser preview of a motion file.
+int RunPreview();
 
 }  // namespace persona::client
 

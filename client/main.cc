@@ -16,7 +16,7 @@
 
 int main(int argc, char** argv) {
   std::vector<char*> positional = persona::ParseProjectCommandLine(argc, argv,
-      "persona-client <stream|generate|info|health> --server=HOST:PORT [flags]");
+      "persona-client <stream|generate|info|health|preview> [--server=HOST:PORT] [flags]");
   if (positional.size() != 2) {
     std::fprintf(stderr, "usage: %s\n", absl::ProgramUsageMessage().data());
     return 2;  // A usage error (commands.h).

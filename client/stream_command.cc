@@ -18,10 +18,13 @@
 #include "client/commands.h"
 #include "client/motion_files.h"
 #include "client/motion_output.h"
+#include "client/preview_server.h"
 #include "core/audio/audio_file.h"
 #include "core/audio/resampler.h"
 #include "core/motion/motion_clip.h"
+#include "core/motion/skeleton.h"
 #include "core/util/file_io.h"
+#include "core/util/tcp_listener.h"
 #include "nlohmann/json.hpp"
 #include "proto/persona/v1/gesture_service.grpc.pb.h"
 
@@ -32,6 +35,11 @@ ABSL_FLAG(std::string, out, "",
 ABSL_FLAG(std::string, jsonl, "", "stream: also write every frame as a JSON line to this file");
 ABSL_FLAG(bool, as_fast_as_possible, false, "stream: send audio as fast as the server takes it, not in real time");
 ABSL_FLAG(int, chunk_ms, 100, "stream: audio per message, in milliseconds");
+ABSL_FLAG(int, preview_port, -1,
+          "stream: serve a live browser preview of this session on this port (0 picks one; -1, the default: off)");
+ABSL_FLAG(std::string, preview_address, "127.0.0.1",
+          "stream: the live preview's listen address (loopback by default; \"::\" for every interface)");
+ABSL_FLAG(double, preview_linger_seconds, 0, "stream: keep the live preview up this long after the stream ends");
 
 namespace persona::client {
 namespace {
@@ -77,6 +85,15 @@ nlohmann::json StyleSpeakersJson(const persona::v1::StreamSummary& summary) {
     speakers.push_back({{"id", speaker.speaker_id()}, {"name", speaker.name()}, {"weight", speaker.weight()}});
   }
   return speakers;
+}
+
+// The newest frame's joint positions to the live preview's viewers.
+void PublishLastFrame(const motion::MotionClip& clip, PreviewServer& preview) {
+  const size_t last = static_cast<size_t>(clip.num_frames - 1);
+  float positions[3 * motion::kNumJoints];
+  motion::SmplxSkeleton::Default().ForwardKinematics(&clip.poses[last * motion::kPoseDims], &clip.trans[last * 3],
+                                                     positions);
+  preview.Publish(last, positions);
 }
 
 }  // namespace
@@ -130,6 +147,18 @@ int RunStream() {
   if (absl::Status status = FillGenerationOptions(config->mutable_options()); !status.ok()) {
     std::fprintf(stderr, "%s\n", status.ToString().c_str());
     return 2;
+  }
+  std::unique_ptr<PreviewServer> preview;
+  if (const int preview_port = absl::GetFlag(FLAGS_preview_port); preview_port >= 0) {
+    auto started = PreviewServer::Start(absl::GetFlag(FLAGS_preview_address), preview_port,
+                                        std::string(Basename(path)), 30.0);
+    if (!started.ok()) {
+      std::fprintf(stderr, "--preview_port: %s\n", started.status().ToString().c_str());
+      return EXIT_FAILURE;
+    }
+    preview = *std::move(started);
+    std::fprintf(stderr, "live preview at http://%s/ (this session only)\n",
+                 HostPort(absl::GetFlag(FLAGS_preview_address), preview->port()).c_str());
   }
   MotionOutput output;
   if (absl::Status status = output.Open(absl::GetFlag(FLAGS_jsonl)); !status.ok()) {
@@ -192,6 +221,7 @@ int RunStream() {
     } else if (response.has_frames()) {
       for (const auto& frame : response.frames().frames()) {
         if (data_status.ok()) data_status = output.Add(frame);
+        if (preview != nullptr && data_status.ok()) PublishLastFrame(output.clip(), *preview);
         // The frame is complete once the audio up to its end was sent.
         const int64_t end_sample = static_cast<int64_t>(
             std::ceil(static_cast<double>(frame.index() + 1) * audio.sample_rate_hz / 30.0));
@@ -204,6 +234,10 @@ int RunStream() {
   }
   writer.join();
   const grpc::Status status = stream->Finish();
+  if (preview != nullptr) {
+    preview->Finish();
+    absl::SleepFor(absl::Seconds(absl::GetFlag(FLAGS_preview_linger_seconds)));
+  }
   const double wall = absl::ToDoubleSeconds(absl::Now() - start);
   if (!status.ok()) {
     std::fprintf(stderr, "stream failed: %s: %s\n", absl::StatusCodeToString(static_cast<absl::StatusCode>(

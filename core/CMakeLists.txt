@@ -7,7 +7,8 @@ add_library(persona_util STATIC
   ${CMAKE_CURRENT_BINARY_DIR}/util/version.cc
   util/blas_info.cc
   util/log.cc
-  util/signals.cc)
+  util/signals.cc
+  util/tcp_listener.cc)
 persona_target_defaults(persona_util)
 target_link_libraries(persona_util PUBLIC
   absl::status absl::statusor absl::strings absl::time absl::synchronization
@@ -143,19 +144,27 @@ add_library(persona::engine ALIAS persona_engine)
 # trainer.h, evaluator.h, training_set.h, metrics.h, listening_metrics.h,
 # onsets.h, plots.h and
 # progress.h are torch-free.
+# persona_plots: the PNG plots (cairo) and the training log reader behind
+# them, torch-free so persona-client can draw a contact sheet too.
+add_library(persona_plots STATIC
+  train/plots.cc
+  train/progress.cc)
+persona_target_defaults(persona_plots)
+target_link_libraries(persona_plots PUBLIC persona_motion persona_util
+  PRIVATE absl::str_format PkgConfig::CAIRO)
+add_library(persona::plots ALIAS persona_plots)
+
 add_library(persona_train STATIC
   train/evaluator.cc
   train/listening_metrics.cc
   train/losses.cc
   train/metrics.cc
   train/onsets.cc
-  train/plots.cc
-  train/progress.cc
   train/train_checkpoint.cc
   train/trainer.cc
   train/training_set.cc)
 persona_target_defaults(persona_train)
 target_link_libraries(persona_train
-  PUBLIC persona_model persona_data persona_engine persona_motion persona_audio persona_npy persona_util
-  PRIVATE nlohmann_json::nlohmann_json absl::str_format PkgConfig::CAIRO PkgConfig::FFTW3F)
+  PUBLIC persona_model persona_data persona_engine persona_motion persona_audio persona_npy persona_util persona_plots
+  PRIVATE nlohmann_json::nlohmann_json absl::str_format PkgConfig::FFTW3F)
 add_library(persona::train ALIAS persona_train)

@@ -7,7 +7,10 @@ set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/install_deps.sh" build test
-"$root/scripts/build.sh" -DPERSONA_WERROR=ON "$@"
+# The browser preview's npm packages: CI builds and tests the preview
+# (PERSONA_WEB_PREVIEW=ON fails the build rather than leave it out).
+"$root/scripts/install_web_deps.sh"
+"$root/scripts/build.sh" -DPERSONA_WERROR=ON -DPERSONA_WEB_PREVIEW=ON "$@"
 
 build_dir="${PERSONA_BUILD_DIR:-$root/build}"
 cd "$build_dir"

@@ -18,38 +18,12 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "core/util/tcp_listener.h"
 
 namespace persona::server {
 namespace {
 
 constexpr size_t kMaxRequestBytes = 8192;
-
-std::string Response(int code, const char* reason, const std::string& content_type, const std::string& body) {
-  return absl::StrCat("HTTP/1.1 ", code, " ", reason, "\r\nContent-Type: ", content_type,
-                      "\r\nContent-Length: ", body.size(), "\r\nConnection: close\r\n\r\n", body);
-}
-
-// The socket address of an IPv4 or IPv6 literal.
-absl::StatusOr<sockaddr_storage> ParseAddress(const std::string& address, int port, socklen_t* length) {
-  sockaddr_storage storage{};
-  auto* v4 = reinterpret_cast<sockaddr_in*>(&storage);
-  if (inet_pton(AF_INET, address.c_str(), &v4->sin_addr) == 1) {
-    v4->sin_family = AF_INET;
-    v4->sin_port = htons(static_cast<uint16_t>(port));
-    *length = sizeof(sockaddr_in);
-    return storage;
-  }
-  storage = {};
-  auto* v6 = reinterpret_cast<sockaddr_in6*>(&storage);
-  if (inet_pton(AF_INET6, address.c_str(), &v6->sin6_addr) == 1) {
-    v6->sin6_family = AF_INET6;
-    v6->sin6_port = htons(static_cast<uint16_t>(port));
-    *length = sizeof(sockaddr_in6);
-    return storage;
-  }
-  return absl::InvalidArgumentError(
-      absl::StrCat("metrics listen address '", address, "' is not an IPv4 or IPv6 address"));
-}
 
 }  // namespace
 
@@ -67,25 +41,9 @@ absl::StatusOr<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
   if (options.max_connections < 1 || options.exchange_deadline <= absl::ZeroDuration()) {
     return absl::InvalidArgumentError("metrics server: max_connections and exchange_deadline must be positive");
   }
-  socklen_t length = 0;
-  absl::StatusOr<sockaddr_storage> addr = ParseAddress(address, port, &length);
-  if (!addr.ok()) return addr.status();
-  const int fd = socket(addr->ss_family, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
-  if (fd < 0) return absl::InternalError(absl::StrCat("socket: ", strerror(errno)));
-  const int one = 1, zero = 0;
-  setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
-  // "::" takes IPv4 clients too (dual stack), whatever the host's default.
-  if (addr->ss_family == AF_INET6) setsockopt(fd, IPPROTO_IPV6, IPV6_V6ONLY, &zero, sizeof(zero));
-  if (bind(fd, reinterpret_cast<const sockaddr*>(&*addr), length) != 0 || listen(fd, 64) != 0) {
-    const std::string error = strerror(errno);
-    close(fd);
-    return absl::UnavailableError(absl::StrCat("cannot bind metrics port ", address, ":", port, ": ", error));
-  }
-  sockaddr_storage bound{};
-  socklen_t bound_length = sizeof(bound);
-  getsockname(fd, reinterpret_cast<sockaddr*>(&bound), &bound_length);
-  const int bound_port = bound.ss_family == AF_INET6 ? ntohs(reinterpret_cast<sockaddr_in6*>(&bound)->sin6_port)
-                                                     : ntohs(reinterpret_cast<sockaddr_in*>(&bound)->sin_port);
+  absl::StatusOr<TcpListener> listener = ListenTcp(address, port, "metrics");
+  if (!listener.ok()) return listener.status();
+  const int fd = listener->fd, bound_port = listener->port;
   std::unique_ptr<MetricsHttpServer> server(new MetricsHttpServer(fd, bound_port, std::move(registry), options));
   if (pipe2(server->stop_pipe_, O_CLOEXEC) != 0) {
     return absl::InternalError(absl::StrCat("pipe2: ", strerror(errno)));
@@ -171,7 +129,7 @@ bool MetricsHttpServer::OnReadable(Connection& c) {
       return OnWritable(c);
     }
     if (c.request.size() > kMaxRequestBytes) {
-      c.response = Response(431, "Request Header Fields Too Large", "text/plain", "too large\n");
+      c.response = HttpResponse(431, "Request Header Fields Too Large", "text/plain", "too large\n");
       return OnWritable(c);
     }
   }
@@ -188,15 +146,17 @@ bool MetricsHttpServer::OnWritable(Connection& c) {
 
 std::string MetricsHttpServer::Respond(const std::string& request) const {
   const std::string request_line = request.substr(0, request.find("\r\n"));
-  if (!absl::StartsWith(request_line, "GET ")) return Response(405, "Method Not Allowed", "text/plain", "only GET\n");
+  if (!absl::StartsWith(request_line, "GET ")) {
+    return HttpResponse(405, "Method Not Allowed", "text/plain", "only GET\n");
+  }
   const size_t path_end = request_line.find(' ', 4);
   const std::string path = request_line.substr(4, path_end - 4);
   if (path == "/metrics" || absl::StartsWith(path, "/metrics?")) {
     std::ostringstream body;
     prometheus::TextSerializer().Serialize(body, registry_->Collect());
-    return Response(200, "OK", "text/plain; version=0.0.4; charset=utf-8", body.str());
+    return HttpResponse(200, "OK", "text/plain; version=0.0.4; charset=utf-8", body.str());
   }
-  return Response(404, "Not Found", "text/plain", "see /metrics\n");
+  return HttpResponse(404, "Not Found", "text/plain", "see /metrics\n");
 }
 
 }  // namespace persona::server

@@ -17,6 +17,7 @@
 #include "core/util/file_io.h"
 #include "core/util/log.h"
 #include "core/util/status_macros.h"
+#include "core/util/tcp_listener.h"
 #include "core/util/version.h"
 #include "proto/grpc/health/v1/health.pb.h"
 #include "server/embedded_model.h"
@@ -36,12 +37,6 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials(const Serve
     ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
   }
   return grpc::SslServerCredentials(ssl);
-}
-
-// gRPC's listen address: an IPv6 literal in brackets ("[::]:50051").
-std::string HostPort(const std::string& address, int port) {
-  if (absl::StrContains(address, ':')) return absl::StrCat("[", address, "]:", port);
-  return absl::StrCat(address, ":", port);
 }
 
 }  // namespace
@@ -129,7 +124,8 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   app->server_ = builder.BuildAndStart();
   if (app->server_ == nullptr || app->grpc_port_ == 0) {
-    return absl::UnavailableError(absl::StrCat("cannot bind gRPC port ", HostPort(options.listen_address, options.port)));
+    return absl::UnavailableError(
+        absl::StrCat("cannot bind gRPC port ", HostPort(options.listen_address, options.port)));
   }
   grpc::HealthCheckServiceInterface* health = app->server_->GetHealthCheckService();
   health->SetServingStatus("", true);

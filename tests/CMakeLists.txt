@@ -48,8 +48,8 @@ add_dependencies(server_binary_tests persona-server persona-client)
 
 # persona-client's commands as processes against a persona-server process.
 persona_add_tests(client_tests
-  SOURCES client/client_test.cc
-  LIBS persona::util persona::audio persona::motion persona::data persona_random_model nlohmann_json::nlohmann_json
+  SOURCES client/client_test.cc client/preview_server_test.cc
+  LIBS persona::client persona::util persona::audio persona::motion persona::data persona_random_model nlohmann_json::nlohmann_json
   LABELS integration)
 add_dependencies(client_tests persona-server persona-client)
 
@@ -169,3 +169,15 @@ add_test(NAME python_client
 set_tests_properties(python_client PROPERTIES
   LABELS integration TIMEOUT 600 SKIP_RETURN_CODE 77
   ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
+
+# The browser preview in Debian's headless Chromium, driven by playwright-core
+# (web/node_modules): from files and live (tests/client/preview_browser_test.mjs).
+# Exit 77 skips where chromium or the npm packages are missing; CI has both.
+find_program(PERSONA_NODE node)
+if(PERSONA_NODE)
+  add_test(NAME preview_browser
+    COMMAND ${PERSONA_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/client/preview_browser_test.mjs
+            --bin-dir=${PROJECT_BINARY_DIR}/bin)
+  set_tests_properties(preview_browser PROPERTIES
+    LABELS integration TIMEOUT 600 SKIP_RETURN_CODE 77 ENVIRONMENT "TEST_TMPDIR=${PROJECT_BINARY_DIR}/test_tmp")
+endif()
