@@ -36,6 +36,8 @@ absl::Status GenerateStream::HandleRequest(const persona::v1::GenerateRequest& r
       engine::SessionOptions options;
       // The job pushes mono float samples at 16 kHz (resampling files itself).
       options.audio = engine::AudioFormat{16000, audio::PcmEncoding::kF32le, 1};
+      // A batch job: its windows yield to live streams'.
+      options.traffic = engine::TrafficClass::kBatch;
       if (absl::Status status =
               ApplyGenerationOptions(request.config().options(), *context_->engine, context_->options, &options);
           !status.ok()) {

@@ -42,14 +42,7 @@ ServerMetrics::ServerMetrics(std::shared_ptr<prometheus::Registry> registry, con
                       .Help("Session RPCs finished, by RPC and gRPC code (OK included).")
                       .Register(*registry_)),
       frames_(Counter(*registry_, "persona_frames_total", "Motion frames delivered.")),
-      audio_seconds_(Counter(*registry_, "persona_audio_seconds_total", "Audio received, in seconds.")),
       compute_seconds_(Counter(*registry_, "persona_compute_seconds_total", "Model time spent, in seconds.")),
-      first_frame_latency_(Histogram(*registry_, "persona_first_frame_latency_seconds",
-                                     "First audio received to first frame delivered, per session.",
-                                     {0.1, 0.25, 0.5, 1, 2, 3, 4, 5, 7.5, 10})),
-      lag_(Histogram(*registry_, "persona_audio_to_frame_lag_seconds",
-                     "Per frame: arrival of the audio completing it to its delivery.",
-                     {0.05, 0.1, 0.2, 0.5, 0.75, 1, 2, 3, 4, 5, 8})),
       window_compute_(Histogram(*registry_, "persona_window_compute_seconds", "Wall time of one model call.",
                                 {0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.25, 0.5, 1, 2.5})),
       queue_wait_(Histogram(*registry_, "persona_queue_wait_seconds",
@@ -58,9 +51,37 @@ ServerMetrics::ServerMetrics(std::shared_ptr<prometheus::Registry> registry, con
       batch_size_(Histogram(*registry_, "persona_batch_size", "Windows per model call.",
                             {1, 2, 4, 8, 16, 32, 64})),
       queue_depth_(Gauge(*registry_, "persona_queue_depth", "Windows waiting for the inference worker.")),
-      realtime_factor_(Gauge(*registry_, "persona_realtime_factor",
-                             "Compute seconds per audio second over the last minute.")),
+      model_busy_ratio_(Gauge(*registry_, "persona_model_busy_ratio",
+                              "Share of the last minute the inference worker spent in model calls (1 = saturated).")),
       draining_(Gauge(*registry_, "persona_draining", "1 while draining after SIGTERM.")) {
+  // Live streams and batch (Generate) jobs apart: dashboards show live latency.
+  auto& audio = BuildCounter().Name("persona_audio_seconds_total").Help("Audio received, in seconds, by traffic.")
+                    .Register(*registry_);
+  auto& session_compute = BuildCounter()
+                              .Name("persona_session_compute_seconds_total")
+                              .Help("Model time charged to sessions' windows, in seconds, by traffic.")
+                              .Register(*registry_);
+  auto& first_frame = BuildHistogram()
+                          .Name("persona_first_frame_latency_seconds")
+                          .Help("First audio received to first frame delivered, per session, by traffic.")
+                          .Register(*registry_);
+  auto& lag = BuildHistogram()
+                  .Name("persona_audio_to_frame_lag_seconds")
+                  .Help("Per frame: arrival of the audio completing it to its delivery, by traffic.")
+                  .Register(*registry_);
+  auto& realtime = BuildGauge()
+                       .Name("persona_realtime_factor")
+                       .Help("Model seconds per audio second of the traffic's sessions over the last minute.")
+                       .Register(*registry_);
+  for (engine::TrafficClass traffic : engine::kTrafficClasses) {
+    const int i = static_cast<int>(traffic);
+    const prometheus::Labels labels = {{"traffic", engine::TrafficClassName(traffic)}};
+    audio_seconds_[i] = &audio.Add(labels);
+    session_compute_seconds_[i] = &session_compute.Add(labels);
+    first_frame_latency_[i] = &first_frame.Add(labels, Buckets{0.1, 0.25, 0.5, 1, 2, 3, 4, 5, 7.5, 10});
+    lag_[i] = &lag.Add(labels, Buckets{0.05, 0.1, 0.2, 0.25, 0.5, 0.75, 1, 2, 3, 4, 5, 8, 12, 20});
+    realtime_factor_[i] = &realtime.Add(labels);
+  }
   BuildGauge()
       .Name("persona_build_info")
       .Help("What this process runs.")
@@ -98,9 +119,18 @@ void ServerMetrics::OnBatch(int batch_size, double compute_seconds) {
 void ServerMetrics::OnQueueWait(double seconds) { queue_wait_.Observe(seconds); }
 void ServerMetrics::OnQueueDepth(int depth) { queue_depth_.Set(depth); }
 void ServerMetrics::OnFramesEmitted(int64_t count) { frames_.Increment(static_cast<double>(count)); }
-void ServerMetrics::OnFrameLag(double lag_seconds) { lag_.Observe(lag_seconds); }
-void ServerMetrics::OnFirstFrame(double latency_seconds) { first_frame_latency_.Observe(latency_seconds); }
-void ServerMetrics::OnAudioReceived(double seconds) { audio_seconds_.Increment(seconds); }
+void ServerMetrics::OnFrameLag(engine::TrafficClass traffic, double lag_seconds) {
+  lag_[static_cast<int>(traffic)]->Observe(lag_seconds);
+}
+void ServerMetrics::OnFirstFrame(engine::TrafficClass traffic, double latency_seconds) {
+  first_frame_latency_[static_cast<int>(traffic)]->Observe(latency_seconds);
+}
+void ServerMetrics::OnAudioReceived(engine::TrafficClass traffic, double seconds) {
+  audio_seconds_[static_cast<int>(traffic)]->Increment(seconds);
+}
+void ServerMetrics::OnWindowCompute(engine::TrafficClass traffic, double compute_seconds) {
+  session_compute_seconds_[static_cast<int>(traffic)]->Increment(compute_seconds);
+}
 
 void ServerMetrics::OnActiveSessions(int count) {
   sessions_active_.Set(count);
@@ -132,13 +162,24 @@ void ServerMetrics::OnRpcFinished(const std::string& rpc, const std::string& cod
 void ServerMetrics::SetDraining(bool draining) { draining_.Set(draining ? 1 : 0); }
 
 void ServerMetrics::Tick(absl::Time now) {
-  const double audio = audio_seconds_.Value(), compute = compute_seconds_.Value();
+  Sample sample{now, {}, {}, compute_seconds_.Value()};
+  for (int i = 0; i < 2; ++i) {
+    sample.audio_seconds[i] = audio_seconds_[i]->Value();
+    sample.session_compute_seconds[i] = session_compute_seconds_[i]->Value();
+  }
   absl::MutexLock lock(&mu_);
-  samples_.emplace_back(now, audio, compute);
-  while (samples_.size() > 2 && std::get<0>(samples_.front()) < now - absl::Minutes(1)) samples_.pop_front();
-  const auto& [t0, audio0, compute0] = samples_.front();
-  const double audio_delta = audio - audio0;
-  realtime_factor_.Set(audio_delta > 1e-6 ? (compute - compute0) / audio_delta : 0.0);
+  samples_.push_back(sample);
+  while (samples_.size() > 2 && samples_.front().time < now - absl::Minutes(1)) samples_.pop_front();
+  const Sample& oldest = samples_.front();
+  for (int i = 0; i < 2; ++i) {
+    const double audio_delta = sample.audio_seconds[i] - oldest.audio_seconds[i];
+    realtime_factor_[i]->Set(
+        audio_delta > 1e-6 ? (sample.session_compute_seconds[i] - oldest.session_compute_seconds[i]) / audio_delta : 0.0);
+  }
+  // Unlike the real-time factor (which falls as sessions pile up audio the
+  // model has not reached), the busy share rises with load until 1.
+  const double wall = absl::ToDoubleSeconds(now - oldest.time);
+  model_busy_ratio_.Set(wall > 0.5 ? std::min(1.0, (sample.compute_seconds - oldest.compute_seconds) / wall) : 0.0);
 }
 
 }  // namespace persona::server

@@ -11,6 +11,7 @@
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
 
+#include <array>
 #include <deque>
 #include <map>
 #include <memory>
@@ -37,9 +38,10 @@ class ServerMetrics : public engine::EngineObserver {
   void OnQueueWait(double seconds) override;
   void OnQueueDepth(int depth) override;
   void OnFramesEmitted(int64_t count) override;
-  void OnFrameLag(double lag_seconds) override;
-  void OnFirstFrame(double latency_seconds) override;
-  void OnAudioReceived(double seconds) override;
+  void OnFrameLag(engine::TrafficClass traffic, double lag_seconds) override;
+  void OnFirstFrame(engine::TrafficClass traffic, double latency_seconds) override;
+  void OnAudioReceived(engine::TrafficClass traffic, double seconds) override;
+  void OnWindowCompute(engine::TrafficClass traffic, double compute_seconds) override;
   void OnActiveSessions(int count) override;
 
   // A session RPC (StreamGestures, Generate) ended with `code_name` ("OK",
@@ -49,7 +51,8 @@ class ServerMetrics : public engine::EngineObserver {
   // cancelled, any other failed).
   void OnRpcFinished(const std::string& rpc, const std::string& code_name, bool opened_session);
   void SetDraining(bool draining);
-  // Recomputes the one-minute real-time factor; called about once a second.
+  // Recomputes the one-minute real-time factors and the model's busy share;
+  // called about once a second.
   void Tick(absl::Time now);
 
   int active_sessions() const;
@@ -61,15 +64,18 @@ class ServerMetrics : public engine::EngineObserver {
   prometheus::Family<prometheus::Counter>& rpc_errors_;
   prometheus::Family<prometheus::Counter>& rpcs_total_;
   prometheus::Counter& frames_;
-  prometheus::Counter& audio_seconds_;
   prometheus::Counter& compute_seconds_;
-  prometheus::Histogram& first_frame_latency_;
-  prometheus::Histogram& lag_;
+  // One per TrafficClass, indexed by it (the `traffic` label).
+  std::array<prometheus::Counter*, 2> audio_seconds_{};
+  std::array<prometheus::Counter*, 2> session_compute_seconds_{};
+  std::array<prometheus::Histogram*, 2> first_frame_latency_{};
+  std::array<prometheus::Histogram*, 2> lag_{};
+  std::array<prometheus::Gauge*, 2> realtime_factor_{};
   prometheus::Histogram& window_compute_;
   prometheus::Histogram& queue_wait_;
   prometheus::Histogram& batch_size_;
   prometheus::Gauge& queue_depth_;
-  prometheus::Gauge& realtime_factor_;
+  prometheus::Gauge& model_busy_ratio_;
   prometheus::Gauge& draining_;
 
   std::pair<prometheus::Counter*, prometheus::Counter*> CountersLocked(const std::string& rpc,
@@ -81,8 +87,13 @@ class ServerMetrics : public engine::EngineObserver {
   // OK); every session RPC x code is created at 0 up front, so rate() sees
   // a series before its first increment.
   std::map<std::string, std::pair<prometheus::Counter*, prometheus::Counter*>> rpc_counters_ ABSL_GUARDED_BY(mu_);
-  // (time, audio seconds total, compute seconds total) samples, last minute.
-  std::deque<std::tuple<absl::Time, double, double>> samples_ ABSL_GUARDED_BY(mu_);
+  // Counter readings about once a second over the last minute.
+  struct Sample {
+    absl::Time time;
+    std::array<double, 2> audio_seconds, session_compute_seconds;  // By TrafficClass.
+    double compute_seconds = 0;                                     // Model calls, all traffic.
+  };
+  std::deque<Sample> samples_ ABSL_GUARDED_BY(mu_);
   int active_ ABSL_GUARDED_BY(mu_) = 0;
 };
 

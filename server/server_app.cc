@@ -84,6 +84,7 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   engine_options.max_sessions = options.max_sessions;
   engine_options.worker.max_batch_size = options.max_batch_size;
   engine_options.worker.max_queue_delay = absl::Microseconds(options.max_queue_delay_ms * 1000);
+  engine_options.worker.max_batch_wait = absl::Seconds(options.max_batch_wait_seconds);
   engine_options.worker.max_queued_jobs = options.max_queued_windows;
   engine_options.session.max_buffered_audio_seconds = options.max_buffered_audio_seconds;
   engine_options.session.max_stream_audio_seconds = options.max_stream_audio_seconds;

@@ -21,6 +21,8 @@ ABSL_FLAG(int, blas_threads, 1, "OpenBLAS threads (0 = one per hardware thread)"
 ABSL_FLAG(int, max_sessions, 64, "Concurrent sessions (streams and batch jobs); more get RESOURCE_EXHAUSTED");
 ABSL_FLAG(int, max_batch_size, 16, "Windows per model call");
 ABSL_FLAG(double, max_queue_delay_ms, 5, "How long a ready window may wait for a fuller batch");
+ABSL_FLAG(double, max_batch_wait_seconds, 10,
+          "A Generate job's window waits behind live streams' windows at most this long, then takes its turn");
 ABSL_FLAG(int, max_queued_windows, 256, "Inference queue bound; beyond it sessions get RESOURCE_EXHAUSTED");
 ABSL_FLAG(double, max_buffered_audio_seconds, 30, "Audio a session buffers before reads pause");
 ABSL_FLAG(int64_t, max_chunk_bytes, 1 << 20, "Largest audio or file chunk per message");
@@ -60,6 +62,7 @@ absl::StatusOr<ServerOptions> ServerOptionsFromFlags() {
   options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
   options.max_batch_size = absl::GetFlag(FLAGS_max_batch_size);
   options.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
+  options.max_batch_wait_seconds = absl::GetFlag(FLAGS_max_batch_wait_seconds);
   options.max_queued_windows = absl::GetFlag(FLAGS_max_queued_windows);
   options.max_buffered_audio_seconds = absl::GetFlag(FLAGS_max_buffered_audio_seconds);
   options.max_chunk_bytes = absl::GetFlag(FLAGS_max_chunk_bytes);
@@ -90,6 +93,7 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   if (options.max_sessions < 1) return fail("max_sessions", "must be >= 1");
   if (options.max_batch_size < 1) return fail("max_batch_size", "must be >= 1");
   if (options.max_queue_delay_ms < 0) return fail("max_queue_delay_ms", "must be >= 0");
+  if (!(options.max_batch_wait_seconds >= 0)) return fail("max_batch_wait_seconds", "must be >= 0");
   if (options.max_queued_windows < options.max_sessions) {
     // A session has at most one job (its style, or its next window) waiting:
     // a smaller bound would fail running streams instead of refusing new ones.

@@ -32,6 +32,8 @@ struct ServerOptions {
   int max_sessions = 64;
   int max_batch_size = 16;
   double max_queue_delay_ms = 5;
+  // Live windows go first; a batch (Generate) window waits at most this long.
+  double max_batch_wait_seconds = 10;
   int max_queued_windows = 256;
   double max_buffered_audio_seconds = 30;
 

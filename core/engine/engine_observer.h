@@ -12,6 +12,17 @@ namespace persona::engine {
 
 enum class SessionOutcome { kCompleted, kCancelled, kFailed };
 
+// Who waits for a session's frames. A live stream (StreamGestures: a meeting
+// client, an avatar on screen) is served before batch work (Generate jobs)
+// on the same device and is counted apart in the latency metrics, so
+// dashboards show what live users see.
+enum class TrafficClass { kLive, kBatch };
+inline constexpr TrafficClass kTrafficClasses[] = {TrafficClass::kLive, TrafficClass::kBatch};
+// "live" or "batch": the metrics' `traffic` label.
+inline const char* TrafficClassName(TrafficClass traffic) {
+  return traffic == TrafficClass::kLive ? "live" : "batch";
+}
+
 class EngineObserver {
  public:
   virtual ~EngineObserver() = default;
@@ -23,10 +34,12 @@ class EngineObserver {
   // Frames delivered to a sink, with the lag of each: time since the audio
   // that completes the frame arrived.
   virtual void OnFramesEmitted(int64_t count) {}
-  virtual void OnFrameLag(double lag_seconds) {}
+  virtual void OnFrameLag(TrafficClass traffic, double lag_seconds) {}
   // First audio received -> first frame delivered.
-  virtual void OnFirstFrame(double latency_seconds) {}
-  virtual void OnAudioReceived(double seconds) {}
+  virtual void OnFirstFrame(TrafficClass traffic, double latency_seconds) {}
+  virtual void OnAudioReceived(TrafficClass traffic, double seconds) {}
+  // A window of a `traffic` session came back: its share of the model call.
+  virtual void OnWindowCompute(TrafficClass traffic, double compute_seconds) {}
   virtual void OnActiveSessions(int count) {}
   // A session ended; its audio and model seconds give the real-time factor.
   virtual void OnSessionEnded(SessionOutcome outcome, double audio_seconds, double compute_seconds) {}

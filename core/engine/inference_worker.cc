@@ -58,6 +58,7 @@ absl::Status InferenceWorker::Enqueue(Job job) {
       return absl::ResourceExhaustedError(absl::StrCat(
           "inference queue full (", options_.max_queued_jobs, " windows waiting); server overloaded"));
     }
+    if (!job.is_style && job.traffic == TrafficClass::kLive) last_live_enqueued_ = job.enqueued;
     queue_.push_back(std::move(job));
     depth = static_cast<int>(queue_.size());
   }
@@ -65,9 +66,11 @@ absl::Status InferenceWorker::Enqueue(Job job) {
   return absl::OkStatus();
 }
 
-absl::Status InferenceWorker::SubmitWindow(uint64_t owner, model::WindowRequest request, WindowCallback done) {
+absl::Status InferenceWorker::SubmitWindow(uint64_t owner, TrafficClass traffic, model::WindowRequest request,
+                                           WindowCallback done) {
   Job job;
   job.owner = owner;
+  job.traffic = traffic;
   job.request = std::move(request);
   job.window_done = std::move(done);
   return Enqueue(std::move(job));
@@ -100,11 +103,20 @@ int InferenceWorker::queue_depth() const {
   return static_cast<int>(queue_.size());
 }
 
-int InferenceWorker::CountBatchableLocked() const {
-  int count = 0;
-  for (const Job& job : queue_) {
-    if (!job.is_style && job.request.decoding == queue_.front().request.decoding) ++count;
+std::deque<InferenceWorker::Job>::iterator InferenceWorker::NextLocked(absl::Time now) {
+  auto oldest_batch = queue_.end();
+  for (auto it = queue_.begin(); it != queue_.end(); ++it) {
+    if (it->is_style || it->traffic == TrafficClass::kLive || now - it->enqueued >= options_.max_batch_wait) {
+      return it;
+    }
+    if (oldest_batch == queue_.end()) oldest_batch = it;
   }
+  return oldest_batch;
+}
+
+int InferenceWorker::CountBatchableLocked(const BatchKey& key) const {
+  int count = 0;
+  for (const Job& job : queue_) count += key.Matches(job) ? 1 : 0;
   return count;
 }
 
@@ -118,26 +130,36 @@ void InferenceWorker::Run() {
           +[](InferenceWorker* w) ABSL_EXCLUSIVE_LOCKS_REQUIRED(w->mu_) { return w->stopping_ || !w->queue_.empty(); },
           this));
       if (stopping_) return;
-      if (queue_.front().is_style) {
-        batch.push_back(std::move(queue_.front()));
-        queue_.pop_front();
+      auto head = NextLocked(absl::Now());
+      if (head->is_style) {
+        batch.push_back(std::move(*head));
+        queue_.erase(head);
       } else {
-        // Give other sessions up to max_queue_delay (counted from the oldest
-        // job's arrival) to fill the batch.
-        const absl::Time deadline = queue_.front().enqueued + options_.max_queue_delay;
+        // Give other sessions of the head's class up to max_queue_delay
+        // (from the head's arrival) to fill the batch; a live window that
+        // arrives meanwhile becomes the head.
+        const absl::Time deadline = head->enqueued + options_.max_queue_delay;
         mu_.AwaitWithDeadline(
             absl::Condition(
                 +[](InferenceWorker* w) ABSL_EXCLUSIVE_LOCKS_REQUIRED(w->mu_) {
-                  return w->stopping_ || w->CountBatchableLocked() >= w->options_.max_batch_size;
+                  if (w->stopping_ || w->queue_.empty()) return true;
+                  const auto next = w->NextLocked(absl::Now());
+                  return next->is_style || w->CountBatchableLocked(BatchKey(*next)) >= w->options_.max_batch_size;
                 },
                 this),
             deadline);
         if (stopping_) return;
         // CancelOwner may have emptied the queue while we waited.
-        if (queue_.empty() || queue_.front().is_style) continue;
-        const model::DecodingOptions key = queue_.front().request.decoding;
-        for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < options_.max_batch_size;) {
-          if (!it->is_style && it->request.decoding == key) {
+        if (queue_.empty()) continue;
+        head = NextLocked(absl::Now());
+        if (head->is_style) continue;
+        const BatchKey key(*head);
+        const bool beside_live =
+            key.traffic == TrafficClass::kBatch && absl::Now() - last_live_enqueued_ < absl::Seconds(1);
+        const int limit = beside_live ? std::min(options_.max_batch_size, options_.max_batch_size_beside_live)
+                                      : options_.max_batch_size;
+        for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < limit;) {
+          if (key.Matches(*it)) {
             batch.push_back(std::move(*it));
             it = queue_.erase(it);
           } else {

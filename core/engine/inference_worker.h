@@ -1,8 +1,16 @@
 // InferenceWorker: the one thread that owns a device's GestureModel. Sessions
 // submit window jobs (and, once per session, a style-encoding job); the
 // worker batches ready windows from many sessions into one model call,
-// bounded by max_batch_size and max_queue_delay, in arrival order, so no
-// session starves: each session has at most one window queued at a time.
+// bounded by max_batch_size and max_queue_delay. Live windows go first: the
+// next call serves the oldest live window (and the live windows batchable
+// with it) whenever one is queued, and batch (Generate) windows otherwise,
+// so a Generate job only ever delays a live stream by the one call it may
+// be in (live and batch windows never share a call, and while live streams
+// run a batch call holds max_batch_size_beside_live windows). Within a class,
+// arrival order: no session starves its class, since each session has at
+// most one window queued at a time. A batch window older than
+// max_batch_wait is served as if it were live, so batch work keeps moving
+// under any live load.
 //
 // The job queue is bounded: a submit beyond max_queued_jobs returns
 // RESOURCE_EXHAUSTED instead of growing (the Engine keeps the bound at least
@@ -38,6 +46,12 @@ struct WorkerOptions {
   // clip for many sessions is encoded once; a 2-minute clip costs the paper
   // preset about 1.4 s of the worker). 0 = no cache.
   int style_cache_entries = 16;
+  // A queued batch window this old is served in turn with the live ones.
+  absl::Duration max_batch_wait = absl::Seconds(10);
+  // While live streams are running (a live window queued in the last
+  // second), batch calls take at most this many windows: a live window that
+  // arrives during a batch call waits for the whole call.
+  int max_batch_size_beside_live = 1;
 };
 
 // What the worker reports with each finished window.
@@ -68,7 +82,7 @@ class InferenceWorker {
 
   // Queues a window of session `owner`. RESOURCE_EXHAUSTED when the queue is
   // full, UNAVAILABLE when stopping; the callback is then never called.
-  absl::Status SubmitWindow(uint64_t owner, model::WindowRequest request, WindowCallback done);
+  absl::Status SubmitWindow(uint64_t owner, TrafficClass traffic, model::WindowRequest request, WindowCallback done);
   absl::Status SubmitStyle(uint64_t owner, std::vector<model::StyleReference> references, StyleCallback done);
 
   // Drops `owner`'s queued jobs without calling their callbacks. A job already
@@ -88,6 +102,7 @@ class InferenceWorker {
   struct Job {
     uint64_t owner = 0;
     bool is_style = false;
+    TrafficClass traffic = TrafficClass::kLive;
     model::WindowRequest request;
     std::vector<model::StyleReference> style_references;
     WindowCallback window_done;
@@ -100,8 +115,20 @@ class InferenceWorker {
   absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyles(
       const std::vector<model::StyleReference>& references);
   void Run();
-  // Jobs batchable with the queue head (same decoding options), in order.
-  int CountBatchableLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The job the next call serves: the oldest style job or live window (or
+  // batch window past max_batch_wait), else the oldest batch window; end()
+  // when the queue is empty.
+  std::deque<Job>::iterator NextLocked(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // What windows may share a model call: one class, one decoding setup.
+  struct BatchKey {
+    TrafficClass traffic;
+    model::DecodingOptions decoding;
+    explicit BatchKey(const Job& head) : traffic(head.traffic), decoding(head.request.decoding) {}
+    bool Matches(const Job& job) const {
+      return !job.is_style && job.traffic == traffic && job.request.decoding == decoding;
+    }
+  };
+  int CountBatchableLocked(const BatchKey& key) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void RunWindows(std::vector<Job> jobs);
 
   const std::unique_ptr<model::GestureModel> model_;
@@ -124,6 +151,7 @@ class InferenceWorker {
 
   mutable absl::Mutex mu_;
   std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);
+  absl::Time last_live_enqueued_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::thread thread_;
 };

@@ -134,7 +134,7 @@ absl::Status Session::PushMono(absl::Span<const float> mono, bool* pause) {
     if (first_audio_time_ == absl::InfinitePast() && !mono.empty()) first_audio_time_ = now;
     FeedExtractorLocked(slice);
     arrivals_.emplace_back(features_.total_samples(), now);
-    if (observer_ != nullptr) observer_->OnAudioReceived(SamplesToSeconds(static_cast<int64_t>(slice.size())));
+    if (observer_ != nullptr) observer_->OnAudioReceived(options_.traffic, SamplesToSeconds(static_cast<int64_t>(slice.size())));
     PERSONA_RETURN_IF_ERROR(MaybeSubmitLocked());
     // Pause only while a window is in the model or the style is being
     // encoded: their completion lifts it.
@@ -304,7 +304,8 @@ absl::Status Session::MaybeSubmitLocked() {
   if (submitted.ok()) {
     std::weak_ptr<Session> weak = self_;
     submitted = worker_->SubmitWindow(
-        id_, *std::move(request), [weak, k](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
+        id_, options_.traffic, *std::move(request),
+        [weak, k](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
           if (auto session = weak.lock()) session->OnWindowDone(k, std::move(result), stats);
         });
   }
@@ -366,6 +367,7 @@ void Session::OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result
     if (closed_ || k != next_window_) return;
     in_flight_ = false;
     compute_seconds_ += stats.compute_seconds;
+    if (observer_ != nullptr) observer_->OnWindowCompute(options_.traffic, stats.compute_seconds);
     if (!result.ok()) {
       FailLocked(result.status(), /*notify_sink=*/true);
     } else {
@@ -400,7 +402,7 @@ void Session::EmitFinalLocked() {
     while (!arrivals_.empty() && arrivals_.front().first < needed) arrivals_.pop_front();
     const absl::Time arrived = !arrivals_.empty() ? arrivals_.front().second : end_of_audio_time_;
     if (observer_ != nullptr && arrived != absl::InfinitePast()) {
-      observer_->OnFrameLag(absl::ToDoubleSeconds(now - arrived));
+      observer_->OnFrameLag(options_.traffic, absl::ToDoubleSeconds(now - arrived));
     }
   }
   while (!rms_.empty() && rms_first_frame_ < first + count) {
@@ -410,7 +412,7 @@ void Session::EmitFinalLocked() {
   if (count > 0) {
     if (frames_emitted_ == 0 && first_audio_time_ != absl::InfinitePast()) {
       first_frame_latency_ = absl::ToDoubleSeconds(now - first_audio_time_);
-      if (observer_ != nullptr) observer_->OnFirstFrame(first_frame_latency_);
+      if (observer_ != nullptr) observer_->OnFirstFrame(options_.traffic, first_frame_latency_);
     }
     frames_emitted_ += count;
     if (observer_ != nullptr) observer_->OnFramesEmitted(count);

@@ -61,6 +61,8 @@ struct SessionOptions {
   std::vector<model::StyleReference> style_references;
   StreamProfile profile;
   uint64_t seed = 0;
+  // kBatch for Generate jobs: their windows wait while live ones are queued.
+  TrafficClass traffic = TrafficClass::kLive;
 };
 
 struct SessionLimits {

@@ -7,7 +7,8 @@
 // and moves, that the page's clock follows the audio, and that the page
 // logged no errors. Then the live preview: `persona-client stream
 // --preview_port` serves the page and relays the session's frames over a
-// WebSocket. Exit 77 (skipped) where chromium or playwright-core is missing.
+// WebSocket. And three.js's own GLTFLoader reads the client's .glb export.
+// Exit 77 (skipped) where chromium or playwright-core is missing.
 import { spawn, spawnSync } from "node:child_process";
 import fs from "node:fs";
 import os from "node:os";
@@ -178,6 +179,19 @@ try {
   check(errors.length === 0, `no console errors${errors.length ? ": " + errors.join(" | ") : ""}`);
   fs.writeFileSync(path.join(work, "screenshot_a.png"), await page.screenshot());
   await page.close();
+
+  // ---- The .glb export in three.js's GLTFLoader (what a web integrator uses).
+  client(["generate", `--server=127.0.0.1:${port}`, `--audio=${wav}`, `--out=${work}/talk.glb`]);
+  const { GLTFLoader } = await import(path.join(root, "web/node_modules/three/examples/jsm/loaders/GLTFLoader.js"));
+  const glb = fs.readFileSync(path.join(work, "talk.glb"));
+  const gltf = await new GLTFLoader().parseAsync(glb.buffer.slice(glb.byteOffset, glb.byteOffset + glb.byteLength), "");
+  let skinnedMeshes = 0, bones = 0;
+  gltf.scene.traverse((object) => { skinnedMeshes += object.isSkinnedMesh ? 1 : 0; bones += object.isBone ? 1 : 0; });
+  const clip = gltf.animations[0];
+  check(skinnedMeshes === 1 && bones === 55,
+        `GLTFLoader finds the skinned mesh and 55 bones (${skinnedMeshes}, ${bones})`);
+  check(gltf.animations.length === 1 && clip.tracks.length === 56 && Math.abs(clip.duration - 179 / 30) < 1e-3,
+        `one animation: 55 rotation tracks and the root's path over ${clip?.duration?.toFixed(3)} s`);
 
   // ---- Live: persona-client serves the page and its own session's frames.
   const livePort = 20000 + Math.floor(Math.random() * 20000);

@@ -171,7 +171,7 @@ def report(test, failures):
 
 # ---------------------------------------------------------------- fake target
 
-LABEL_VALUES = {"outcome": "completed", "rpc": "StreamGestures", "code": "INTERNAL"}
+LABEL_VALUES = {"outcome": "completed", "rpc": "StreamGestures", "code": "INTERNAL", "traffic": "live"}
 
 
 def fake_page(metrics, elapsed):

@@ -541,9 +541,13 @@ TEST_F(ServerIntegrationTest, MetricsParseAndCountWhatHappened) {
   EXPECT_EQ(delta("persona_sessions_total{outcome=\"completed\"}"), 1);
   EXPECT_EQ(delta("persona_sessions_total{outcome=\"failed\"}"), 2) << "NaN, bad word times; the refused call opened none";
   EXPECT_EQ(delta("persona_sessions_total{outcome=\"cancelled\"}"), 0);
-  EXPECT_EQ(delta("persona_first_frame_latency_seconds_count"), 1);
-  EXPECT_EQ(delta("persona_audio_to_frame_lag_seconds_count"), 120);
-  EXPECT_NEAR(delta("persona_audio_seconds_total"), 4.5, 1e-6) << "the good stream's 4 s and the bad words' 0.5 s";
+  // Streams are live traffic; Generate jobs (none here) would count as batch.
+  EXPECT_EQ(delta("persona_first_frame_latency_seconds_count{traffic=\"live\"}"), 1);
+  EXPECT_EQ(delta("persona_audio_to_frame_lag_seconds_count{traffic=\"live\"}"), 120);
+  EXPECT_EQ(delta("persona_audio_to_frame_lag_seconds_count{traffic=\"batch\"}"), 0);
+  EXPECT_NEAR(delta("persona_audio_seconds_total{traffic=\"live\"}"), 4.5, 1e-6)
+      << "the good stream's 4 s and the bad words' 0.5 s";
+  EXPECT_GT(delta("persona_session_compute_seconds_total{traffic=\"live\"}"), 0);
   EXPECT_GE(delta("persona_window_compute_seconds_count"), 1);
   EXPECT_EQ(delta("persona_batch_size_count"), delta("persona_window_compute_seconds_count"));
   EXPECT_EQ(delta(errors), 3);

@@ -3,9 +3,52 @@
 groups:
 - name: persona-alerts
   rules:
+  - alert: PersonaModelSaturated
+    # The signal of overload: the inference worker spent more than 90% of the
+    # last minute in model calls. (The real-time factor cannot show it: with
+    # the device saturated, model seconds stop growing while audio keeps
+    # arriving, so the factor falls as sessions pile up.)
+    expr: max by (job, instance) (persona_model_busy_ratio) > 0.9
+    for: 5m
+    labels:
+      severity: critical
+    annotations:
+      summary: "persona-server {{ $labels.instance }}'s model is saturated"
+      description: >-
+        The inference worker has been busy {{ $value | humanizePercentage }} of the time for 5
+        minutes. Every further session adds lag to all of them: lower --max_sessions on this
+        pod, add pods, or move Generate jobs elsewhere.
+
+  - alert: PersonaLiveLagHigh
+    # Live frames normally arrive about 4.3 s after their audio in the quality
+    # profile and about 1 s in low_latency; 8 s at p95 is lag piling up.
+    expr: job:persona_audio_to_frame_lag_seconds:p95_rate5m > 8
+    for: 5m
+    labels:
+      severity: critical
+    annotations:
+      summary: "Live persona streams lag {{ $value | printf \"%.1f\" }} s behind their audio (p95)"
+      description: >-
+        The p95 of live streams' audio-to-frame lag has stayed above 8 s for 5 minutes
+        (traffic="live"; Generate jobs excluded). Look at PersonaModelSaturated and
+        persona_queue_depth.
+
+  - alert: PersonaQueueBacklog
+    expr: instance:persona_queue:per_session_ratio > 0.5
+    for: 5m
+    labels:
+      severity: warning
+    annotations:
+      summary: "Half the sessions on persona-server {{ $labels.instance }} wait for the model"
+      description: >-
+        persona_queue_depth has stayed above half of persona_sessions_active for 5 minutes: the
+        device cannot serve the windows as fast as the sessions produce them.
+
   - alert: PersonaRealtimeFactorAboveOne
     # Per pod: a session stays on its pod, so one slow pod is enough for its
-    # clients' frame lag to grow without bound.
+    # clients' frame lag to grow without bound. This catches a device too slow
+    # for even its first streams (a GPU pod on CPU); overload from too many
+    # sessions is PersonaModelSaturated's.
     expr: instance:persona_realtime_factor:rate5m > 1
     for: 5m
     labels:

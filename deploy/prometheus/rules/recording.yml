@@ -6,20 +6,22 @@
 groups:
 - name: persona-latency
   rules:
+  # Live streams only (traffic="live", StreamGestures): what an avatar's
+  # viewer waits for. Generate jobs (traffic="batch") are counted apart.
   # First audio received -> first frame delivered, per session.
   - record: job:persona_first_frame_latency_seconds:p50_rate5m
-    expr: histogram_quantile(0.50, sum by (job, le) (rate(persona_first_frame_latency_seconds_bucket[5m])))
+    expr: histogram_quantile(0.50, sum by (job, le) (rate(persona_first_frame_latency_seconds_bucket{traffic="live"}[5m])))
   - record: job:persona_first_frame_latency_seconds:p95_rate5m
-    expr: histogram_quantile(0.95, sum by (job, le) (rate(persona_first_frame_latency_seconds_bucket[5m])))
+    expr: histogram_quantile(0.95, sum by (job, le) (rate(persona_first_frame_latency_seconds_bucket{traffic="live"}[5m])))
   - record: job:persona_first_frame_latency_seconds:p99_rate5m
-    expr: histogram_quantile(0.99, sum by (job, le) (rate(persona_first_frame_latency_seconds_bucket[5m])))
+    expr: histogram_quantile(0.99, sum by (job, le) (rate(persona_first_frame_latency_seconds_bucket{traffic="live"}[5m])))
   # Per frame: arrival of the audio that completes it -> its delivery.
   - record: job:persona_audio_to_frame_lag_seconds:p50_rate5m
-    expr: histogram_quantile(0.50, sum by (job, le) (rate(persona_audio_to_frame_lag_seconds_bucket[5m])))
+    expr: histogram_quantile(0.50, sum by (job, le) (rate(persona_audio_to_frame_lag_seconds_bucket{traffic="live"}[5m])))
   - record: job:persona_audio_to_frame_lag_seconds:p95_rate5m
-    expr: histogram_quantile(0.95, sum by (job, le) (rate(persona_audio_to_frame_lag_seconds_bucket[5m])))
+    expr: histogram_quantile(0.95, sum by (job, le) (rate(persona_audio_to_frame_lag_seconds_bucket{traffic="live"}[5m])))
   - record: job:persona_audio_to_frame_lag_seconds:p99_rate5m
-    expr: histogram_quantile(0.99, sum by (job, le) (rate(persona_audio_to_frame_lag_seconds_bucket[5m])))
+    expr: histogram_quantile(0.99, sum by (job, le) (rate(persona_audio_to_frame_lag_seconds_bucket{traffic="live"}[5m])))
 
 - name: persona-throughput
   rules:
@@ -67,3 +69,8 @@ groups:
     expr: persona_sessions_active / persona_sessions_max
   - record: job:persona_sessions:saturation_ratio
     expr: sum by (job) (persona_sessions_active) / sum by (job) (persona_sessions_max)
+  # Windows waiting for the model per open session: each session has at most
+  # one window queued, so a lasting ratio near 1 means nearly every session is
+  # waiting on the device.
+  - record: instance:persona_queue:per_session_ratio
+    expr: persona_queue_depth / clamp_min(persona_sessions_active, 1)

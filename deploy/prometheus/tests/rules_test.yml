@@ -7,28 +7,33 @@ rule_files:
 evaluation_interval: 1m
 
 tests:
-# 60 sessions a minute, every first frame between 2 s and 3 s: the quantiles
-# interpolate linearly inside the (2, 3] bucket.
-- name: first-frame latency quantiles from the histogram buckets
+# 60 live sessions a minute, every first frame between 2 s and 3 s: the
+# quantiles interpolate linearly inside the (2, 3] bucket. Batch (Generate)
+# sessions, all slower than 10 s here, must not move them.
+- name: first-frame latency quantiles from the histogram buckets, live traffic only
   interval: 1m
   input_series:
-  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",le="1"}'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",le="1"}'
     values: '0+0x10'
-  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",le="2"}'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",le="2"}'
     values: '0+0x10'
-  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",le="3"}'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",le="3"}'
     values: '0+30x10'
-  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",le="+Inf"}'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",le="+Inf"}'
     values: '0+30x10'
   # A second pod: the fleet quantile sums both pods' buckets first.
-  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",le="1"}'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",traffic="live",le="1"}'
     values: '0+0x10'
-  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",le="2"}'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",traffic="live",le="2"}'
     values: '0+0x10'
-  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",le="3"}'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",traffic="live",le="3"}'
     values: '0+30x10'
-  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",le="+Inf"}'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="b:9464",traffic="live",le="+Inf"}'
     values: '0+30x10'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",traffic="batch",le="3"}'
+    values: '0+0x10'
+  - series: 'persona_first_frame_latency_seconds_bucket{job="persona-server",instance="a:9464",traffic="batch",le="+Inf"}'
+    values: '0+120x10'
   promql_expr_test:
   - expr: job:persona_first_frame_latency_seconds:p50_rate5m
     eval_time: 10m
@@ -249,3 +254,82 @@ tests:
           persona_draining has been 1 for longer than --drain_deadline_seconds. Its in-flight
           streams should have been cancelled and the process should have exited; it is stuck in
           shutdown and will be killed (SIGKILL) at terminationGracePeriodSeconds.
+
+- name: a saturated model, live lag and a queue backlog alert; batch lag does not
+  interval: 1m
+  input_series:
+  # Pod a's worker is busy 95% of the time, pod b's 50%.
+  - series: 'persona_model_busy_ratio{job="persona-server",instance="a:9464"}'
+    values: '0.95+0x20'
+  - series: 'persona_model_busy_ratio{job="persona-server",instance="b:9464"}'
+    values: '0.5+0x20'
+  # Live frames all between 8 s and 12 s late: p95 interpolates to 11.8 s.
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",le="8"}'
+    values: '0+0x20'
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",le="12"}'
+    values: '0+60x20'
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",le="+Inf"}'
+    values: '0+60x20'
+  # Pod b: batch frames are late (nobody watches them), live ones are not.
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="b:9464",traffic="batch",le="8"}'
+    values: '0+0x20'
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="b:9464",traffic="batch",le="+Inf"}'
+    values: '0+6000x20'
+  # Pod a: 8 of 10 sessions wait for the model; pod b: 1 of 10.
+  - series: 'persona_queue_depth{job="persona-server",instance="a:9464"}'
+    values: '8+0x20'
+  - series: 'persona_sessions_active{job="persona-server",instance="a:9464"}'
+    values: '10+0x20'
+  - series: 'persona_queue_depth{job="persona-server",instance="b:9464"}'
+    values: '1+0x20'
+  - series: 'persona_sessions_active{job="persona-server",instance="b:9464"}'
+    values: '10+0x20'
+  promql_expr_test:
+  - expr: instance:persona_queue:per_session_ratio
+    eval_time: 10m
+    exp_samples:
+    - labels: 'instance:persona_queue:per_session_ratio{job="persona-server",instance="a:9464"}'
+      value: 0.8
+    - labels: 'instance:persona_queue:per_session_ratio{job="persona-server",instance="b:9464"}'
+      value: 0.1
+  alert_rule_test:
+  - alertname: PersonaModelSaturated
+    eval_time: 4m
+    exp_alerts: []
+  - alertname: PersonaModelSaturated
+    eval_time: 10m
+    exp_alerts:
+    - exp_labels:
+        severity: critical
+        job: persona-server
+        instance: a:9464
+      exp_annotations:
+        summary: "persona-server a:9464's model is saturated"
+        description: >-
+          The inference worker has been busy 95% of the time for 5
+          minutes. Every further session adds lag to all of them: lower --max_sessions on this
+          pod, add pods, or move Generate jobs elsewhere.
+  - alertname: PersonaLiveLagHigh
+    eval_time: 10m
+    exp_alerts:
+    - exp_labels:
+        severity: critical
+        job: persona-server
+      exp_annotations:
+        summary: "Live persona streams lag 11.8 s behind their audio (p95)"
+        description: >-
+          The p95 of live streams' audio-to-frame lag has stayed above 8 s for 5 minutes
+          (traffic="live"; Generate jobs excluded). Look at PersonaModelSaturated and
+          persona_queue_depth.
+  - alertname: PersonaQueueBacklog
+    eval_time: 10m
+    exp_alerts:
+    - exp_labels:
+        severity: warning
+        job: persona-server
+        instance: a:9464
+      exp_annotations:
+        summary: "Half the sessions on persona-server a:9464 wait for the model"
+        description: >-
+          persona_queue_depth has stayed above half of persona_sessions_active for 5 minutes: the
+          device cannot serve the windows as fast as the sessions produce them.

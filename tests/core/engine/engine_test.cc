@@ -27,6 +27,7 @@ namespace {
 
 using ::persona::testing::FakeGestureModel;
 using ::persona::testing::StatusIs;
+using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 
 // Collects everything a session delivers.
@@ -563,6 +564,87 @@ TEST(InferenceWorkerTest, AFullQueueRefusesWorkWithResourceExhausted) {
   OpenGate(style_gate);
   while (done < 2 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
   EXPECT_EQ(done, 2);
+}
+
+// Windows queued behind a busy worker, submitted in the order given: which
+// calls serve them (owners per call, in call order).
+std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options,
+                                                const std::vector<std::pair<uint64_t, TrafficClass>>& windows) {
+  absl::Notification style_gate;
+  FakeGestureModel::Options fake;
+  fake.style_gate = &style_gate;
+  InferenceWorker worker(std::make_unique<FakeGestureModel>(fake), options, nullptr);
+  absl::Cleanup open_gate = [&] { OpenGate(style_gate); };
+  absl::Mutex mu;
+  std::vector<std::vector<uint64_t>> calls;  // Built from the callbacks, which run per call in order.
+  int done = 0;
+  const std::vector<model::StyleReference> references = {{motion::ZeroMotionClip(60)}};
+  EXPECT_TRUE(worker.SubmitStyle(99, references, [](auto) {}).ok());  // Holds the worker at the gate.
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (worker.queue_depth() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
+  const model::ModelConfig config = FakeGestureModel().config();
+  for (const auto& [owner, traffic] : windows) {
+    model::WindowRequest request;
+    request.audio_features.assign(static_cast<size_t>(config.window_frames) * audio::kFrameFeatureDims, 0.0f);
+    EXPECT_TRUE(worker
+                    .SubmitWindow(owner, traffic, std::move(request),
+                                  [&, owner = owner](absl::StatusOr<model::WindowResult>, const JobStats& stats) {
+                                    absl::MutexLock lock(&mu);
+                                    // A call's windows call back one after another.
+                                    if (calls.empty() || static_cast<int>(calls.back().size()) >= stats.batch_size) {
+                                      calls.emplace_back();
+                                    }
+                                    calls.back().push_back(owner);
+                                    ++done;
+                                  })
+                    .ok());
+  }
+  OpenGate(style_gate);
+  while (absl::Now() < deadline) {
+    {
+      absl::MutexLock lock(&mu);
+      if (done >= static_cast<int>(windows.size())) break;
+    }
+    absl::SleepFor(absl::Milliseconds(1));
+  }
+  absl::MutexLock lock(&mu);
+  return calls;
+}
+
+TEST(InferenceWorkerTest, LiveWindowsAreServedBeforeBatchWindowsAndNeverShareACall) {
+  WorkerOptions options;
+  options.max_batch_size = 2;
+  options.max_queue_delay = absl::ZeroDuration();
+  const auto calls = CallsServing(options, {{1, TrafficClass::kBatch},
+                                            {2, TrafficClass::kBatch},
+                                            {3, TrafficClass::kBatch},
+                                            {4, TrafficClass::kLive},
+                                            {5, TrafficClass::kBatch},
+                                            {6, TrafficClass::kLive}});
+  // The live windows first, together; then the batch ones in arrival order,
+  // one per call while live streams run (a live window arriving meanwhile
+  // waits for one batch window, not a batch of them).
+  EXPECT_THAT(calls, ElementsAre(ElementsAre(4, 6), ElementsAre(1), ElementsAre(2), ElementsAre(3), ElementsAre(5)));
+}
+
+TEST(InferenceWorkerTest, WithoutLiveStreamsBatchWindowsShareCalls) {
+  WorkerOptions options;
+  options.max_batch_size = 2;
+  options.max_queue_delay = absl::ZeroDuration();
+  const auto calls =
+      CallsServing(options, {{1, TrafficClass::kBatch}, {2, TrafficClass::kBatch}, {3, TrafficClass::kBatch}});
+  EXPECT_THAT(calls, ElementsAre(ElementsAre(1, 2), ElementsAre(3)));
+}
+
+TEST(InferenceWorkerTest, ABatchWindowPastItsWaitIsServedInTurn) {
+  WorkerOptions options;
+  options.max_batch_size = 2;
+  options.max_queue_delay = absl::ZeroDuration();
+  options.max_batch_wait = absl::ZeroDuration();  // Every batch window is "old": arrival order again.
+  options.max_batch_size_beside_live = 2;
+  const auto calls =
+      CallsServing(options, {{1, TrafficClass::kBatch}, {2, TrafficClass::kLive}, {3, TrafficClass::kBatch}});
+  EXPECT_THAT(calls, ElementsAre(ElementsAre(1, 3), ElementsAre(2)));
 }
 
 TEST(EngineTest, SessionLimitAndDrainingRefuseNewSessions) {
