@@ -125,6 +125,7 @@ add_library(persona::data ALIAS persona_data)
 # persona_engine: the streaming engine (sessions, sliding windows, overlap-
 # add, the inference worker). Torch-free and gRPC-free.
 add_library(persona_engine STATIC
+  engine/admission.cc
   engine/engine.cc
   engine/frame_assembler.cc
   engine/inference_worker.cc

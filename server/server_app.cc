@@ -85,6 +85,7 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   engine_options.worker.max_batch_size = options.max_batch_size;
   engine_options.worker.max_queue_delay = absl::Microseconds(options.max_queue_delay_ms * 1000);
   engine_options.worker.max_batch_wait = absl::Seconds(options.max_batch_wait_seconds);
+  engine_options.admission.max_live_busy_share = options.max_live_busy_share;
   engine_options.worker.max_queued_jobs = options.max_queued_windows;
   engine_options.session.max_buffered_audio_seconds = options.max_buffered_audio_seconds;
   engine_options.session.max_stream_audio_seconds = options.max_stream_audio_seconds;
@@ -176,10 +177,12 @@ void ServerApp::Housekeeping() {
       metrics_->Tick(now);
       last_tick = now;
     }
-    // Readiness: not while draining, nor while every session slot is taken,
-    // so balancers send new streams elsewhere.
+    // Readiness: not while draining, nor while every session slot is taken
+    // or the device has no room for another live stream, so balancers send
+    // new streams elsewhere.
     absl::MutexLock lock(&readiness_mu_);
-    const bool now_ready = engine_->accepting_sessions() && engine_->active_sessions() < options_.max_sessions;
+    const bool now_ready = engine_->accepting_sessions() && engine_->active_sessions() < options_.max_sessions &&
+                           engine_->LiveCapacity().ok();
     if (now_ready != ready) {
       server_->GetHealthCheckService()->SetServingStatus(kReadinessService, now_ready);
       ready = now_ready;

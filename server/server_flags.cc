@@ -21,6 +21,9 @@ ABSL_FLAG(int, blas_threads, 1, "OpenBLAS threads (0 = one per hardware thread)"
 ABSL_FLAG(int, max_sessions, 64, "Concurrent sessions (streams and batch jobs); more get RESOURCE_EXHAUSTED");
 ABSL_FLAG(int, max_batch_size, 16, "Windows per model call");
 ABSL_FLAG(double, max_queue_delay_ms, 5, "How long a ready window may wait for a fuller batch");
+ABSL_FLAG(double, max_live_busy_share, 0.8,
+          "Admit a live stream only while the live streams' measured model time, one more included, stays within "
+          "this share of the device (0: off, --max_sessions alone)");
 ABSL_FLAG(double, max_batch_wait_seconds, 10,
           "A Generate job's window waits behind live streams' windows at most this long, then takes its turn");
 ABSL_FLAG(int, max_queued_windows, 256, "Inference queue bound; beyond it sessions get RESOURCE_EXHAUSTED");
@@ -63,6 +66,7 @@ absl::StatusOr<ServerOptions> ServerOptionsFromFlags() {
   options.max_batch_size = absl::GetFlag(FLAGS_max_batch_size);
   options.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
   options.max_batch_wait_seconds = absl::GetFlag(FLAGS_max_batch_wait_seconds);
+  options.max_live_busy_share = absl::GetFlag(FLAGS_max_live_busy_share);
   options.max_queued_windows = absl::GetFlag(FLAGS_max_queued_windows);
   options.max_buffered_audio_seconds = absl::GetFlag(FLAGS_max_buffered_audio_seconds);
   options.max_chunk_bytes = absl::GetFlag(FLAGS_max_chunk_bytes);
@@ -94,6 +98,9 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
   if (options.max_batch_size < 1) return fail("max_batch_size", "must be >= 1");
   if (options.max_queue_delay_ms < 0) return fail("max_queue_delay_ms", "must be >= 0");
   if (!(options.max_batch_wait_seconds >= 0)) return fail("max_batch_wait_seconds", "must be >= 0");
+  if (!(options.max_live_busy_share >= 0 && options.max_live_busy_share <= 1)) {
+    return fail("max_live_busy_share", "must be in [0, 1]");
+  }
   if (options.max_queued_windows < options.max_sessions) {
     // A session has at most one job (its style, or its next window) waiting:
     // a smaller bound would fail running streams instead of refusing new ones.

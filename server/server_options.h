@@ -34,6 +34,8 @@ struct ServerOptions {
   double max_queue_delay_ms = 5;
   // Live windows go first; a batch (Generate) window waits at most this long.
   double max_batch_wait_seconds = 10;
+  // Live streams are admitted by measured capacity up to this busy share.
+  double max_live_busy_share = 0.8;
   int max_queued_windows = 256;
   double max_buffered_audio_seconds = 30;
 

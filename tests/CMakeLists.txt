@@ -84,7 +84,7 @@ persona_add_tests(model_tests
   LIBS persona::model persona::audio)
 
 persona_add_tests(engine_tests
-  SOURCES core/engine/window_plan_test.cc core/engine/profile_test.cc core/engine/engine_test.cc core/engine/offline_stream_test.cc
+  SOURCES core/engine/admission_test.cc core/engine/window_plan_test.cc core/engine/profile_test.cc core/engine/engine_test.cc core/engine/offline_stream_test.cc
   LIBS persona::engine persona_fake_model)
 
 persona_add_tests(motion_tests

@@ -52,7 +52,7 @@ Engine::Engine(std::shared_ptr<InferenceWorker> worker, const EngineOptions& opt
       observer_(observer),
       worker_(std::move(worker)),
       profiles_(BuiltInProfiles(worker_->model_config())),
-      registry_(std::make_shared<Registry>()) {}
+      registry_(std::make_shared<Registry>(options.admission)) {}
 
 Engine::~Engine() {
   std::vector<std::shared_ptr<Session>> open;
@@ -80,6 +80,7 @@ absl::StatusOr<StreamProfile> Engine::Profile(absl::string_view name) const {
 absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions options,
                                                               std::shared_ptr<FrameSink> sink) {
   PERSONA_RETURN_IF_ERROR(ValidateSessionOptions(options, model_config()));
+  const bool live = options.traffic == TrafficClass::kLive;
   uint64_t id = 0;
   {
     absl::MutexLock lock(&registry_->mu);
@@ -88,6 +89,11 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
       return absl::ResourceExhaustedError(
           absl::StrCat("session limit reached (", options_.max_sessions, " active)"));
     }
+    if (live) {
+      const absl::Time now = absl::Now();
+      PERSONA_RETURN_IF_ERROR(registry_->admission.Admit(worker_->BusyShare(TrafficClass::kLive), now));
+      registry_->admission.OnLiveSessions(++registry_->live, now);
+    }
     id = registry_->next_id++;
     const int active = ++registry_->active;
     // Under the lock, so the gauge never shows an older count.
@@ -95,10 +101,11 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
   }
   std::weak_ptr<Registry> registry = registry_;
   EngineObserver* observer = observer_;
-  auto on_closed = [registry, observer](uint64_t closed_id) {
+  auto on_closed = [registry, observer, live](uint64_t closed_id) {
     auto shared = registry.lock();
     if (shared == nullptr) return;
     absl::MutexLock lock(&shared->mu);
+    if (live) shared->admission.OnLiveSessions(--shared->live, absl::Now());
     const int remaining = --shared->active;
     shared->open.erase(closed_id);
     if (observer != nullptr) observer->OnActiveSessions(remaining);
@@ -124,6 +131,11 @@ void Engine::StopAcceptingSessions() {
 bool Engine::accepting_sessions() const {
   absl::MutexLock lock(&registry_->mu);
   return registry_->accepting;
+}
+
+absl::Status Engine::LiveCapacity() const {
+  absl::MutexLock lock(&registry_->mu);
+  return registry_->admission.Admit(worker_->BusyShare(TrafficClass::kLive), absl::Now());
 }
 
 int Engine::active_sessions() const {

@@ -18,6 +18,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "core/engine/admission.h"
 #include "core/engine/engine_observer.h"
 #include "core/engine/inference_worker.h"
 #include "core/engine/profile.h"
@@ -29,6 +30,8 @@ struct EngineOptions {
   int max_sessions = 64;
   WorkerOptions worker;
   SessionLimits session;
+  // Live sessions are admitted by measured capacity (admission.h).
+  AdmissionOptions admission;
 };
 
 class Engine {
@@ -43,13 +46,18 @@ class Engine {
   ~Engine();
 
   // Opens a session delivering to `sink`. RESOURCE_EXHAUSTED at the session
-  // limit, UNAVAILABLE while draining, INVALID_ARGUMENT for bad options.
+  // limit or, for a live session, when the device has no capacity left for
+  // one (LiveAdmission); UNAVAILABLE while draining, INVALID_ARGUMENT for bad
+  // options.
   absl::StatusOr<std::shared_ptr<Session>> OpenSession(SessionOptions options, std::shared_ptr<FrameSink> sink);
 
   // New sessions are refused from now on; open ones continue.
   void StopAcceptingSessions();
   bool accepting_sessions() const;
   int active_sessions() const;
+  // OK when a live session would be admitted now (readiness); the refusal
+  // OpenSession would give otherwise.
+  absl::Status LiveCapacity() const;
   int queue_depth() const { return worker_->queue_depth(); }
 
   const model::ModelConfig& model_config() const { return worker_->model_config(); }
@@ -71,8 +79,11 @@ class Engine {
   const std::vector<StreamProfile> profiles_;
   // Shared with the sessions' close callbacks, which may run after ~Engine.
   struct Registry {
+    explicit Registry(const AdmissionOptions& options) : admission(options) {}
     absl::Mutex mu;
     int active ABSL_GUARDED_BY(mu) = 0;
+    int live ABSL_GUARDED_BY(mu) = 0;
+    LiveAdmission admission;  // Its own lock; updated under mu.
     bool accepting ABSL_GUARDED_BY(mu) = true;
     uint64_t next_id ABSL_GUARDED_BY(mu) = 1;
     std::map<uint64_t, std::weak_ptr<Session>> open ABSL_GUARDED_BY(mu);

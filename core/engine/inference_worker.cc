@@ -13,6 +13,7 @@ InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, con
     : model_(std::move(model)),
       options_(options),
       observer_(observer),
+      load_(options.load_window),
       config_(model_->config()),
       device_(model_->device()),
       precision_(model_->precision()),
@@ -212,7 +213,9 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
   for (Job& job : jobs) requests.push_back(std::move(job.request));
   model::BatchTimings timings;
   auto results = model_->GenerateWindows(requests, &timings);
-  const double compute = absl::ToDoubleSeconds(absl::Now() - start);
+  const absl::Time end = absl::Now();
+  const double compute = absl::ToDoubleSeconds(end - start);
+  load_.AddCall(jobs.front().traffic, end, compute);  // A call serves one class.
   if (observer_ != nullptr) observer_->OnBatch(static_cast<int>(jobs.size()), compute);
   std::vector<absl::StatusOr<model::WindowResult>> outcomes;
   std::vector<JobStats> stats(jobs.size());

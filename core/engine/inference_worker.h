@@ -33,6 +33,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "core/engine/admission.h"
 #include "core/engine/engine_observer.h"
 #include "core/model/gesture_model.h"
 
@@ -52,6 +53,8 @@ struct WorkerOptions {
   // second), batch calls take at most this many windows: a live window that
   // arrives during a batch call waits for the whole call.
   int max_batch_size_beside_live = 1;
+  // The window over which the worker's busy share is measured (admission).
+  absl::Duration load_window = absl::Seconds(10);
 };
 
 // What the worker reports with each finished window.
@@ -90,6 +93,8 @@ class InferenceWorker {
   void CancelOwner(uint64_t owner);
 
   int queue_depth() const;
+  // Share of the last load_window spent in `traffic`'s model calls (0..1).
+  double BusyShare(TrafficClass traffic) const { return load_.BusyShare(traffic, absl::Now()); }
   const model::ModelConfig& model_config() const { return config_; }
   std::string device() const { return device_; }
   std::string precision() const { return precision_; }
@@ -134,6 +139,7 @@ class InferenceWorker {
   const std::unique_ptr<model::GestureModel> model_;
   const WorkerOptions options_;
   EngineObserver* const observer_;
+  LoadMeter load_;  // Its own lock.
   const model::ModelConfig config_;
   const std::string device_;
   const std::string precision_;

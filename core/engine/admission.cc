@@ -1,0 +1,56 @@
+#include "core/engine/admission.h"
+
+#include <algorithm>
+
+#include "absl/strings/str_format.h"
+
+namespace persona::engine {
+
+void LoadMeter::AddCall(TrafficClass traffic, absl::Time end, double seconds) {
+  absl::MutexLock lock(&mu_);
+  calls_.push_back({end, seconds, traffic});
+  while (!calls_.empty() && calls_.front().end < end - window_) calls_.pop_front();
+}
+
+double LoadMeter::BusyShare(TrafficClass traffic, absl::Time now) const {
+  absl::MutexLock lock(&mu_);
+  while (!calls_.empty() && calls_.front().end < now - window_) calls_.pop_front();
+  double busy = 0;
+  for (const Call& call : calls_) busy += call.traffic == traffic ? call.seconds : 0.0;
+  return std::min(1.0, busy / absl::ToDoubleSeconds(window_));
+}
+
+void LiveAdmission::OnLiveSessions(int sessions, absl::Time now) {
+  absl::MutexLock lock(&mu_);
+  if (sessions == sessions_) return;
+  sessions_ = sessions;
+  sessions_since_ = now;
+}
+
+void LiveAdmission::LearnLocked(double live_busy, absl::Time now) {
+  // Only a window throughout which the same sessions ran says what they cost
+  // (a session that just opened has not produced its windows yet).
+  if (sessions_ < 1 || now - sessions_since_ < options_.steady_window) return;
+  const double measured = live_busy / sessions_;
+  cost_per_session_ = cost_per_session_ > 0 ? 0.5 * (cost_per_session_ + measured) : measured;
+}
+
+absl::Status LiveAdmission::Admit(double live_busy, absl::Time now) {
+  absl::MutexLock lock(&mu_);
+  LearnLocked(live_busy, now);
+  if (options_.max_live_busy_share <= 0 || cost_per_session_ <= 0) return absl::OkStatus();
+  const double predicted = (sessions_ + 1) * cost_per_session_;
+  if (predicted <= options_.max_live_busy_share) return absl::OkStatus();
+  return absl::ResourceExhaustedError(absl::StrFormat(
+      "no capacity for another live stream: %d live sessions keep the model %.0f%% busy (%.1f%% each); one more "
+      "would pass the %.0f%% limit and every stream would fall behind; try another server",
+      sessions_, 100 * std::max(live_busy, sessions_ * cost_per_session_), 100 * cost_per_session_,
+      100 * options_.max_live_busy_share));
+}
+
+double LiveAdmission::cost_per_session() const {
+  absl::MutexLock lock(&mu_);
+  return cost_per_session_;
+}
+
+}  // namespace persona::engine
