@@ -1,6 +1,7 @@
 #include "core/engine/admission.h"
 
 #include <algorithm>
+#include <iterator>
 
 #include "absl/strings/str_format.h"
 
@@ -20,32 +21,32 @@ double LoadMeter::BusyShare(TrafficClass traffic, absl::Time now) const {
   return std::min(1.0, busy / absl::ToDoubleSeconds(window_));
 }
 
-void LiveAdmission::OnLiveSessions(int sessions, absl::Time now) {
+void LiveAdmission::OnOpened(absl::Time now) {
   absl::MutexLock lock(&mu_);
-  if (sessions == sessions_) return;
-  sessions_ = sessions;
-  sessions_since_ = now;
+  opened_.insert(now);
 }
 
-void LiveAdmission::LearnLocked(double live_busy, absl::Time now) {
-  // Only a window throughout which the same sessions ran says what they cost
-  // (a session that just opened has not produced its windows yet).
-  if (sessions_ < 1 || now - sessions_since_ < options_.steady_window) return;
-  const double measured = live_busy / sessions_;
-  cost_per_session_ = cost_per_session_ > 0 ? 0.5 * (cost_per_session_ + measured) : measured;
+void LiveAdmission::OnClosed(absl::Time opened_at) {
+  absl::MutexLock lock(&mu_);
+  if (auto it = opened_.find(opened_at); it != opened_.end()) opened_.erase(it);
 }
 
 absl::Status LiveAdmission::Admit(double live_busy, absl::Time now) {
   absl::MutexLock lock(&mu_);
-  LearnLocked(live_busy, now);
+  // The sessions whose whole load the window holds.
+  const int settled = static_cast<int>(std::distance(opened_.begin(), opened_.upper_bound(now - window_)));
+  if (settled > 0) {
+    const double measured = live_busy / settled;
+    cost_per_session_ = cost_per_session_ > 0 ? 0.5 * (cost_per_session_ + measured) : measured;
+  }
+  const int sessions = static_cast<int>(opened_.size());
   if (options_.max_live_busy_share <= 0 || cost_per_session_ <= 0) return absl::OkStatus();
-  const double predicted = (sessions_ + 1) * cost_per_session_;
+  const double predicted = (sessions + 1) * cost_per_session_;
   if (predicted <= options_.max_live_busy_share) return absl::OkStatus();
   return absl::ResourceExhaustedError(absl::StrFormat(
-      "no capacity for another live stream: %d live sessions keep the model %.0f%% busy (%.1f%% each); one more "
-      "would pass the %.0f%% limit and every stream would fall behind; try another server",
-      sessions_, 100 * std::max(live_busy, sessions_ * cost_per_session_), 100 * cost_per_session_,
-      100 * options_.max_live_busy_share));
+      "no capacity for another live stream: %d live sessions keep the model about %.0f%% busy (%.1f%% each); one "
+      "more would pass the %.0f%% limit and every stream would fall behind; try another server",
+      sessions, 100 * sessions * cost_per_session_, 100 * cost_per_session_, 100 * options_.max_live_busy_share));
 }
 
 double LiveAdmission::cost_per_session() const {

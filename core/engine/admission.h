@@ -3,14 +3,17 @@
 //
 // LoadMeter adds up the model time the worker spends per traffic class over
 // a sliding window (the busy share: 1 = the device never rests).
-// LiveAdmission turns that into a decision: from a period in which the
-// number of live sessions stayed the same for a whole window, it learns what
-// one live session costs (busy share / sessions), and admits a new live
-// session while (sessions + 1) x that cost stays within the limit. The cost
-// is learnt, not assumed, so it holds for any model, device and mix of
-// profiles the server sees (a mix is priced at its average); until the first
-// steady window nothing is known and only --max_sessions bounds admission.
-// Batch (Generate) sessions are not priced: they yield to live ones.
+// LiveAdmission turns that into a decision. It learns what one live session
+// costs from the busy share and the live sessions that were open for the
+// whole window (whose load the window shows in full): busy share / their
+// number, an overestimate while younger sessions add part of theirs. It
+// admits a new live session while (open live sessions + 1) x that cost stays
+// within the limit, so a burst of new sessions is priced before their load
+// shows. The cost is measured, not assumed, so it holds for any model,
+// device, batching and mix of profiles the server sees (a mix is priced at
+// its average); until a session has been open for a whole window nothing is
+// known and only --max_sessions bounds admission. Batch (Generate) sessions
+// are not priced: they yield to live ones.
 //
 // Thread-safe; both classes take explicit times, so tests drive them.
 #ifndef PERSONA_CORE_ENGINE_ADMISSION_H_
@@ -18,6 +21,7 @@
 
 #include <array>
 #include <deque>
+#include <set>
 #include <string>
 
 #include "absl/base/thread_annotations.h"
@@ -54,30 +58,29 @@ struct AdmissionOptions {
   // The live busy share the live sessions may reach together; 0 turns
   // admission by capacity off (only --max_sessions then bounds it).
   double max_live_busy_share = 0.8;
-  // How long the live session count must hold for a cost measurement.
-  absl::Duration steady_window = absl::Seconds(10);
 };
 
 class LiveAdmission {
  public:
-  explicit LiveAdmission(const AdmissionOptions& options) : options_(options) {}
+  // `window`: the LoadMeter's, whose readings Admit is given (a session open
+  // this long shows its whole load).
+  LiveAdmission(const AdmissionOptions& options, absl::Duration window) : options_(options), window_(window) {}
 
-  // The live session count changed to `sessions` at `now`.
-  void OnLiveSessions(int sessions, absl::Time now);
+  // A live session opened at `now`; closed (`opened_at` as given to OnOpened).
+  void OnOpened(absl::Time now);
+  void OnClosed(absl::Time opened_at);
   // OK when a live session may open now; RESOURCE_EXHAUSTED saying what the
-  // load is otherwise. `live_busy` is the meter's live busy share now (a
-  // steady window's reading refines the learnt cost).
+  // load is otherwise. `live_busy` is the meter's live busy share now; each
+  // call refines the learnt cost.
   absl::Status Admit(double live_busy, absl::Time now);
   // What one live session costs, as learnt so far (0: not yet known).
   double cost_per_session() const;
 
  private:
-  void LearnLocked(double live_busy, absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-
   const AdmissionOptions options_;
+  const absl::Duration window_;
   mutable absl::Mutex mu_;
-  int sessions_ ABSL_GUARDED_BY(mu_) = 0;
-  absl::Time sessions_since_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  std::multiset<absl::Time> opened_ ABSL_GUARDED_BY(mu_);  // Open live sessions' start times.
   double cost_per_session_ ABSL_GUARDED_BY(mu_) = 0;
 };
 

@@ -52,7 +52,7 @@ Engine::Engine(std::shared_ptr<InferenceWorker> worker, const EngineOptions& opt
       observer_(observer),
       worker_(std::move(worker)),
       profiles_(BuiltInProfiles(worker_->model_config())),
-      registry_(std::make_shared<Registry>(options.admission)) {}
+      registry_(std::make_shared<Registry>(options.admission, options.worker.load_window)) {}
 
 Engine::~Engine() {
   std::vector<std::shared_ptr<Session>> open;
@@ -81,6 +81,7 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
                                                               std::shared_ptr<FrameSink> sink) {
   PERSONA_RETURN_IF_ERROR(ValidateSessionOptions(options, model_config()));
   const bool live = options.traffic == TrafficClass::kLive;
+  const absl::Time opened_at = absl::Now();
   uint64_t id = 0;
   {
     absl::MutexLock lock(&registry_->mu);
@@ -90,9 +91,8 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
           absl::StrCat("session limit reached (", options_.max_sessions, " active)"));
     }
     if (live) {
-      const absl::Time now = absl::Now();
-      PERSONA_RETURN_IF_ERROR(registry_->admission.Admit(worker_->BusyShare(TrafficClass::kLive), now));
-      registry_->admission.OnLiveSessions(++registry_->live, now);
+      PERSONA_RETURN_IF_ERROR(registry_->admission.Admit(worker_->BusyShare(TrafficClass::kLive), opened_at));
+      registry_->admission.OnOpened(opened_at);
     }
     id = registry_->next_id++;
     const int active = ++registry_->active;
@@ -101,11 +101,11 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
   }
   std::weak_ptr<Registry> registry = registry_;
   EngineObserver* observer = observer_;
-  auto on_closed = [registry, observer, live](uint64_t closed_id) {
+  auto on_closed = [registry, observer, live, opened_at](uint64_t closed_id) {
     auto shared = registry.lock();
     if (shared == nullptr) return;
     absl::MutexLock lock(&shared->mu);
-    if (live) shared->admission.OnLiveSessions(--shared->live, absl::Now());
+    if (live) shared->admission.OnClosed(opened_at);
     const int remaining = --shared->active;
     shared->open.erase(closed_id);
     if (observer != nullptr) observer->OnActiveSessions(remaining);

@@ -79,10 +79,9 @@ class Engine {
   const std::vector<StreamProfile> profiles_;
   // Shared with the sessions' close callbacks, which may run after ~Engine.
   struct Registry {
-    explicit Registry(const AdmissionOptions& options) : admission(options) {}
+    Registry(const AdmissionOptions& options, absl::Duration window) : admission(options, window) {}
     absl::Mutex mu;
     int active ABSL_GUARDED_BY(mu) = 0;
-    int live ABSL_GUARDED_BY(mu) = 0;
     LiveAdmission admission;  // Its own lock; updated under mu.
     bool accepting ABSL_GUARDED_BY(mu) = true;
     uint64_t next_id ABSL_GUARDED_BY(mu) = 1;

@@ -27,41 +27,44 @@ TEST(LoadMeterTest, BusyShareIsModelTimePerClassOverTheWindow) {
 }
 
 TEST(LiveAdmissionTest, AdmitsUntilTheLearntCostOfOneMoreSessionPassesTheLimit) {
-  LiveAdmission admission({/*max_live_busy_share=*/0.8, /*steady_window=*/absl::Seconds(10)});
+  LiveAdmission admission({/*max_live_busy_share=*/0.8}, absl::Seconds(10));
   // Nothing measured yet: admitted (only --max_sessions bounds this).
   PERSONA_EXPECT_OK(admission.Admit(0.0, kStart));
-  admission.OnLiveSessions(4, kStart);
-  // Not steady for a whole window yet: the new sessions' windows have not
-  // all come; nothing is learnt from it.
+  for (int i = 0; i < 4; ++i) admission.OnOpened(kStart);
+  // No session has been open for a whole window: nothing is learnt yet.
   PERSONA_EXPECT_OK(admission.Admit(0.05, kStart + absl::Seconds(5)));
   EXPECT_EQ(admission.cost_per_session(), 0.0);
-  // Four sessions steady for 10 s keep the model 60 % busy: 15 % each.
-  PERSONA_EXPECT_OK(admission.Admit(0.6, kStart + absl::Seconds(11)));
+  // Four sessions open for 10 s keep the model 60 % busy: 15 % each.
+  PERSONA_EXPECT_OK(admission.Admit(0.6, kStart + absl::Seconds(10)));
   EXPECT_NEAR(admission.cost_per_session(), 0.15, 1e-9);
-  admission.OnLiveSessions(5, kStart + absl::Seconds(12));  // 5 x 0.15 = 0.75 <= 0.8: it was admitted.
-  const absl::Status sixth = admission.Admit(0.62, kStart + absl::Seconds(13));  // 6 x 0.15 = 0.9 > 0.8.
+  admission.OnOpened(kStart + absl::Seconds(10));  // 5 x 0.15 = 0.75 <= 0.8: it was admitted.
+  // The new one is priced before its load shows: 6 x 0.15 = 0.9 > 0.8.
+  const absl::Status sixth = admission.Admit(0.6, kStart + absl::Seconds(11));
   EXPECT_THAT(sixth, StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("no capacity for another live stream")));
   EXPECT_THAT(sixth.message(), HasSubstr("5 live sessions"));
   EXPECT_THAT(sixth.message(), HasSubstr("80% limit"));
-  // One leaves: room again.
-  admission.OnLiveSessions(4, kStart + absl::Seconds(14));
-  PERSONA_EXPECT_OK(admission.Admit(0.6, kStart + absl::Seconds(15)));
+  // One leaves: room again once its load has left the meter's window (the
+  // remaining four at 15 % each) and the readings have shown it.
+  admission.OnClosed(kStart);
+  for (int t = 21; t < 26; ++t) admission.Admit(0.6, kStart + absl::Seconds(t)).IgnoreError();
+  PERSONA_EXPECT_OK(admission.Admit(0.6, kStart + absl::Seconds(26)));
 }
 
-TEST(LiveAdmissionTest, ABurstIsPricedAtTheLearntCostBeforeItsLoadShows) {
-  LiveAdmission admission({0.8, absl::Seconds(10)});
-  admission.OnLiveSessions(2, kStart);
-  PERSONA_EXPECT_OK(admission.Admit(0.4, kStart + absl::Seconds(10)));  // 20 % each.
-  // Sessions open at once: each is priced at 20 % though the meter has not
-  // seen them yet, so the fifth is refused (5 x 0.2 = 1.0).
-  admission.OnLiveSessions(3, kStart + absl::Seconds(10));
-  admission.OnLiveSessions(4, kStart + absl::Seconds(10));
-  EXPECT_THAT(admission.Admit(0.4, kStart + absl::Seconds(10)), StatusIs(absl::StatusCode::kResourceExhausted));
+TEST(LiveAdmissionTest, TheCostFollowsTheLoadAsSessionsBatchBetter) {
+  LiveAdmission admission({0.8}, absl::Seconds(10));
+  for (int i = 0; i < 10; ++i) admission.OnOpened(kStart);
+  PERSONA_EXPECT_OK(admission.Admit(0.5, kStart + absl::Seconds(10)));  // 5 % each.
+  // Batching makes each cheaper as the load grows: the readings bring the
+  // cost down, and with it more sessions fit than the first reading said.
+  for (int reading = 0; reading < 10; ++reading) {
+    PERSONA_EXPECT_OK(admission.Admit(0.3, kStart + absl::Seconds(11 + reading)));
+  }
+  EXPECT_NEAR(admission.cost_per_session(), 0.03, 1e-3);
 }
 
 TEST(LiveAdmissionTest, ZeroTurnsItOff) {
-  LiveAdmission admission({0.0, absl::Seconds(1)});
-  admission.OnLiveSessions(50, kStart);
+  LiveAdmission admission({0.0}, absl::Seconds(1));
+  for (int i = 0; i < 50; ++i) admission.OnOpened(kStart);
   PERSONA_EXPECT_OK(admission.Admit(1.0, kStart + absl::Seconds(5)));
 }
 
