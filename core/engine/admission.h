@@ -1,19 +1,23 @@
 // Admission by measured capacity: whether one more live session fits on the
 // device before the running ones fall behind.
 //
-// LoadMeter adds up the model time the worker spends per traffic class over
-// a sliding window (the busy share: 1 = the device never rests).
-// LiveAdmission turns that into a decision. It learns what one live session
-// costs from the busy share and the live sessions that were open for the
-// whole window (whose load the window shows in full): busy share / their
-// number, an overestimate while younger sessions add part of theirs. It
-// admits a new live session while (open live sessions + 1) x that cost stays
-// within the limit, so a burst of new sessions is priced before their load
-// shows. The cost is measured, not assumed, so it holds for any model,
-// device, batching and mix of profiles the server sees (a mix is priced at
-// its average); until a session has been open for a whole window nothing is
-// known and only --max_sessions bounds admission. Batch (Generate) sessions
-// are not priced: they yield to live ones.
+// LoadMeter adds up, per traffic class over a sliding window, the model time
+// the worker spends and the audio those calls cover: their real-time factor
+// (model seconds per audio second) at the load of the moment, batching gains
+// included. A live stream delivers one second of audio per second, so it
+// keeps the device busy a real-time factor's share of the time.
+// LiveAdmission turns that into a decision: it admits a new live session
+// while the live busy share the meter measured, plus the sessions opened
+// within its window (whose load it does not show in full yet) and the new
+// one at the live real-time factor each, stays within the limit. So the
+// sessions that have run are charged what they cost, batching gains
+// included (the device's load grows slower than the session count), and a
+// burst of new sessions is priced before its load shows. Both figures are
+// measured, not assumed, so they hold for any model, device and mix of
+// profiles the server sees (a mix is priced at its average); until live
+// windows have run nothing is known and only --max_sessions bounds
+// admission. Batch (Generate) sessions are not priced: they yield to live
+// ones.
 //
 // Thread-safe; both classes take explicit times, so tests drive them.
 #ifndef PERSONA_CORE_ENGINE_ADMISSION_H_
@@ -36,17 +40,22 @@ class LoadMeter {
  public:
   explicit LoadMeter(absl::Duration window) : window_(window) {}
 
-  // A model call of `traffic` windows ended at `end`, taking `seconds`.
-  void AddCall(TrafficClass traffic, absl::Time end, double seconds);
+  // A model call of `traffic` windows covering `audio_seconds` of their
+  // streams ended at `end`, taking `seconds`.
+  void AddCall(TrafficClass traffic, absl::Time end, double seconds, double audio_seconds);
   // Share of [now - window, now] spent in `traffic`'s calls (0..1). Calls
   // straddling the window's start count in full: a slight overestimate.
   double BusyShare(TrafficClass traffic, absl::Time now) const;
+  // Model seconds per audio second of `traffic`'s calls in the window; 0
+  // when none ran.
+  double RealtimeFactor(TrafficClass traffic, absl::Time now) const;
   absl::Duration window() const { return window_; }
 
  private:
   struct Call {
     absl::Time end;
     double seconds;
+    double audio_seconds;
     TrafficClass traffic;
   };
   const absl::Duration window_;
@@ -62,18 +71,21 @@ struct AdmissionOptions {
 
 class LiveAdmission {
  public:
-  // `window`: the LoadMeter's, whose readings Admit is given (a session open
-  // this long shows its whole load).
+  // `window`: the LoadMeter's, whose readings Admit is given.
   LiveAdmission(const AdmissionOptions& options, absl::Duration window) : options_(options), window_(window) {}
 
   // A live session opened at `now`; closed (`opened_at` as given to OnOpened).
   void OnOpened(absl::Time now);
   void OnClosed(absl::Time opened_at);
+  // The meter's live readings now: its busy share and real-time factor.
+  struct LiveLoad {
+    double busy_share = 0;
+    double realtime_factor = 0;  // 0: no live window in the window (the last known is kept).
+  };
   // OK when a live session may open now; RESOURCE_EXHAUSTED saying what the
-  // load is otherwise. `live_busy` is the meter's live busy share now; each
-  // call refines the learnt cost.
-  absl::Status Admit(double live_busy, absl::Time now);
-  // What one live session costs, as learnt so far (0: not yet known).
+  // load is otherwise.
+  absl::Status Admit(const LiveLoad& load, absl::Time now);
+  // What one new live session costs, the share of the device (0: not yet known).
   double cost_per_session() const;
 
  private:

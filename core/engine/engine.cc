@@ -91,7 +91,7 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
           absl::StrCat("session limit reached (", options_.max_sessions, " active)"));
     }
     if (live) {
-      PERSONA_RETURN_IF_ERROR(registry_->admission.Admit(worker_->BusyShare(TrafficClass::kLive), opened_at));
+      PERSONA_RETURN_IF_ERROR(registry_->admission.Admit(LiveLoad(), opened_at));
       registry_->admission.OnOpened(opened_at);
     }
     id = registry_->next_id++;
@@ -133,9 +133,13 @@ bool Engine::accepting_sessions() const {
   return registry_->accepting;
 }
 
+LiveAdmission::LiveLoad Engine::LiveLoad() const {
+  return {worker_->BusyShare(TrafficClass::kLive), worker_->RealtimeFactor(TrafficClass::kLive)};
+}
+
 absl::Status Engine::LiveCapacity() const {
   absl::MutexLock lock(&registry_->mu);
-  return registry_->admission.Admit(worker_->BusyShare(TrafficClass::kLive), absl::Now());
+  return registry_->admission.Admit(LiveLoad(), absl::Now());
 }
 
 int Engine::active_sessions() const {

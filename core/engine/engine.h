@@ -72,6 +72,7 @@ class Engine {
 
  private:
   Engine(std::shared_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer);
+  LiveAdmission::LiveLoad LiveLoad() const;
 
   const EngineOptions options_;
   EngineObserver* const observer_;

@@ -67,11 +67,12 @@ absl::Status InferenceWorker::Enqueue(Job job) {
   return absl::OkStatus();
 }
 
-absl::Status InferenceWorker::SubmitWindow(uint64_t owner, TrafficClass traffic, model::WindowRequest request,
+absl::Status InferenceWorker::SubmitWindow(uint64_t owner, WindowClass what, model::WindowRequest request,
                                            WindowCallback done) {
   Job job;
   job.owner = owner;
-  job.traffic = traffic;
+  job.traffic = what.traffic;
+  job.audio_seconds = what.audio_seconds;
   job.request = std::move(request);
   job.window_done = std::move(done);
   return Enqueue(std::move(job));
@@ -215,7 +216,9 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
   auto results = model_->GenerateWindows(requests, &timings);
   const absl::Time end = absl::Now();
   const double compute = absl::ToDoubleSeconds(end - start);
-  load_.AddCall(jobs.front().traffic, end, compute);  // A call serves one class.
+  double audio_seconds = 0;
+  for (const Job& job : jobs) audio_seconds += job.audio_seconds;
+  load_.AddCall(jobs.front().traffic, end, compute, audio_seconds);  // A call serves one class.
   if (observer_ != nullptr) observer_->OnBatch(static_cast<int>(jobs.size()), compute);
   std::vector<absl::StatusOr<model::WindowResult>> outcomes;
   std::vector<JobStats> stats(jobs.size());

@@ -64,6 +64,13 @@ struct JobStats {
   int batch_size = 0;
 };
 
+// What the worker needs to know of a window beyond the request: its class
+// (scheduling) and how much new audio it covers (load accounting).
+struct WindowClass {
+  TrafficClass traffic = TrafficClass::kLive;
+  double audio_seconds = 0;
+};
+
 using WindowCallback = std::function<void(absl::StatusOr<model::WindowResult>, const JobStats&)>;
 using StyleCallback =
     std::function<void(absl::StatusOr<std::shared_ptr<const model::StyleCondition>>)>;
@@ -85,7 +92,7 @@ class InferenceWorker {
 
   // Queues a window of session `owner`. RESOURCE_EXHAUSTED when the queue is
   // full, UNAVAILABLE when stopping; the callback is then never called.
-  absl::Status SubmitWindow(uint64_t owner, TrafficClass traffic, model::WindowRequest request, WindowCallback done);
+  absl::Status SubmitWindow(uint64_t owner, WindowClass what, model::WindowRequest request, WindowCallback done);
   absl::Status SubmitStyle(uint64_t owner, std::vector<model::StyleReference> references, StyleCallback done);
 
   // Drops `owner`'s queued jobs without calling their callbacks. A job already
@@ -93,8 +100,10 @@ class InferenceWorker {
   void CancelOwner(uint64_t owner);
 
   int queue_depth() const;
-  // Share of the last load_window spent in `traffic`'s model calls (0..1).
+  // Over the last load_window: the share spent in `traffic`'s model calls,
+  // and their model seconds per second of audio (0 when none ran).
   double BusyShare(TrafficClass traffic) const { return load_.BusyShare(traffic, absl::Now()); }
+  double RealtimeFactor(TrafficClass traffic) const { return load_.RealtimeFactor(traffic, absl::Now()); }
   const model::ModelConfig& model_config() const { return config_; }
   std::string device() const { return device_; }
   std::string precision() const { return precision_; }
@@ -108,6 +117,7 @@ class InferenceWorker {
     uint64_t owner = 0;
     bool is_style = false;
     TrafficClass traffic = TrafficClass::kLive;
+    double audio_seconds = 0;
     model::WindowRequest request;
     std::vector<model::StyleReference> style_references;
     WindowCallback window_done;

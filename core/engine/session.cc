@@ -303,8 +303,10 @@ absl::Status Session::MaybeSubmitLocked() {
   absl::Status submitted = request.status();
   if (submitted.ok()) {
     std::weak_ptr<Session> weak = self_;
+    // The audio this window adds to the stream (the first: all it covers).
+    const int64_t new_frames = k == 0 ? std::max<int64_t>(0, plan.WindowEnd(0)) : plan.hop_frames;
     submitted = worker_->SubmitWindow(
-        id_, options_.traffic, *std::move(request),
+        id_, {options_.traffic, static_cast<double>(new_frames) / audio::kMotionFrameRateHz}, *std::move(request),
         [weak, k](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
           if (auto session = weak.lock()) session->OnWindowDone(k, std::move(result), stats);
         });

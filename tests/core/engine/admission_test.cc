@@ -13,59 +13,60 @@ using ::testing::HasSubstr;
 
 const absl::Time kStart = absl::FromUnixSeconds(1000);
 
-TEST(LoadMeterTest, BusyShareIsModelTimePerClassOverTheWindow) {
+TEST(LoadMeterTest, BusyShareAndRealtimeFactorPerClassOverTheWindow) {
   LoadMeter meter(absl::Seconds(10));
   for (int i = 1; i <= 10; ++i) {
-    meter.AddCall(TrafficClass::kLive, kStart + absl::Seconds(i), 0.3);
-    meter.AddCall(TrafficClass::kBatch, kStart + absl::Seconds(i), 0.5);
+    meter.AddCall(TrafficClass::kLive, kStart + absl::Seconds(i), 0.3, /*audio_seconds=*/3.0);
+    meter.AddCall(TrafficClass::kBatch, kStart + absl::Seconds(i), 0.5, /*audio_seconds=*/10.0);
   }
-  EXPECT_NEAR(meter.BusyShare(TrafficClass::kLive, kStart + absl::Seconds(10)), 0.3, 1e-9);
-  EXPECT_NEAR(meter.BusyShare(TrafficClass::kBatch, kStart + absl::Seconds(10)), 0.5, 1e-9);
+  const absl::Time now = kStart + absl::Seconds(10);
+  EXPECT_NEAR(meter.BusyShare(TrafficClass::kLive, now), 0.3, 1e-9);
+  EXPECT_NEAR(meter.BusyShare(TrafficClass::kBatch, now), 0.5, 1e-9);
+  EXPECT_NEAR(meter.RealtimeFactor(TrafficClass::kLive, now), 0.1, 1e-9);
+  EXPECT_NEAR(meter.RealtimeFactor(TrafficClass::kBatch, now), 0.05, 1e-9);
   // Calls age out of the window: at 15 s it holds those ending at 5..10 s.
   EXPECT_NEAR(meter.BusyShare(TrafficClass::kLive, kStart + absl::Seconds(15)), 0.18, 1e-9);
   EXPECT_EQ(meter.BusyShare(TrafficClass::kLive, kStart + absl::Seconds(30)), 0.0);
+  EXPECT_EQ(meter.RealtimeFactor(TrafficClass::kLive, kStart + absl::Seconds(30)), 0.0);
 }
 
-TEST(LiveAdmissionTest, AdmitsUntilTheLearntCostOfOneMoreSessionPassesTheLimit) {
+TEST(LiveAdmissionTest, ChargesRunningSessionsTheirMeasuredLoadAndNewOnesTheirPrice) {
   LiveAdmission admission({/*max_live_busy_share=*/0.8}, absl::Seconds(10));
   // Nothing measured yet: admitted (only --max_sessions bounds this).
-  PERSONA_EXPECT_OK(admission.Admit(0.0, kStart));
-  for (int i = 0; i < 4; ++i) admission.OnOpened(kStart);
-  // No session has been open for a whole window: nothing is learnt yet.
-  PERSONA_EXPECT_OK(admission.Admit(0.05, kStart + absl::Seconds(5)));
-  EXPECT_EQ(admission.cost_per_session(), 0.0);
-  // Four sessions open for 10 s keep the model 60 % busy: 15 % each.
-  PERSONA_EXPECT_OK(admission.Admit(0.6, kStart + absl::Seconds(10)));
-  EXPECT_NEAR(admission.cost_per_session(), 0.15, 1e-9);
-  admission.OnOpened(kStart + absl::Seconds(10));  // 5 x 0.15 = 0.75 <= 0.8: it was admitted.
-  // The new one is priced before its load shows: 6 x 0.15 = 0.9 > 0.8.
-  const absl::Status sixth = admission.Admit(0.6, kStart + absl::Seconds(11));
-  EXPECT_THAT(sixth, StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("no capacity for another live stream")));
-  EXPECT_THAT(sixth.message(), HasSubstr("5 live sessions"));
-  EXPECT_THAT(sixth.message(), HasSubstr("80% limit"));
-  // One leaves: room again once its load has left the meter's window (the
-  // remaining four at 15 % each) and the readings have shown it.
-  admission.OnClosed(kStart);
-  for (int t = 21; t < 26; ++t) admission.Admit(0.6, kStart + absl::Seconds(t)).IgnoreError();
-  PERSONA_EXPECT_OK(admission.Admit(0.6, kStart + absl::Seconds(26)));
+  PERSONA_EXPECT_OK(admission.Admit({0.0, 0.0}, kStart));
+  for (int i = 0; i < 20; ++i) admission.OnOpened(kStart);
+  // Twenty sessions for 20 s: the meter shows them all, 60 % busy (batching
+  // makes that less than 20 x the 0.05 each costs alone). One more fits.
+  const absl::Time later = kStart + absl::Seconds(20);
+  PERSONA_EXPECT_OK(admission.Admit({0.6, 0.05}, later));
+  EXPECT_NEAR(admission.cost_per_session(), 0.05, 1e-9);
+  // Three open at once: priced at 5 % each before the meter sees them, so
+  // the fourth of the burst would pass 80 % (0.62 + 4 x 0.05).
+  for (int i = 0; i < 3; ++i) admission.OnOpened(later);
+  const absl::Status fourth = admission.Admit({0.62, 0.05}, later);
+  EXPECT_THAT(fourth, StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("no capacity for another live stream")));
+  EXPECT_THAT(fourth.message(), HasSubstr("23 live sessions keep the model about 77% busy"));
+  EXPECT_THAT(fourth.message(), HasSubstr("80% limit"));
+  // Once the burst's load shows in the meter (here 66 %), the next fits.
+  PERSONA_EXPECT_OK(admission.Admit({0.66, 0.05}, later + absl::Seconds(11)));
+  // A reading of 0 (no live window in the meter's window) keeps the price.
+  EXPECT_THAT(admission.Admit({0.79, 0.0}, later + absl::Seconds(12)), StatusIs(absl::StatusCode::kResourceExhausted));
 }
 
-TEST(LiveAdmissionTest, TheCostFollowsTheLoadAsSessionsBatchBetter) {
+TEST(LiveAdmissionTest, AClosedSessionNoLongerCounts) {
   LiveAdmission admission({0.8}, absl::Seconds(10));
-  for (int i = 0; i < 10; ++i) admission.OnOpened(kStart);
-  PERSONA_EXPECT_OK(admission.Admit(0.5, kStart + absl::Seconds(10)));  // 5 % each.
-  // Batching makes each cheaper as the load grows: the readings bring the
-  // cost down, and with it more sessions fit than the first reading said.
-  for (int reading = 0; reading < 10; ++reading) {
-    PERSONA_EXPECT_OK(admission.Admit(0.3, kStart + absl::Seconds(11 + reading)));
-  }
-  EXPECT_NEAR(admission.cost_per_session(), 0.03, 1e-3);
+  admission.OnOpened(kStart);
+  admission.OnOpened(kStart + absl::Seconds(1));
+  EXPECT_THAT(admission.Admit({0.5, 0.2}, kStart + absl::Seconds(2)),
+              StatusIs(absl::StatusCode::kResourceExhausted));  // 0.5 + 3 x 0.2.
+  admission.OnClosed(kStart + absl::Seconds(1));
+  PERSONA_EXPECT_OK(admission.Admit({0.35, 0.2}, kStart + absl::Seconds(3)));  // 0.35 + 2 x 0.2.
 }
 
 TEST(LiveAdmissionTest, ZeroTurnsItOff) {
-  LiveAdmission admission({0.0}, absl::Seconds(1));
+  LiveAdmission admission({0.0}, absl::Seconds(10));
   for (int i = 0; i < 50; ++i) admission.OnOpened(kStart);
-  PERSONA_EXPECT_OK(admission.Admit(1.0, kStart + absl::Seconds(5)));
+  PERSONA_EXPECT_OK(admission.Admit({1.0, 1.0}, kStart));
 }
 
 }  // namespace

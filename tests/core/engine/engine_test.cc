@@ -587,7 +587,7 @@ std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options,
     model::WindowRequest request;
     request.audio_features.assign(static_cast<size_t>(config.window_frames) * audio::kFrameFeatureDims, 0.0f);
     EXPECT_TRUE(worker
-                    .SubmitWindow(owner, traffic, std::move(request),
+                    .SubmitWindow(owner, {traffic, 3.2}, std::move(request),
                                   [&, owner = owner](absl::StatusOr<model::WindowResult>, const JobStats& stats) {
                                     absl::MutexLock lock(&mu);
                                     // A call's windows call back one after another.
