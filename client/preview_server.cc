@@ -1,5 +1,6 @@
 #include "client/preview_server.h"
 
+#include <arpa/inet.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <openssl/evp.h>
@@ -71,16 +72,32 @@ std::string HeaderValue(const std::string& request, absl::string_view name) {
   return "";
 }
 
+// True for "localhost", an IPv4 literal or a bracketed IPv6 literal, with
+// an optional port.
+bool IsLocalOrLiteralHost(absl::string_view host) {
+  if (absl::StartsWith(host, "[")) {
+    const size_t end = host.find(']');
+    if (end == absl::string_view::npos) return false;
+    in6_addr v6;
+    return inet_pton(AF_INET6, std::string(host.substr(1, end - 1)).c_str(), &v6) == 1;
+  }
+  const std::string name(host.substr(0, host.find(':')));
+  in_addr v4;
+  return absl::EqualsIgnoreCase(name, "localhost") || inet_pton(AF_INET, name.c_str(), &v4) == 1;
+}
+
 }  // namespace
 
 struct PreviewServer::Connection {
   int fd = -1;
-  absl::Time deadline;      // For a plain request; viewers have none.
+  absl::Time deadline;      // For a plain request and a closing viewer; open viewers have none.
+  bool read_closed = false; // The peer sent EOF; what is queued still goes out.
   std::string request;      // Until it is complete.
   std::string out;          // Bytes to send.
   size_t sent = 0;
   bool viewer = false;      // Upgraded to the WebSocket.
   bool close_after_send = false;
+  bool closing = false;     // A viewer past its close frame, on its deadline.
   std::string inbound;      // A viewer's frames to us (only close and ping matter).
 
   size_t backlog() const { return out.size() - sent; }
@@ -166,14 +183,18 @@ void PreviewServer::Serve() {
     fds.assign({{listen_fd_, POLLIN, 0}, {wake_pipe_[0], POLLIN, 0}});
     absl::Time next_deadline = absl::InfiniteFuture();
     for (const Connection& c : open) {
-      fds.push_back({c.fd, static_cast<short>(POLLIN | (c.backlog() > 0 ? POLLOUT : 0)), 0});
-      if (!c.viewer) next_deadline = std::min(next_deadline, c.deadline);
+      fds.push_back({c.fd, static_cast<short>((c.read_closed ? 0 : POLLIN) | (c.backlog() > 0 ? POLLOUT : 0)), 0});
+      if (!c.viewer || c.close_after_send) next_deadline = std::min(next_deadline, c.deadline);
     }
     const int timeout_ms = next_deadline == absl::InfiniteFuture()
                                ? -1
                                : static_cast<int>(std::clamp<int64_t>(
                                      absl::ToInt64Milliseconds(next_deadline - absl::Now()) + 1, 0, 60000));
-    if (poll(fds.data(), fds.size(), timeout_ms) < 0 && errno != EINTR) break;
+    if (poll(fds.data(), fds.size(), timeout_ms) < 0 && errno != EINTR) {
+      absl::MutexLock lock(&mu_);
+      stopping_ = true;  // Publish stops queueing for a thread that is gone.
+      break;
+    }
 
     std::vector<std::string> messages;
     bool finished = false;
@@ -190,16 +211,22 @@ void PreviewServer::Serve() {
     std::vector<Connection> still_open;
     for (size_t i = 0; i < open.size(); ++i) {
       Connection& c = open[i];
-      bool keep = c.viewer || now < c.deadline;
+      bool keep = (c.viewer && !c.close_after_send) || now < c.deadline;
       const short events = fds[i + 2].revents;
       if (keep && (events & POLLIN)) keep = OnReadable(c);
       const bool was_open_viewer = c.viewer && !c.close_after_send;
       if (keep && was_open_viewer) {
         for (const std::string& message : messages) c.out += message;
-        if (finished && !finish_sent) {
+        // After the last frame every viewer, a late one too, gets a close.
+        if (finished || finish_sent) {
           c.out += CloseFrame();
           c.close_after_send = true;
         }
+      }
+      // A closing viewer gets a few seconds to take its last bytes.
+      if (keep && c.viewer && c.close_after_send && !c.closing) {
+        c.closing = true;
+        c.deadline = now + kRequestDeadline;
       }
       if (keep && c.backlog() > 0) keep = OnWritable(c);
       // A viewer this far behind (what its socket would not take) would only
@@ -217,10 +244,16 @@ void PreviewServer::Serve() {
     if (fds[0].revents & POLLIN) {
       while (true) {
         const int fd = accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
-        if (fd < 0) break;
+        if (fd < 0) {
+          // Out of descriptors: the listener stays readable; do not spin.
+          if (errno == EMFILE || errno == ENFILE) absl::SleepFor(absl::Milliseconds(50));
+          break;
+        }
         if (static_cast<int>(open.size()) >= options_.max_connections) {
-          // Make room by dropping the oldest plain request; viewers stay.
-          auto oldest = std::find_if(open.begin(), open.end(), [](const Connection& c) { return !c.viewer; });
+          // Make room by dropping the oldest plain request or closing
+          // viewer; open viewers stay.
+          auto oldest = std::find_if(open.begin(), open.end(),
+                                     [](const Connection& c) { return !c.viewer || c.close_after_send; });
           if (oldest == open.end()) {
             close(fd);
             continue;
@@ -247,7 +280,11 @@ bool PreviewServer::OnReadable(Connection& c) {
   char buffer[4096];
   while (true) {
     const ssize_t n = recv(c.fd, buffer, sizeof(buffer), 0);
-    if (n == 0) return false;
+    if (n == 0) {
+      // Half-closed: an answered request still gets its answer.
+      c.read_closed = true;
+      return c.backlog() > 0;
+    }
     if (n < 0) return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR;
     if (!c.viewer) {
       if (!c.out.empty()) continue;  // Answered already; ignore what follows.
@@ -275,7 +312,9 @@ bool PreviewServer::OnReadable(Connection& c) {
         for (size_t k = 0; k < extra; ++k) length = (length << 8) | static_cast<uint8_t>(c.inbound[2 + k]);
         header += extra;
       }
-      if (length > kMaxInboundFrameBytes) return false;
+      // Browsers mask every frame (RFC 6455, 5.1), and control frames are
+      // at most 125 bytes (5.5); anything else is not our page.
+      if (!masked || length > kMaxInboundFrameBytes || (opcode >= 0x8 && length > 125)) return false;
       const size_t mask_at = header;
       header += masked ? 4 : 0;
       if (c.inbound.size() < header + length) break;
@@ -296,7 +335,15 @@ bool PreviewServer::OnReadable(Connection& c) {
 bool PreviewServer::OnWritable(Connection& c) {
   while (c.sent < c.out.size()) {
     const ssize_t n = send(c.fd, c.out.data() + c.sent, c.out.size() - c.sent, MSG_NOSIGNAL);
-    if (n < 0) return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR;
+    if (n < 0) {
+      // What went out is dropped from the buffer, so it holds the backlog
+      // only, even for a viewer that never quite catches up.
+      if (c.sent > (64 << 10)) {
+        c.out.erase(0, c.sent);
+        c.sent = 0;
+      }
+      return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR;
+    }
     c.sent += static_cast<size_t>(n);
   }
   c.out.clear();
@@ -320,6 +367,13 @@ std::string PreviewServer::Respond(const std::string& request, Connection& c) {
     const std::string key = HeaderValue(request, "sec-websocket-key");
     if (key.empty() || !absl::EqualsIgnoreCase(HeaderValue(request, "upgrade"), "websocket")) {
       return HttpResponse(426, "Upgrade Required", "text/plain", "/frames is a WebSocket\n");
+    }
+    // Browsers let any page open a WebSocket anywhere: only the page this
+    // server served (same origin), reached by IP or localhost (not a name
+    // an attacker's DNS could point here), may watch.
+    const std::string host = HeaderValue(request, "host"), origin = HeaderValue(request, "origin");
+    if (!IsLocalOrLiteralHost(host) || (!origin.empty() && origin != absl::StrCat("http://", host))) {
+      return HttpResponse(403, "Forbidden", "text/plain", "only the preview page itself may watch\n");
     }
     {
       absl::MutexLock lock(&mu_);

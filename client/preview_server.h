@@ -12,6 +12,10 @@
 //                    positions in metres, from the frame at which the
 //                    viewer joined
 //
+// Only the page it serves may watch: a WebSocket whose Origin is another
+// site's, or whose Host is a DNS name (DNS rebinding) rather than an IP
+// literal or localhost, gets 403.
+//
 // Bounded: at most `max_viewers` WebSockets and `max_connections` sockets
 // in all (the oldest plain request is dropped for a newcomer); a viewer that
 // falls `max_backlog_bytes` behind is disconnected rather than buffered;

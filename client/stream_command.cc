@@ -8,6 +8,7 @@
 #include <cstring>
 #include <thread>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/flags/flag.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -234,10 +235,11 @@ int RunStream() {
   }
   writer.join();
   const grpc::Status status = stream->Finish();
-  if (preview != nullptr) {
-    preview->Finish();
-    absl::SleepFor(absl::Seconds(absl::GetFlag(FLAGS_preview_linger_seconds)));
-  }
+  if (preview != nullptr) preview->Finish();
+  // The preview lingers only once the result is on disk: this runs at return.
+  absl::Cleanup linger = [&preview] {
+    if (preview != nullptr) absl::SleepFor(absl::Seconds(absl::GetFlag(FLAGS_preview_linger_seconds)));
+  };
   const double wall = absl::ToDoubleSeconds(absl::Now() - start);
   if (!status.ok()) {
     std::fprintf(stderr, "stream failed: %s: %s\n", absl::StatusCodeToString(static_cast<absl::StatusCode>(

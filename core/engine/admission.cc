@@ -1,7 +1,6 @@
 #include "core/engine/admission.h"
 
 #include <algorithm>
-#include <iterator>
 
 #include "absl/strings/str_format.h"
 
@@ -46,10 +45,16 @@ void LiveAdmission::OnClosed(absl::Time opened_at) {
 absl::Status LiveAdmission::Admit(const LiveLoad& load, absl::Time now) {
   absl::MutexLock lock(&mu_);
   if (load.realtime_factor > 0) cost_per_session_ = load.realtime_factor;
-  if (options_.max_live_busy_share <= 0 || cost_per_session_ <= 0) return absl::OkStatus();
-  // Sessions younger than the window have not shown their whole load yet.
-  const int recent = static_cast<int>(std::distance(opened_.upper_bound(now - window_), opened_.end()));
-  const double predicted = load.busy_share + (recent + 1) * cost_per_session_;
+  // With no live stream open the device can always take one: a price learnt
+  // earlier must never lock live streams out for good.
+  if (opened_.empty() || options_.max_live_busy_share <= 0 || cost_per_session_ <= 0) return absl::OkStatus();
+  // Sessions younger than the window have shown only part of their load:
+  // charge them the rest (a session opened `age` ago, 1 - age / window).
+  double unseen = 0;
+  for (auto it = opened_.upper_bound(now - window_); it != opened_.end(); ++it) {
+    unseen += std::clamp(1.0 - absl::ToDoubleSeconds(now - *it) / absl::ToDoubleSeconds(window_), 0.0, 1.0);
+  }
+  const double predicted = load.busy_share + (unseen + 1) * cost_per_session_;
   if (predicted <= options_.max_live_busy_share) return absl::OkStatus();
   return absl::ResourceExhaustedError(absl::StrFormat(
       "no capacity for another live stream: %d live sessions keep the model about %.0f%% busy, one more (%.1f%%) "

@@ -7,9 +7,11 @@
 // included. A live stream delivers one second of audio per second, so it
 // keeps the device busy a real-time factor's share of the time.
 // LiveAdmission turns that into a decision: it admits a new live session
-// while the live busy share the meter measured, plus the sessions opened
-// within its window (whose load it does not show in full yet) and the new
-// one at the live real-time factor each, stays within the limit. So the
+// while the live busy share the meter measured, plus what it does not show
+// yet of the sessions opened within its window (a session opened `age` ago:
+// 1 - age / window of its price) and the new one, priced at the live
+// real-time factor, stays within the limit. With no live session open one
+// is always admitted. So the
 // sessions that have run are charged what they cost, batching gains
 // included (the device's load grows slower than the session count), and a
 // burst of new sessions is priced before its load shows. Both figures are

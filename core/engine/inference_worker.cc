@@ -7,6 +7,13 @@
 #include "absl/time/clock.h"
 
 namespace persona::engine {
+namespace {
+
+// Live streams count as running for this long after their last window:
+// longer than any built-in profile's hop (quality: 3.2 s).
+constexpr absl::Duration kLiveActivityWindow = absl::Seconds(5);
+
+}  // namespace
 
 InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, const WorkerOptions& options,
                                  EngineObserver* observer)
@@ -78,10 +85,11 @@ absl::Status InferenceWorker::SubmitWindow(uint64_t owner, WindowClass what, mod
   return Enqueue(std::move(job));
 }
 
-absl::Status InferenceWorker::SubmitStyle(uint64_t owner, std::vector<model::StyleReference> references,
-                                          StyleCallback done) {
+absl::Status InferenceWorker::SubmitStyle(uint64_t owner, TrafficClass traffic,
+                                          std::vector<model::StyleReference> references, StyleCallback done) {
   Job job;
   job.owner = owner;
+  job.traffic = traffic;
   job.is_style = true;
   job.style_references = std::move(references);
   job.style_done = std::move(done);
@@ -108,7 +116,7 @@ int InferenceWorker::queue_depth() const {
 std::deque<InferenceWorker::Job>::iterator InferenceWorker::NextLocked(absl::Time now) {
   auto oldest_batch = queue_.end();
   for (auto it = queue_.begin(); it != queue_.end(); ++it) {
-    if (it->is_style || it->traffic == TrafficClass::kLive || now - it->enqueued >= options_.max_batch_wait) {
+    if (it->traffic == TrafficClass::kLive || now - it->enqueued >= options_.max_batch_wait) {
       return it;
     }
     if (oldest_batch == queue_.end()) oldest_batch = it;
@@ -157,7 +165,7 @@ void InferenceWorker::Run() {
         if (head->is_style) continue;
         const BatchKey key(*head);
         const bool beside_live =
-            key.traffic == TrafficClass::kBatch && absl::Now() - last_live_enqueued_ < absl::Seconds(1);
+            key.traffic == TrafficClass::kBatch && absl::Now() - last_live_enqueued_ < kLiveActivityWindow;
         const int limit = beside_live ? std::min(options_.max_batch_size, options_.max_batch_size_beside_live)
                                       : options_.max_batch_size;
         for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < limit;) {

@@ -49,9 +49,10 @@ struct WorkerOptions {
   int style_cache_entries = 16;
   // A queued batch window this old is served in turn with the live ones.
   absl::Duration max_batch_wait = absl::Seconds(10);
-  // While live streams are running (a live window queued in the last
-  // second), batch calls take at most this many windows: a live window that
-  // arrives during a batch call waits for the whole call.
+  // While live streams are running (a live window queued in the last 5 s,
+  // more than the quality profile's 3.2 s hop), batch calls take at most
+  // this many windows: a live window that arrives during a batch call waits
+  // for the whole call.
   int max_batch_size_beside_live = 1;
   // The window over which the worker's busy share is measured (admission).
   absl::Duration load_window = absl::Seconds(10);
@@ -93,7 +94,9 @@ class InferenceWorker {
   // Queues a window of session `owner`. RESOURCE_EXHAUSTED when the queue is
   // full, UNAVAILABLE when stopping; the callback is then never called.
   absl::Status SubmitWindow(uint64_t owner, WindowClass what, model::WindowRequest request, WindowCallback done);
-  absl::Status SubmitStyle(uint64_t owner, std::vector<model::StyleReference> references, StyleCallback done);
+  // A style encoding is scheduled in its session's class, like its windows.
+  absl::Status SubmitStyle(uint64_t owner, TrafficClass traffic, std::vector<model::StyleReference> references,
+                           StyleCallback done);
 
   // Drops `owner`'s queued jobs without calling their callbacks. A job already
   // in the model still calls back (the owner ignores it).
@@ -130,9 +133,9 @@ class InferenceWorker {
   absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyles(
       const std::vector<model::StyleReference>& references);
   void Run();
-  // The job the next call serves: the oldest style job or live window (or
-  // batch window past max_batch_wait), else the oldest batch window; end()
-  // when the queue is empty.
+  // The job the next call serves: the oldest live job (window or style
+  // encoding) or batch job past max_batch_wait, else the oldest batch job;
+  // end() when the queue is empty.
   std::deque<Job>::iterator NextLocked(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // What windows may share a model call: one class, one decoding setup.
   struct BatchKey {

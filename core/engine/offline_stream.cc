@@ -113,6 +113,9 @@ absl::StatusOr<std::vector<std::vector<OutputFrame>>> RunOfflineStreams(Engine& 
     options.style_references = streams[i].style_references;
     options.profile = streams[i].profile;
     options.seed = streams[i].seed;
+    // Whole signals as fast as the model goes: batch work, not a live
+    // stream (admission by live capacity would refuse it).
+    options.traffic = TrafficClass::kBatch;
     running[i].sink = std::make_shared<CollectingSink>(wakeups);
     PERSONA_ASSIGN_OR_RETURN(running[i].session, engine.OpenSession(std::move(options), running[i].sink));
     if (!streams[i].words.empty()) PERSONA_RETURN_IF_ERROR(running[i].session->AddWords(streams[i].words));

@@ -59,9 +59,10 @@ absl::Status Session::Start(std::weak_ptr<Session> self) {
   if (!options_.style_references.empty()) {
     style_ready_ = false;
     std::weak_ptr<Session> weak = self_;
-    PERSONA_RETURN_IF_ERROR(worker_->SubmitStyle(id_, options_.style_references, [weak](auto style) {
-      if (auto session = weak.lock()) session->OnStyleEncoded(std::move(style));
-    }));
+    PERSONA_RETURN_IF_ERROR(
+        worker_->SubmitStyle(id_, options_.traffic, options_.style_references, [weak](auto style) {
+          if (auto session = weak.lock()) session->OnStyleEncoded(std::move(style));
+        }));
   }
   return absl::OkStatus();
 }

@@ -69,7 +69,11 @@ void AppendOffset(std::string* out, const float* offset_m) {
 void AppendJoint(std::string* out, int joint, int depth, const SmplxSkeleton& skeleton,
                  const std::vector<std::vector<int>>& children) {
   const std::string indent(2 * depth, ' ');
-  const float* offset = &skeleton.offsets()[3 * joint];
+  // The root's OFFSET is zero and its position channels give the pelvis's
+  // world position: readers differ on whether they add the root's OFFSET
+  // to them, and so every reader puts the body at the same height.
+  static constexpr float kZero[3] = {0, 0, 0};
+  const float* offset = depth == 0 ? kZero : &skeleton.offsets()[3 * joint];
   absl::StrAppend(out, indent, depth == 0 ? "ROOT " : "JOINT ", JointName(joint), "\n", indent, "{\n", indent,
                   "  ");
   AppendOffset(out, offset);
@@ -112,8 +116,9 @@ absl::StatusOr<std::string> MotionClipToBvh(const MotionClip& clip, const SmplxS
   std::vector<Euler> previous(kNumJoints);
   for (int t = 0; t < clip.num_frames; ++t) {
     const double* trans = &clip.trans[3 * static_cast<size_t>(t)];
-    absl::StrAppendFormat(&out, "%.6f %.6f %.6f", trans[0] * kCentimetresPerMetre, trans[1] * kCentimetresPerMetre,
-                          trans[2] * kCentimetresPerMetre);
+    const float* pelvis = &skeleton.rest_joints()[0];
+    absl::StrAppendFormat(&out, "%.6f %.6f %.6f", (pelvis[0] + trans[0]) * kCentimetresPerMetre,
+                          (pelvis[1] + trans[1]) * kCentimetresPerMetre, (pelvis[2] + trans[2]) * kCentimetresPerMetre);
     for (int joint : file_order) {
       const float* pose = &clip.poses[static_cast<size_t>(t) * kPoseDims + 3 * joint];
       const double axis_angle[3] = {pose[0], pose[1], pose[2]};

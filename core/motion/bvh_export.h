@@ -5,9 +5,10 @@
 // bone offsets from `skeleton` (the project's approximate adult: the betas
 // are not applied, see skeleton.h), in CENTIMETRES (the unit of most mocap
 // BVH, BEAT's and ZEGGS' included; import with scale 0.01 for metres), y up,
-// z forward. The root (pelvis) has six channels, Xposition Yposition
-// Zposition Zrotation Yrotation Xrotation, every other joint the three
-// rotations in that order (R = Rz Ry Rx, degrees). Leaves end in an End Site.
+// z forward. The root (pelvis) has a zero OFFSET and six channels, its world
+// position (rest height plus the clip's trans) then Zrotation Yrotation
+// Xrotation; every other joint the three rotations in that order
+// (R = Rz Ry Rx, degrees). Leaves end in an End Site.
 // Every modelled joint is written, fingers, jaw and eyes included; the 100
 // FLAME expressions have no skeleton and are not (the npz keeps them).
 // Euler angles are unwrapped frame to frame, so interpolating players never

@@ -14,6 +14,7 @@
 #include "core/data/bvh.h"
 #include "core/motion/gltf_export.h"
 #include "core/motion/motion_clip.h"
+#include "core/motion/skeleton.h"
 #include "core/util/file_io.h"
 #include "nlohmann/json.hpp"
 #include "tests/testing/bvh_rig.h"
@@ -203,7 +204,8 @@ TEST_F(ClientTest, StreamAndGenerateWriteBvhAndGlbByExtension) {
   absl::StatusOr<motion::MotionClip> npz = motion::ReadBeat2Npz(dir_ + "/a.npz");
   ASSERT_TRUE(npz.ok()) << npz.status();
   ASSERT_EQ(npz->num_frames, 90);
-  // The same seed's motion: the BVH's root path is the npz's, in centimetres.
+  // The same seed's motion: the BVH's root is the npz's pelvis path, in
+  // centimetres (rest height plus trans).
   absl::StatusOr<std::string> bvh_text = ReadFileToString(dir_ + "/a.bvh");
   ASSERT_TRUE(bvh_text.ok()) << bvh_text.status();
   absl::StatusOr<data::BvhMotion> bvh = data::ParseBvh(*bvh_text, "a.bvh");
@@ -212,7 +214,8 @@ TEST_F(ClientTest, StreamAndGenerateWriteBvhAndGlbByExtension) {
   ASSERT_EQ(bvh->num_frames, 90);
   for (int t = 0; t < bvh->num_frames; ++t) {
     for (int k = 0; k < 3; ++k) {
-      ASSERT_NEAR(bvh->values[t * bvh->channels_per_frame + k], 100.0 * npz->trans[3 * t + k], 1e-3) << t;
+      const double pelvis = motion::SmplxSkeleton::Default().rest_joints()[k];
+      ASSERT_NEAR(bvh->values[t * bvh->channels_per_frame + k], 100.0 * (pelvis + npz->trans[3 * t + k]), 1e-3) << t;
     }
   }
   absl::StatusOr<std::string> glb = ReadFileToString(dir_ + "/a.glb");

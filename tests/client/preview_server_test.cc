@@ -12,6 +12,7 @@
 #include <thread>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "client/preview_assets.h"
 #include "core/motion/smplx_layout.h"
@@ -31,15 +32,19 @@ std::unique_ptr<PreviewServer> StartServer(const PreviewServerOptions& options =
   return server.ok() ? *std::move(server) : nullptr;
 }
 
-// Opens a WebSocket to /frames; returns the socket and the handshake reply.
-int OpenViewer(int port, std::string* reply) {
+// Opens a WebSocket to /frames as the page would (Host and Origin this
+// server; `host`/`origin` override them); returns the socket and the reply.
+int OpenViewer(int port, std::string* reply, std::string host = "", std::string origin = "") {
   absl::StatusOr<int> fd = testing::ConnectTcp("127.0.0.1", port);
   EXPECT_TRUE(fd.ok()) << fd.status();
   if (!fd.ok()) return -1;
+  if (host.empty()) host = absl::StrCat("127.0.0.1:", port);
+  if (origin.empty()) origin = absl::StrCat("http://", host);
   // The key and its accept value are RFC 6455's own example (section 1.3).
-  EXPECT_TRUE(testing::SendBytes(*fd, "GET /frames HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\n"
-                                      "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                                      "Sec-WebSocket-Version: 13\r\n\r\n")
+  EXPECT_TRUE(testing::SendBytes(*fd, absl::StrCat("GET /frames HTTP/1.1\r\nHost: ", host, "\r\nOrigin: ", origin,
+                                                   "\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                                                   "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                                                   "Sec-WebSocket-Version: 13\r\n\r\n"))
                   .ok());
   reply->clear();
   char c;
@@ -164,6 +169,39 @@ TEST(PreviewServerTest, ViewersBeyondTheLimitAreTurnedAwayAndASlowOneIsDropped) 
   reader.join();
   EXPECT_EQ(server->viewers(), 1);
   close(third);
+}
+
+TEST(PreviewServerTest, OnlyThePreviewPageItselfMayWatch) {
+  PERSONA_REQUIRE_PREVIEW();
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  std::string reply;
+  // Another site's page (browsers let it open WebSockets anywhere).
+  close(OpenViewer(server->port(), &reply, "", "https://elsewhere.example"));
+  EXPECT_NE(reply.find("HTTP/1.1 403"), std::string::npos) << reply;
+  // A name an attacker's DNS could point at this address.
+  const std::string rebound = absl::StrCat("elsewhere.example:", server->port());
+  close(OpenViewer(server->port(), &reply, rebound, "http://" + rebound));
+  EXPECT_NE(reply.find("HTTP/1.1 403"), std::string::npos) << reply;
+  const std::string local = absl::StrCat("localhost:", server->port());
+  const int viewer = OpenViewer(server->port(), &reply, local, "http://" + local);
+  EXPECT_NE(reply.find("HTTP/1.1 101"), std::string::npos) << reply;
+  close(viewer);
+}
+
+TEST(PreviewServerTest, AViewerJoiningAfterTheEndGetsAClose) {
+  PERSONA_REQUIRE_PREVIEW();
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  server->Finish();
+  absl::SleepFor(absl::Milliseconds(50));
+  std::string reply;
+  const int fd = OpenViewer(server->port(), &reply);
+  EXPECT_NE(reply.find("HTTP/1.1 101"), std::string::npos) << reply;
+  const std::string close_frame = ReadBytes(fd, 4);
+  ASSERT_EQ(close_frame.size(), 4u);
+  EXPECT_EQ(static_cast<uint8_t>(close_frame[0]), 0x88) << "close";
+  close(fd);
 }
 
 TEST(PreviewServerTest, ABadAddressIsNamed) {

@@ -220,6 +220,8 @@ absl::Status RunSessionsBench(const SessionsBenchOptions& options) {
   engine_options.worker.max_batch_size = options.max_batch_size;
   engine_options.worker.max_queue_delay = absl::Microseconds(options.max_queue_delay_ms * 1000);
   engine_options.worker.max_queued_jobs = 4 * engine_options.max_sessions;
+  // The benchmark measures the raw capacity: no admission in its way.
+  engine_options.admission.max_live_busy_share = 0;
   PERSONA_ASSIGN_OR_RETURN(auto engine, engine::Engine::Create(std::move(gesture_model), engine_options, &observer));
 
   std::vector<int> counts;

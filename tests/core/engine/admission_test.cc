@@ -56,11 +56,26 @@ TEST(LiveAdmissionTest, ChargesRunningSessionsTheirMeasuredLoadAndNewOnesTheirPr
 TEST(LiveAdmissionTest, AClosedSessionNoLongerCounts) {
   LiveAdmission admission({0.8}, absl::Seconds(10));
   admission.OnOpened(kStart);
-  admission.OnOpened(kStart + absl::Seconds(1));
-  EXPECT_THAT(admission.Admit({0.5, 0.2}, kStart + absl::Seconds(2)),
-              StatusIs(absl::StatusCode::kResourceExhausted));  // 0.5 + 3 x 0.2.
-  admission.OnClosed(kStart + absl::Seconds(1));
-  PERSONA_EXPECT_OK(admission.Admit({0.35, 0.2}, kStart + absl::Seconds(3)));  // 0.35 + 2 x 0.2.
+  admission.OnOpened(kStart + absl::Seconds(10));
+  // The first shows in full; the second, opened just now, not at all.
+  EXPECT_THAT(admission.Admit({0.5, 0.2}, kStart + absl::Seconds(10)),
+              StatusIs(absl::StatusCode::kResourceExhausted));  // 0.5 + (1 + 1) x 0.2.
+  admission.OnClosed(kStart + absl::Seconds(10));
+  PERSONA_EXPECT_OK(admission.Admit({0.5, 0.2}, kStart + absl::Seconds(10)));  // 0.5 + 1 x 0.2.
+  // Half the window later a new session's load counts half in the price.
+  admission.OnOpened(kStart + absl::Seconds(10));
+  PERSONA_EXPECT_OK(admission.Admit({0.4, 0.2}, kStart + absl::Seconds(15)));  // 0.4 + 0.5 x 0.2 + 0.2.
+}
+
+TEST(LiveAdmissionTest, AnIdleDeviceAlwaysTakesALiveStream) {
+  // One stream once cost more than the limit (a slow device, a low limit):
+  // with none open the next is still admitted, never locked out.
+  LiveAdmission admission({0.3}, absl::Seconds(10));
+  admission.OnOpened(kStart);
+  EXPECT_THAT(admission.Admit({0.85, 0.85}, kStart + absl::Seconds(20)),
+              StatusIs(absl::StatusCode::kResourceExhausted));
+  admission.OnClosed(kStart);
+  PERSONA_EXPECT_OK(admission.Admit({0.0, 0.0}, kStart + absl::Seconds(40)));
 }
 
 TEST(LiveAdmissionTest, ZeroTurnsItOff) {

@@ -554,11 +554,13 @@ TEST(InferenceWorkerTest, AFullQueueRefusesWorkWithResourceExhausted) {
   std::atomic<int> done{0};
   auto count = [&](auto) { ++done; };
   const std::vector<model::StyleReference> references = {{motion::ZeroMotionClip(60)}};
-  ASSERT_TRUE(worker.SubmitStyle(1, references, count).ok());  // Taken by the worker, held at the gate ...
+  // Taken by the worker, held at the gate; the second waits; the third is
+  // over the bound.
+  ASSERT_TRUE(worker.SubmitStyle(1, TrafficClass::kLive, references, count).ok());
   const absl::Time deadline = absl::Now() + absl::Seconds(30);
   while (worker.queue_depth() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
-  ASSERT_TRUE(worker.SubmitStyle(2, references, count).ok());  // ... this one waits ...
-  EXPECT_THAT(worker.SubmitStyle(3, references, count),        // ... and this one is over the bound.
+  ASSERT_TRUE(worker.SubmitStyle(2, TrafficClass::kLive, references, count).ok());
+  EXPECT_THAT(worker.SubmitStyle(3, TrafficClass::kLive, references, count),
               StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue full")));
   EXPECT_EQ(worker.queue_depth(), 1) << "the queue never grows past its bound";
   OpenGate(style_gate);
@@ -579,7 +581,8 @@ std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options,
   std::vector<std::vector<uint64_t>> calls;  // Built from the callbacks, which run per call in order.
   int done = 0;
   const std::vector<model::StyleReference> references = {{motion::ZeroMotionClip(60)}};
-  EXPECT_TRUE(worker.SubmitStyle(99, references, [](auto) {}).ok());  // Holds the worker at the gate.
+  // Holds the worker at the gate.
+  EXPECT_TRUE(worker.SubmitStyle(99, TrafficClass::kLive, references, [](auto) {}).ok());
   const absl::Time deadline = absl::Now() + absl::Seconds(30);
   while (worker.queue_depth() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
   const model::ModelConfig config = FakeGestureModel().config();

@@ -77,8 +77,8 @@ void ExpectBvhMatchesClip(const data::BvhMotion& bvh, const MotionClip& clip) {
     const int parent = bvh.joints[b].parent;
     EXPECT_EQ(parent < 0 ? -1 : smplx_of[parent], JointParent(smplx_of[b])) << bvh.joints[b].name;
     for (int k = 0; k < 3; ++k) {
-      EXPECT_NEAR(bvh.joints[b].offset[k], 100.0 * skeleton.offsets()[3 * smplx_of[b] + k], 1e-4)
-          << bvh.joints[b].name << " offset (cm)";
+      const double expected = parent < 0 ? 0.0 : 100.0 * skeleton.offsets()[3 * smplx_of[b] + k];
+      EXPECT_NEAR(bvh.joints[b].offset[k], expected, 1e-4) << bvh.joints[b].name << " offset (cm)";
     }
   }
   double worst_rad = 0, worst_cm = 0;
@@ -95,7 +95,9 @@ void ExpectBvhMatchesClip(const data::BvhMotion& bvh, const MotionClip& clip) {
     const data::BvhChannel axes[3] = {data::BvhChannel::kXposition, data::BvhChannel::kYposition,
                                       data::BvhChannel::kZposition};
     for (int k = 0; k < 3; ++k) {
-      worst_cm = std::max(worst_cm, std::abs(PositionChannel(bvh, root, t, axes[k]) - 100.0 * clip.trans[3 * t + k]));
+      // The root channels are the pelvis's world position.
+      const double expected = 100.0 * (skeleton.rest_joints()[k] + clip.trans[3 * t + k]);
+      worst_cm = std::max(worst_cm, std::abs(PositionChannel(bvh, root, t, axes[k]) - expected));
     }
   }
   EXPECT_LT(worst_rad, 1e-4) << "largest joint rotation error";
