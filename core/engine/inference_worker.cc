@@ -124,6 +124,12 @@ std::deque<InferenceWorker::Job>::iterator InferenceWorker::NextLocked(absl::Tim
   return oldest_batch;
 }
 
+int InferenceWorker::BatchLimitLocked(const BatchKey& key) const {
+  const bool beside_live =
+      key.traffic == TrafficClass::kBatch && absl::Now() - last_live_enqueued_ < kLiveActivityWindow;
+  return beside_live ? std::min(options_.max_batch_size, options_.max_batch_size_beside_live) : options_.max_batch_size;
+}
+
 int InferenceWorker::CountBatchableLocked(const BatchKey& key) const {
   int count = 0;
   for (const Job& job : queue_) count += key.Matches(job) ? 1 : 0;
@@ -154,7 +160,8 @@ void InferenceWorker::Run() {
                 +[](InferenceWorker* w) ABSL_EXCLUSIVE_LOCKS_REQUIRED(w->mu_) {
                   if (w->stopping_ || w->queue_.empty()) return true;
                   const auto next = w->NextLocked(absl::Now());
-                  return next->is_style || w->CountBatchableLocked(BatchKey(*next)) >= w->options_.max_batch_size;
+                  const BatchKey key(*next);
+                  return next->is_style || w->CountBatchableLocked(key) >= w->BatchLimitLocked(key);
                 },
                 this),
             deadline);
@@ -164,10 +171,7 @@ void InferenceWorker::Run() {
         head = NextLocked(absl::Now());
         if (head->is_style) continue;
         const BatchKey key(*head);
-        const bool beside_live =
-            key.traffic == TrafficClass::kBatch && absl::Now() - last_live_enqueued_ < kLiveActivityWindow;
-        const int limit = beside_live ? std::min(options_.max_batch_size, options_.max_batch_size_beside_live)
-                                      : options_.max_batch_size;
+        const int limit = BatchLimitLocked(key);
         for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < limit;) {
           if (key.Matches(*it)) {
             batch.push_back(std::move(*it));

@@ -147,6 +147,9 @@ class InferenceWorker {
     }
   };
   int CountBatchableLocked(const BatchKey& key) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Windows one call of `key` may take (fewer for batch beside live), which
+  // is also what waiting for a fuller batch waits for.
+  int BatchLimitLocked(const BatchKey& key) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void RunWindows(std::vector<Job> jobs);
 
   const std::unique_ptr<model::GestureModel> model_;
