@@ -1,6 +1,7 @@
 #include "client/client_common.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <utility>
 
@@ -54,6 +55,15 @@ absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel() {
     PERSONA_ASSIGN_OR_RETURN(ssl.pem_private_key, ReadFileToString(absl::GetFlag(FLAGS_tls_key)));
   }
   return grpc::CreateCustomChannel(absl::GetFlag(FLAGS_server), grpc::SslCredentials(ssl), args);
+}
+
+std::shared_ptr<grpc::Channel> MakeChannelOrReport() {
+  auto channel = MakeChannel();
+  if (!channel.ok()) {
+    std::fprintf(stderr, "%s\n", channel.status().ToString().c_str());
+    return nullptr;
+  }
+  return *std::move(channel);
 }
 
 std::chrono::system_clock::time_point UnaryDeadline() {

@@ -19,6 +19,10 @@ namespace persona::client {
 // and --tls_key) are given.
 absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel();
 
+// MakeChannel() for a command: nullptr after printing why it could not be
+// made.
+std::shared_ptr<grpc::Channel> MakeChannelOrReport();
+
 // The --timeout_seconds deadline from now.
 std::chrono::system_clock::time_point UnaryDeadline();
 

@@ -18,8 +18,8 @@ namespace persona::client {
 namespace {
 
 // The serving status name of `service`, or the RPC error.
-absl::StatusOr<std::string> CheckHealth(grpc::Channel& channel, const std::string& service) {
-  auto stub = grpc::health::v1::Health::NewStub(std::shared_ptr<grpc::Channel>(&channel, [](grpc::Channel*) {}));
+absl::StatusOr<std::string> CheckHealth(const std::shared_ptr<grpc::Channel>& channel, const std::string& service) {
+  auto stub = grpc::health::v1::Health::NewStub(channel);
   grpc::ClientContext context;
   context.set_deadline(UnaryDeadline());
   grpc::health::v1::HealthCheckRequest request;
@@ -33,12 +33,9 @@ absl::StatusOr<std::string> CheckHealth(grpc::Channel& channel, const std::strin
 }  // namespace
 
 int RunHealth() {
-  auto channel = MakeChannel();
-  if (!channel.ok()) {
-    std::fprintf(stderr, "%s\n", channel.status().ToString().c_str());
-    return EXIT_FAILURE;
-  }
-  auto serving = CheckHealth(**channel, absl::GetFlag(FLAGS_service));
+  auto channel = MakeChannelOrReport();
+  if (channel == nullptr) return EXIT_FAILURE;
+  auto serving = CheckHealth(channel, absl::GetFlag(FLAGS_service));
   if (!serving.ok()) {
     std::fprintf(stderr, "health check failed: %s\n", serving.status().ToString().c_str());
     return EXIT_FAILURE;
@@ -48,12 +45,9 @@ int RunHealth() {
 }
 
 int RunInfo() {
-  auto channel = MakeChannel();
-  if (!channel.ok()) {
-    std::fprintf(stderr, "%s\n", channel.status().ToString().c_str());
-    return EXIT_FAILURE;
-  }
-  auto stub = persona::v1::GestureService::NewStub(*channel);
+  auto channel = MakeChannelOrReport();
+  if (channel == nullptr) return EXIT_FAILURE;
+  auto stub = persona::v1::GestureService::NewStub(channel);
   grpc::ClientContext context;
   context.set_deadline(UnaryDeadline());
   persona::v1::ModelInfo info;
@@ -62,8 +56,8 @@ int RunInfo() {
     std::fprintf(stderr, "GetModelInfo failed: %s\n", status.error_message().c_str());
     return EXIT_FAILURE;
   }
-  const auto live = CheckHealth(**channel, "");
-  const auto ready = CheckHealth(**channel, "persona.v1.GestureService");
+  const auto live = CheckHealth(channel, "");
+  const auto ready = CheckHealth(channel, "persona.v1.GestureService");
   std::printf("model %s (%s), speech encoder %s, on %s in %s; server %s\n", info.model_name().c_str(),
               info.model_config().c_str(), info.speech_encoder().c_str(), info.device().c_str(),
               info.precision().c_str(), info.server_version().c_str());

@@ -168,12 +168,9 @@ int RunGenerate() {
     }
     jobs.emplace_back(file, target);
   }
-  auto channel = MakeChannel();
-  if (!channel.ok()) {
-    std::fprintf(stderr, "%s\n", channel.status().ToString().c_str());
-    return EXIT_FAILURE;
-  }
-  auto stub = persona::v1::GestureService::NewStub(*channel);
+  auto channel = MakeChannelOrReport();
+  if (channel == nullptr) return EXIT_FAILURE;
+  auto stub = persona::v1::GestureService::NewStub(channel);
   std::atomic<size_t> next{0};
   absl::Mutex mu;
   int done = 0, failed = 0;

@@ -166,12 +166,9 @@ int RunStream() {
     std::fprintf(stderr, "%s\n", status.ToString().c_str());
     return EXIT_FAILURE;
   }
-  auto channel = MakeChannel();
-  if (!channel.ok()) {
-    std::fprintf(stderr, "%s\n", channel.status().ToString().c_str());
-    return EXIT_FAILURE;
-  }
-  auto stub = persona::v1::GestureService::NewStub(*channel);
+  auto channel = MakeChannelOrReport();
+  if (channel == nullptr) return EXIT_FAILURE;
+  auto stub = persona::v1::GestureService::NewStub(channel);
   grpc::ClientContext context;
   // Generous, but always a deadline: the stream lasts about as long as its audio.
   context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(120 + 3 * duration)));

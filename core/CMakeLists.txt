@@ -126,14 +126,20 @@ add_library(persona::data ALIAS persona_data)
 # add, the inference worker). Torch-free and gRPC-free.
 add_library(persona_engine STATIC
   engine/admission.cc
+  engine/audio_intake.cc
   engine/engine.cc
   engine/frame_assembler.cc
+  engine/frame_finaliser.cc
   engine/inference_worker.cc
   engine/offline_stream.cc
   engine/overlap_add.cc
   engine/profile.cc
   engine/session.cc
-  engine/window_plan.cc)
+  engine/session_options.cc
+  engine/speech_timeline.cc
+  engine/transcript_window.cc
+  engine/window_plan.cc
+  engine/window_scheduler.cc)
 persona_target_defaults(persona_engine)
 target_link_libraries(persona_engine PUBLIC persona_model_api persona_audio persona_motion
   absl::synchronization absl::time absl::status absl::statusor absl::hash)

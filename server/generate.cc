@@ -85,13 +85,8 @@ absl::Status GenerateStream::HandleRequest(const persona::v1::GenerateRequest& r
       upload_ += chunk;
       return absl::OkStatus();
     }
-    case Request::kWords: {
-      auto words = WordsFromProto(request.words());
-      if (!words.ok()) return words.status();
-      auto live = session();
-      if (live == nullptr) return absl::CancelledError("session ended");
-      return live->AddWords(*words);
-    }
+    case Request::kWords:
+      return AddWords(request.words());
     default:
       return absl::InvalidArgumentError("unknown GenerateRequest message");
   }

@@ -110,11 +110,7 @@ absl::StatusOr<model::StyleReference> StyleReferenceFromProto(const persona::v1:
       return absl::InvalidArgumentError(absl::StrCat(field, " has no beat2_npz, clip or bvh"));
   }
   const motion::MotionClip& clip = imported.clip;
-  if (absl::Status valid = clip.Validate(field); !valid.ok()) return absl::InvalidArgumentError(valid.message());
-  if (clip.num_frames < 4 || clip.num_frames > limits.max_style_frames) {
-    return absl::InvalidArgumentError(absl::StrCat(field, " has ", clip.num_frames, " frames (30 fps); allowed 4..",
-                                                   limits.max_style_frames));
-  }
+  PERSONA_RETURN_IF_ERROR(model::ValidateStyleClip(clip, field, limits.max_style_frames));
   model::StyleReference reference;
   const std::array<bool, motion::kNumBodyParts> captured = motion::CapturedParts(clip);
   for (int part = 0; part < motion::kNumBodyParts; ++part) {
@@ -241,16 +237,11 @@ absl::StatusOr<engine::SessionOptions> SessionOptionsFromProto(const persona::v1
   } else {
     return absl::InvalidArgumentError("audio.encoding must be AUDIO_ENCODING_PCM_S16LE or AUDIO_ENCODING_PCM_F32LE");
   }
-  if (audio.sample_rate_hz() < 8000 || audio.sample_rate_hz() > 48000) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("audio.sample_rate_hz ", audio.sample_rate_hz(), " not supported (8000..48000)"));
-  }
-  // Checked on the unsigned field, before the narrowing to int.
-  if (audio.num_channels() > 8) {
-    return absl::InvalidArgumentError(absl::StrCat("audio.num_channels ", audio.num_channels(), " (at most 8)"));
-  }
+  // 0 channels means mono; checked on the unsigned fields, before narrowing.
+  const uint32_t num_channels = audio.num_channels() == 0 ? 1 : audio.num_channels();
+  PERSONA_RETURN_IF_ERROR(engine::ValidateAudioFormat(audio.sample_rate_hz(), num_channels));
   options.audio.sample_rate_hz = static_cast<int>(audio.sample_rate_hz());
-  options.audio.num_channels = audio.num_channels() == 0 ? 1 : static_cast<int>(audio.num_channels());
+  options.audio.num_channels = static_cast<int>(num_channels);
   PERSONA_RETURN_IF_ERROR(ApplyGenerationOptions(config.options(), engine, limits, &options));
   return options;
 }
@@ -258,12 +249,9 @@ absl::StatusOr<engine::SessionOptions> SessionOptionsFromProto(const persona::v1
 absl::StatusOr<std::vector<engine::WordTiming>> WordsFromProto(const persona::v1::WordTimings& words) {
   std::vector<engine::WordTiming> out;
   for (const auto& word : words.words()) {
-    if (!(word.start_seconds() >= 0) || !(word.end_seconds() >= word.start_seconds()) ||
-        !std::isfinite(word.end_seconds())) {
-      return absl::InvalidArgumentError(absl::StrCat("word '", word.word(), "' has bad times [",
-                                                     word.start_seconds(), ", ", word.end_seconds(), "]"));
-    }
-    out.push_back({word.word(), word.start_seconds(), word.end_seconds()});
+    engine::WordTiming timing{word.word(), word.start_seconds(), word.end_seconds()};
+    PERSONA_RETURN_IF_ERROR(engine::ValidateWordTiming(timing));
+    out.push_back(std::move(timing));
   }
   return out;
 }
@@ -373,8 +361,8 @@ persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerO
   persona::v1::Limits* limits = info.mutable_limits();
   limits->set_max_sessions(options.max_sessions);
   limits->set_max_chunk_bytes(static_cast<uint32_t>(options.max_chunk_bytes));
-  limits->set_min_sample_rate_hz(8000);
-  limits->set_max_sample_rate_hz(48000);
+  limits->set_min_sample_rate_hz(engine::kMinSampleRateHz);
+  limits->set_max_sample_rate_hz(engine::kMaxSampleRateHz);
   limits->set_idle_timeout_seconds(options.idle_timeout_seconds);
   limits->set_max_stream_audio_seconds(options.max_stream_audio_seconds);
   limits->set_max_upload_bytes(static_cast<uint64_t>(options.max_upload_bytes));

@@ -26,6 +26,7 @@
 #include "absl/time/time.h"
 #include "core/engine/engine.h"
 #include "core/util/log.h"
+#include "core/util/status_macros.h"
 #include "server/bidi_stream_core.h"
 #include "server/byte_budget.h"
 #include "server/metrics.h"
@@ -322,6 +323,13 @@ class SessionStream : public engine::FrameSink,
   std::shared_ptr<engine::Session> session() const {
     absl::MutexLock lock(&mu_);
     return session_;
+  }
+  // A request's transcript words, for the open session.
+  absl::Status AddWords(const persona::v1::WordTimings& proto) {
+    PERSONA_ASSIGN_OR_RETURN(std::vector<engine::WordTiming> words, WordsFromProto(proto));
+    auto live = session();
+    if (live == nullptr) return absl::CancelledError("session ended");
+    return live->AddWords(words);
   }
   persona::v1::OutputOptions output_options() const {
     absl::MutexLock lock(&mu_);

@@ -46,13 +46,8 @@ absl::Status StreamGesturesStream::HandleRequest(const persona::v1::StreamGestur
       if (pause) PauseReadingUnlessSignalledSince(signals);
       return absl::OkStatus();
     }
-    case Request::kWords: {
-      auto words = WordsFromProto(request.words());
-      if (!words.ok()) return words.status();
-      auto live = session();
-      if (live == nullptr) return absl::CancelledError("session ended");
-      return live->AddWords(*words);
-    }
+    case Request::kWords:
+      return AddWords(request.words());
     case Request::kEndOfAudio: {
       {
         absl::MutexLock lock(&mu_);

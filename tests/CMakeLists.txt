@@ -84,7 +84,18 @@ persona_add_tests(model_tests
   LIBS persona::model persona::audio)
 
 persona_add_tests(engine_tests
-  SOURCES core/engine/admission_test.cc core/engine/window_plan_test.cc core/engine/profile_test.cc core/engine/engine_test.cc core/engine/offline_stream_test.cc
+  SOURCES
+    core/engine/admission_test.cc
+    core/engine/audio_intake_test.cc
+    core/engine/engine_test.cc
+    core/engine/frame_finaliser_test.cc
+    core/engine/offline_stream_test.cc
+    core/engine/profile_test.cc
+    core/engine/session_options_test.cc
+    core/engine/speech_timeline_test.cc
+    core/engine/transcript_window_test.cc
+    core/engine/window_plan_test.cc
+    core/engine/window_scheduler_test.cc
   LIBS persona::engine persona_fake_model)
 
 persona_add_tests(motion_tests

@@ -6,14 +6,7 @@
 namespace persona::engine {
 
 absl::Status ValidateSessionOptions(const SessionOptions& options, const model::ModelConfig& config) {
-  const AudioFormat& audio = options.audio;
-  if (audio.sample_rate_hz < 8000 || audio.sample_rate_hz > 48000) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("sample rate ", audio.sample_rate_hz, " Hz not supported (8000..48000)"));
-  }
-  if (audio.num_channels < 1 || audio.num_channels > 8) {
-    return absl::InvalidArgumentError(absl::StrCat("channel count ", audio.num_channels, " not supported (1..8)"));
-  }
+  PERSONA_RETURN_IF_ERROR(ValidateAudioFormat(options.audio.sample_rate_hz, options.audio.num_channels));
   if (options.speaker_index < 0 || options.speaker_index >= config.num_speakers()) {
     return absl::InvalidArgumentError(absl::StrCat("speaker index ", options.speaker_index, " out of range"));
   }
@@ -22,7 +15,7 @@ absl::Status ValidateSessionOptions(const SessionOptions& options, const model::
     return absl::InvalidArgumentError("profile window does not match the model's window");
   }
   for (const model::StyleReference& reference : options.style_references) {
-    PERSONA_RETURN_IF_ERROR(Annotate(reference.clip.Validate("style reference"), "style reference"));
+    PERSONA_RETURN_IF_ERROR(model::ValidateStyleClip(reference.clip, "style reference"));
   }
   return absl::OkStatus();
 }

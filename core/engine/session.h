@@ -1,11 +1,15 @@
-// Session: one speaker's live stream through the engine. It decodes and
-// resamples the client's PCM, extracts features incrementally, submits one
-// window at a time to the InferenceWorker (window k > 0 locks the last
-// tokens of window k - 1 as its prefix), blends decoded windows with
-// overlap-add, post-processes them and delivers each frame to its FrameSink
-// as soon as no later window can change it. Everything it retains is bounded
-// by the window size and max_buffered_audio_seconds, whatever the stream's
-// length.
+// Session: one speaker's live stream through the engine, a thin thread-safe
+// shell over single-purpose parts:
+//   AudioIntake      client PCM -> 16 kHz mono (decode, resample, limits)
+//   SpeechTimeline   features, per-frame RMS and arrival times
+//   TranscriptWindow pending words -> word ids per window
+//   WindowScheduler  the next window, its locked prefix and seed
+//   FrameFinaliser   overlap-add, post-processing, time codes
+// The Session decides when each runs: it submits one window at a time to the
+// InferenceWorker once its audio is in, delivers each frame to its FrameSink
+// as soon as no later window can change it, applies flow control and reports
+// metrics. Everything it retains is bounded by the window size and
+// max_buffered_audio_seconds, whatever the stream's length.
 //
 // Thread-safe: the RPC layer calls PushAudio/AddWords/EndOfAudio/Cancel
 // from its threads while the worker delivers results on its own. Sink calls
@@ -19,69 +23,33 @@
 #include <deque>
 #include <functional>
 #include <memory>
-#include <optional>
-#include <string>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "absl/types/span.h"
-#include "core/audio/features.h"
-#include "core/audio/pcm_decoder.h"
-#include "core/audio/resampler.h"
+
+#include "core/engine/audio_intake.h"
 #include "core/engine/engine_observer.h"
-#include "core/engine/frame_assembler.h"
+#include "core/engine/frame_finaliser.h"
 #include "core/engine/frame_sink.h"
 #include "core/engine/inference_worker.h"
-#include "core/engine/overlap_add.h"
-#include "core/engine/profile.h"
+#include "core/engine/session_options.h"
+#include "core/engine/speech_timeline.h"
+#include "core/engine/transcript_window.h"
+#include "core/engine/window_scheduler.h"
 
 namespace persona::engine {
-
-struct AudioFormat {
-  int sample_rate_hz = 16000;  // 8000..48000
-  audio::PcmEncoding encoding = audio::PcmEncoding::kS16le;
-  int num_channels = 1;
-};
-
-// A transcript word with its time in the session's audio.
-struct WordTiming {
-  std::string word;
-  double start_seconds = 0;
-  double end_seconds = 0;
-};
-
-struct SessionOptions {
-  AudioFormat audio;
-  int speaker_index = 0;
-  // Clips whose style the styled parts follow (see GestureModel::EncodeStyles);
-  // empty: the speaker's own style. Encoded once, on the worker.
-  std::vector<model::StyleReference> style_references;
-  StreamProfile profile;
-  uint64_t seed = 0;
-  // kBatch for Generate jobs: their windows wait while live ones are queued.
-  TrafficClass traffic = TrafficClass::kLive;
-};
-
-struct SessionLimits {
-  // Audio received but not yet consumed by a window. Beyond it PushAudio asks
-  // the caller to pause until FrameSink::OnAudioCapacity.
-  double max_buffered_audio_seconds = 30.0;
-  // Total audio per stream; more is OUT_OF_RANGE.
-  double max_stream_audio_seconds = 4 * 3600.0;
-  // Pending transcript words.
-  size_t max_pending_words = 4096;
-};
 
 class Session {
  public:
   // Use Engine::OpenSession. `on_closed` runs once, after the last sink call
   // or cancellation.
-  Session(uint64_t id, SessionOptions options, const SessionLimits& limits,
-          std::shared_ptr<InferenceWorker> worker, std::shared_ptr<FrameSink> sink, EngineObserver* observer,
-          std::function<void(uint64_t)> on_closed);
+  Session(uint64_t id, SessionOptions options, const SessionLimits& limits, std::shared_ptr<InferenceWorker> worker,
+          std::shared_ptr<FrameSink> sink, EngineObserver* observer, std::function<void(uint64_t)> on_closed);
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
   ~Session();
@@ -127,10 +95,14 @@ class Session {
     absl::Status status;
   };
 
-  // Resamples (under input_mu_, outside mu_) and feeds the extractor.
-  absl::Status PushMono(absl::Span<const float> mono, bool* pause) ABSL_EXCLUSIVE_LOCKS_REQUIRED(input_mu_);
+  // Produces 16 kHz samples from the intake (under input_mu_, outside mu_)
+  // and feeds them to the timeline: the body of PushAudio and PushSamples.
+  // `has_audio`: the call carries audio (the resampler may hold it back).
+  absl::Status Push(absl::FunctionRef<absl::Status(AudioIntake&, std::vector<float>*)> produce, bool has_audio,
+                    bool* pause) ABSL_LOCKS_EXCLUDED(input_mu_, mu_);
+  absl::Status FeedTimeline(absl::Span<const float> samples_16k, bool has_audio, bool* pause)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(input_mu_);
   absl::Status CheckAcceptsAudio() ABSL_LOCKS_EXCLUDED(mu_);
-  void FeedExtractorLocked(absl::Span<const float> samples_16k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Submits the next window if its audio is complete and none is in flight.
   // A failure (queue full, worker stopping) closes the session and is
   // returned; the caller decides whether the sink hears of it.
@@ -138,15 +110,17 @@ class Session {
   // MaybeSubmitLocked for the worker's callbacks: a refusal goes to the sink
   // as an error. False when it refused (the session is closed).
   bool SubmitFromCallbackLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  absl::StatusOr<model::WindowRequest> BuildRequestLocked(int64_t k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::StatusOr<model::WindowRequest> BuildRequestLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // After a window or end of audio: lift a pause the engine can no longer
   // lift itself, or once the backlog has halved.
   void MaybeLiftPauseLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result, const JobStats& stats);
   void OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style);
-  // Blends nothing new; moves final frames to the outbox (all remaining ones
+  // Moves the frames that became final to the outbox (all remaining ones
   // when the stream is complete) and finishes the session when done.
   void EmitFinalLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Lag and first-frame metrics for frames about to be sent.
+  void ReportFramesLocked(const std::vector<OutputFrame>& frames, absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void FailLocked(const absl::Status& status, bool notify_sink) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void CloseLocked(SessionOutcome outcome) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   double BufferedAudioSecondsLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -157,48 +131,30 @@ class Session {
   const uint64_t id_;
   const SessionOptions options_;
   const SessionLimits limits_;
-  // Used only while the session is open; the Engine cancels every open
-  // session before the worker goes away.
-  // Shared with the Engine, which stops it before letting go (engine.h).
+  // Shared with the Engine, which stops it before letting go (engine.h): a
+  // session outliving the Engine holds a stopped worker, never a freed one.
   const std::shared_ptr<InferenceWorker> worker_;
   const std::shared_ptr<FrameSink> sink_;
   EngineObserver* const observer_;  // Must outlive the session (the Engine's owner's).
-  const int text_buckets_;
   std::function<void(uint64_t)> on_closed_;
   std::weak_ptr<Session> self_;
 
   // Lock order: input_mu_, then mu_.
-  absl::Mutex input_mu_;  // The producer side: one push at a time.
-  audio::PcmDecoder decoder_ ABSL_GUARDED_BY(input_mu_);
-  std::unique_ptr<audio::StreamingResampler> resampler_ ABSL_GUARDED_BY(input_mu_);
+  absl::Mutex input_mu_;                                            // The producer side: one push at a time.
+  std::unique_ptr<AudioIntake> intake_ ABSL_GUARDED_BY(input_mu_);  // Set by Start.
+  std::vector<float> samples_16k_ ABSL_GUARDED_BY(input_mu_);       // Reused between pushes.
 
   mutable absl::Mutex mu_;  // Everything the worker touches.
-  audio::StreamingFeatureExtractor features_ ABSL_GUARDED_BY(mu_);
-  OverlapAdd overlap_add_ ABSL_GUARDED_BY(mu_);
-  FrameAssembler assembler_ ABSL_GUARDED_BY(mu_);
-  std::vector<float> scratch_ ABSL_GUARDED_BY(mu_);
+  SpeechTimeline timeline_ ABSL_GUARDED_BY(mu_);
+  TranscriptWindow transcript_ ABSL_GUARDED_BY(mu_);
+  WindowScheduler scheduler_ ABSL_GUARDED_BY(mu_);
+  FrameFinaliser finaliser_ ABSL_GUARDED_BY(mu_);
 
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
   bool ended_ ABSL_GUARDED_BY(mu_) = false;
   bool style_ready_ ABSL_GUARDED_BY(mu_) = true;
-  bool in_flight_ ABSL_GUARDED_BY(mu_) = false;
   bool paused_ ABSL_GUARDED_BY(mu_) = false;
   std::shared_ptr<const model::StyleCondition> style_ ABSL_GUARDED_BY(mu_);
-  int64_t next_window_ ABSL_GUARDED_BY(mu_) = 0;
-  int64_t total_frames_ ABSL_GUARDED_BY(mu_) = -1;  // Known at end of audio.
-  int64_t window_count_ ABSL_GUARDED_BY(mu_) = -1;
-  std::array<std::vector<int32_t>, motion::kNumBodyParts> previous_tokens_ ABSL_GUARDED_BY(mu_);
-  std::array<std::vector<int32_t>, motion::kNumBodyParts> previous_style_tokens_ ABSL_GUARDED_BY(mu_);
-  std::vector<WordTiming> words_ ABSL_GUARDED_BY(mu_);
-
-  // Per-frame audio RMS from rms_first_frame_ on, for silence detection.
-  std::deque<float> rms_ ABSL_GUARDED_BY(mu_);
-  int64_t rms_first_frame_ ABSL_GUARDED_BY(mu_) = 0;
-  // Arrival time of each received chunk, by its last 16 kHz sample, for lag.
-  std::deque<std::pair<int64_t, absl::Time>> arrivals_ ABSL_GUARDED_BY(mu_);
-  absl::Time first_audio_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
-  absl::Time end_of_audio_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
-  int64_t frames_emitted_ ABSL_GUARDED_BY(mu_) = 0;
   double compute_seconds_ ABSL_GUARDED_BY(mu_) = 0;
   double first_frame_latency_ ABSL_GUARDED_BY(mu_) = 0;
 

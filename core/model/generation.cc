@@ -165,7 +165,8 @@ namespace {
 // 3.2.1; MoMask's generate() with locked tokens as in its edit()).
 torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const GenerationBatch& batch,
                             const torch::Tensor& speech, const torch::Tensor& semantic,
-                            const torch::Tensor& allowed_codes, const DecodeObserver& observer) {
+                            const torch::Tensor& allowed_codes,
+                            const std::function<void(int, int, const torch::Tensor&, const torch::Tensor&)>& observer) {
   const DecodingOptions& params = batch.params;
   auto locked_ids = torch::stack(batch.locked_tokens);  // (P, B, T)
   const int64_t parts = locked_ids.size(0), samples = locked_ids.size(1), tokens = locked_ids.size(2);
@@ -305,6 +306,8 @@ WindowGenerator::WindowGenerator(nn::PersonaNet net) : net_(std::move(net)) {
 
 WindowGenerator::~WindowGenerator() = default;
 
+GenerationResult WindowGenerator::Generate(const GenerationBatch& batch) { return Generate(batch, nullptr); }
+
 GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const DecodeObserver& observer) {
   GenerationResult result;
   auto& rvq = net_->rvq();
@@ -337,10 +340,6 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
       batch.frame_features, batch.speaker);
   result.timings.decode_seconds = SecondsSince(start);
   return result;
-}
-
-GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch, const DecodeObserver& observer) {
-  return WindowGenerator(net).Generate(batch, observer);
 }
 
 }  // namespace persona::model

@@ -54,12 +54,6 @@ struct GenerationResult {
   GenerationTimings timings;
 };
 
-// Called before each CMT forward: part, step, the ids fed in (masked
-// positions hold the mask id) and the mask chosen for this step (B, T').
-// For tests and diagnostics.
-using DecodeObserver =
-    std::function<void(int part, int step, const torch::Tensor& ids, const torch::Tensor& is_mask)>;
-
 namespace nn {
 class GroupedContentTransformer;
 class GroupedStyleTransformer;
@@ -74,18 +68,23 @@ class WindowGenerator {
  public:
   explicit WindowGenerator(nn::PersonaNet net);
   ~WindowGenerator();
-  GenerationResult Generate(const GenerationBatch& batch, const DecodeObserver& observer = nullptr);
+  GenerationResult Generate(const GenerationBatch& batch);
 
  private:
+  // Tests watch the decoding steps through it
+  // (tests/core/model/window_generator_test_peer.h).
+  friend class WindowGeneratorTestPeer;
+
+  // Called before each CMT forward: part, step, the ids fed in (masked
+  // positions hold the mask id) and the mask chosen for this step (B, T').
+  using DecodeObserver =
+      std::function<void(int part, int step, const torch::Tensor& ids, const torch::Tensor& is_mask)>;
+  GenerationResult Generate(const GenerationBatch& batch, const DecodeObserver& observer);
+
   nn::PersonaNet net_;
   std::unique_ptr<nn::GroupedContentTransformer> cmt_;
   std::unique_ptr<nn::GroupedStyleTransformer> srt_;
 };
-
-// One-off generation (tests, training diagnostics): builds a WindowGenerator
-// for the call.
-GenerationResult Generate(nn::PersonaNet& net, const GenerationBatch& batch,
-                          const DecodeObserver& observer = nullptr);
 
 // ---- Pieces, exposed for tests and training diagnostics.
 

@@ -2,7 +2,18 @@
 
 #include <cctype>
 
+#include "absl/strings/str_cat.h"
+
 namespace persona::model {
+
+absl::Status ValidateStyleClip(const motion::MotionClip& clip, absl::string_view name, int max_frames) {
+  if (absl::Status valid = clip.Validate(name); !valid.ok()) return absl::InvalidArgumentError(valid.message());
+  if (clip.num_frames < 4 || clip.num_frames > max_frames) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(name, " has ", clip.num_frames, " frames (30 fps); allowed 4..", max_frames));
+  }
+  return absl::OkStatus();
+}
 
 int32_t HashWord(const std::string& word, int buckets) {
   uint32_t hash = 2166136261u;  // FNV-1a 32-bit offset basis.

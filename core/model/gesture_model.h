@@ -52,6 +52,13 @@ inline constexpr StyledParts kAllStyledParts = {true, true, true, false};
 // --max_style_frames may only be lower.
 inline constexpr int kMaxStyleReferenceFrames = 30 * 120;
 
+// The one check of a style reference clip, wherever one enters (the RPC
+// edge with the server's --max_style_frames, the engine, the model):
+// clip.Validate(name), then 4..max_frames frames. INVALID_ARGUMENT naming
+// `name`.
+absl::Status ValidateStyleClip(const motion::MotionClip& clip, absl::string_view name,
+                               int max_frames = kMaxStyleReferenceFrames);
+
 // A clip whose gestural style some parts follow.
 struct StyleReference {
   motion::MotionClip clip;

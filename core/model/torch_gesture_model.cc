@@ -133,15 +133,7 @@ class TorchGestureModel : public GestureModel {
     for (size_t i = 0; i < references.size(); ++i) {
       const std::string name = references.size() == 1 ? "style reference" : absl::StrCat("style reference ", i);
       const motion::MotionClip& clip = references[i].clip;
-      PERSONA_RETURN_IF_ERROR(clip.Validate(name));
-      if (clip.num_frames < 4) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(name, " has ", clip.num_frames, " frames; at least 4 are needed"));
-      }
-      if (clip.num_frames > kMaxStyleReferenceFrames) {
-        return absl::InvalidArgumentError(absl::StrCat(name, " has ", clip.num_frames, " frames; at most ",
-                                                       kMaxStyleReferenceFrames, " (two minutes) are encoded"));
-      }
+      PERSONA_RETURN_IF_ERROR(ValidateStyleClip(clip, name));
       bool drives_any = false;
       for (int part = 0; part < nn::kNumStyledParts; ++part) drives_any = drives_any || references[i].parts[part];
       if (!drives_any) return absl::InvalidArgumentError(absl::StrCat(name, " drives no styled part"));

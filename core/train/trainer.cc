@@ -720,9 +720,18 @@ class Trainer {
     if (checkpoint != nullptr && global_step_ > 0) {
       PERSONA_RETURN_IF_ERROR(checkpoint->RestoreOptimizer("stage1", *stage1_optimizer_, parameter_names_));
     }
-    ProgressBar bar("stage 1 RVQ-VAE", total, global_step_, options_.progress);
-    for (int64_t step = global_step_ + 1; step <= total; ++step) {
-      StepLog log = Stage1Step(step);
+    return RunSteps("stage 1 RVQ-VAE", /*first_global_step=*/0, total,
+                    [this](int64_t step) { return Stage1Step(step); });
+  }
+
+  // Runs a stage's steps from where global_step_ stands to `total` (steps
+  // of the stage, which began after `first_global_step`), logging and
+  // checkpointing each. True when AfterStep asked to stop early.
+  template <typename StepFn>
+  absl::StatusOr<bool> RunSteps(const char* label, int64_t first_global_step, int64_t total, StepFn step_fn) {
+    ProgressBar bar(label, total, global_step_ - first_global_step, options_.progress);
+    for (int64_t step = global_step_ - first_global_step + 1; step <= total; ++step) {
+      StepLog log = step_fn(step);
       ++global_step_;
       bar.Update(step, log.values["loss"]);
       PERSONA_RETURN_IF_ERROR(RecordStep(std::move(log)));
@@ -866,17 +875,7 @@ class Trainer {
     if (net_->cmt_speech_encoder()) net_->cmt_speech_encoder()->train();
     if (net_->speech_face()) net_->speech_face()->train();
     for (int part = 0; part < model::nn::kNumStyledParts; ++part) net_->srt(part)->train();
-    ProgressBar bar("stage 2 CMT+SRT", total, global_step_ - first, options_.progress);
-    for (int64_t step = global_step_ - first + 1; step <= total; ++step) {
-      StepLog log = Stage2Step(step);
-      ++global_step_;
-      bar.Update(step, log.values["loss"]);
-      PERSONA_RETURN_IF_ERROR(RecordStep(std::move(log)));
-      PERSONA_ASSIGN_OR_RETURN(bool stop, AfterStep());
-      if (stop) return true;
-    }
-    bar.Finish();
-    return false;
+    return RunSteps("stage 2 CMT+SRT", first, total, [this](int64_t step) { return Stage2Step(step); });
   }
 
   // Learning rate at `step` (1-based) of `total` with one decay at `at`.

@@ -8,6 +8,7 @@
 #include "core/audio/features.h"
 #include "core/motion/body_parts.h"
 #include "core/motion/smplx_layout.h"
+#include "core/util/status_macros.h"
 
 namespace persona::testing {
 namespace {
@@ -51,7 +52,7 @@ absl::StatusOr<std::shared_ptr<const model::StyleCondition>> FakeGestureModel::E
   absl::MutexLock lock(&log_->mu);
   ++log_->style_encodings;
   for (const model::StyleReference& reference : references) {
-    if (reference.clip.num_frames < 4) return absl::InvalidArgumentError("style reference needs at least 4 frames");
+    PERSONA_RETURN_IF_ERROR(model::ValidateStyleClip(reference.clip, "style reference"));
   }
   return std::make_shared<FakeStyle>(options_.style_resembles);
 }

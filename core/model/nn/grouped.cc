@@ -31,32 +31,48 @@ torch::Tensor Embed(const torch::Tensor& table, const torch::Tensor& ids) {
 }
 
 // The pre-norm Transformer stack (TransformerStack) over x (P, B, L, d).
-torch::Tensor Transformer(const StackedParameters& w, const TransformerConfig& config, torch::Tensor x) {
+torch::Tensor Transformer(const GroupedTransformerWeights& w, const TransformerConfig& config, torch::Tensor x) {
   const int64_t groups = x.size(0), batch = x.size(1), length = x.size(2), dim = x.size(3);
   const int64_t heads = config.num_heads, head_dim = dim / heads;
   x = x.reshape({groups, batch * length, dim});
-  for (int layer = 0; layer < config.num_layers; ++layer) {
-    const std::string p = absl::StrCat("transformer.layers.", layer, ".");
-    auto h = LayerNorm(x, w[p + "norm1.weight"], w[p + "norm1.bias"], 1e-5);
-    auto qkv = Linear(h, w[p + "qkv.weight"], w[p + "qkv.bias"])
+  for (const GroupedLayerWeights& layer : w.layers) {
+    auto h = LayerNorm(x, layer.norm1_weight, layer.norm1_bias, 1e-5);
+    auto qkv = Linear(h, layer.qkv_weight, layer.qkv_bias)
                    .view({groups, batch, length, 3, heads, head_dim})
                    .permute({3, 0, 1, 4, 2, 5});  // (3, P, B, H, L, head_dim)
     auto attended = Attention(qkv[0], qkv[1], qkv[2], {});  // (P, B, H, L, head_dim)
     attended = attended.permute({0, 1, 3, 2, 4}).reshape({groups, batch * length, dim});
-    x = x + Linear(attended, w[p + "out.weight"], w[p + "out.bias"]);
-    h = LayerNorm(x, w[p + "norm2.weight"], w[p + "norm2.bias"], 1e-5);
-    x = x + Linear(torch::gelu(Linear(h, w[p + "ff1.weight"], w[p + "ff1.bias"])), w[p + "ff2.weight"],
-                   w[p + "ff2.bias"]);
+    x = x + Linear(attended, layer.out_weight, layer.out_bias);
+    h = LayerNorm(x, layer.norm2_weight, layer.norm2_bias, 1e-5);
+    x = x + Linear(torch::gelu(Linear(h, layer.ff1_weight, layer.ff1_bias)), layer.ff2_weight, layer.ff2_bias);
   }
-  x = LayerNorm(x, w["transformer.final_norm.weight"], w["transformer.final_norm.bias"], 1e-5);
+  x = LayerNorm(x, w.final_norm_weight, w.final_norm_bias, 1e-5);
   return x.view({groups, batch, length, dim});
 }
 
 // The head's hidden features (ClassifierHead::Hidden) of x (P, N, d), in
 // fp32 whatever the body's precision.
-torch::Tensor HeadHidden(const StackedParameters& w, const torch::Tensor& x) {
-  auto h = torch::gelu(Linear(x.to(torch::kFloat32), w.Fp32("head.dense.weight"), w.Fp32("head.dense.bias")));
-  return LayerNorm(h, w.Fp32("head.norm.weight"), w.Fp32("head.norm.bias"), 1e-12);
+torch::Tensor HeadHidden(const GroupedHeadWeights& w, const torch::Tensor& x) {
+  auto h = torch::gelu(Linear(x.to(torch::kFloat32), w.dense_weight, w.dense_bias));
+  return LayerNorm(h, w.norm_weight, w.norm_bias, 1e-12);
+}
+
+GroupedTransformerWeights ResolveTransformer(const StackedParameters& w, const TransformerConfig& config) {
+  GroupedTransformerWeights resolved;
+  for (int layer = 0; layer < config.num_layers; ++layer) {
+    const std::string p = absl::StrCat("transformer.layers.", layer, ".");
+    resolved.layers.push_back({w[p + "norm1.weight"], w[p + "norm1.bias"], w[p + "qkv.weight"], w[p + "qkv.bias"],
+                               w[p + "out.weight"], w[p + "out.bias"], w[p + "norm2.weight"], w[p + "norm2.bias"],
+                               w[p + "ff1.weight"], w[p + "ff1.bias"], w[p + "ff2.weight"], w[p + "ff2.bias"]});
+  }
+  resolved.final_norm_weight = w["transformer.final_norm.weight"];
+  resolved.final_norm_bias = w["transformer.final_norm.bias"];
+  return resolved;
+}
+
+GroupedHeadWeights ResolveHead(const StackedParameters& w) {
+  return {w.Fp32("head.dense.weight"), w.Fp32("head.dense.bias"), w.Fp32("head.norm.weight"),
+          w.Fp32("head.norm.bias")};
 }
 
 }  // namespace
@@ -98,13 +114,22 @@ std::vector<std::shared_ptr<torch::nn::Module>> AsModules(const std::vector<Modu
 
 GroupedContentTransformer::GroupedContentTransformer(const std::vector<ContentMaskedTransformer>& parts,
                                                      const TransformerConfig& config)
-    : w_(AsModules(parts), {"head.dense.weight", "head.dense.bias", "head.norm.weight", "head.norm.bias",
-                            "head.out.weight", "head.out.bias"}),
-      config_(config),
-      mask_id_(parts.front()->mask_id()),
-      num_speakers_(w_["speaker_embedding.weight"].size(1)) {
-  const auto& weight = w_["speech_projection.weight"];
-  positions_ = SinusoidalPositions(4096, config.latent_dim).to(weight.options());
+    : config_(config), mask_id_(parts.front()->mask_id()) {
+  const StackedParameters w(AsModules(parts), {"head.dense.weight", "head.dense.bias", "head.norm.weight",
+                                               "head.norm.bias", "head.out.weight", "head.out.bias"});
+  transformer_ = ResolveTransformer(w, config);
+  head_ = ResolveHead(w);
+  head_out_weight_ = w.Fp32("head.out.weight");
+  head_out_bias_ = w.Fp32("head.out.bias");
+  speaker_embedding_ = w["speaker_embedding.weight"];  // (P, speakers, d)
+  null_speaker_ = w["null_speaker"];
+  speech_projection_weight_ = w["speech_projection.weight"];
+  speech_projection_bias_ = w["speech_projection.bias"];
+  null_speech_ = w["null_speech"];
+  segment_embedding_ = w["segment_embedding.weight"];  // (P, 3, d)
+  token_embedding_ = w["token_embedding.weight"];
+  num_speakers_ = speaker_embedding_.size(1);
+  positions_ = SinusoidalPositions(4096, config.latent_dim).to(speech_projection_weight_.options());
 }
 
 torch::Tensor GroupedContentTransformer::forward(const torch::Tensor& tokens, const torch::Tensor& speech,
@@ -112,44 +137,50 @@ torch::Tensor GroupedContentTransformer::forward(const torch::Tensor& tokens, co
                                                  const torch::Tensor& use_condition) const {
   const int64_t groups = tokens.size(0), batch = tokens.size(1), length = tokens.size(2);
   const int64_t dim = config_.latent_dim;
-  const auto options = w_["speech_projection.weight"].options();
   auto positions = positions_.narrow(0, 0, length);
   auto condition = use_condition.view({1, batch, 1});
   // One-hot rows select a speaker's embedding exactly (fp32 or bf16).
-  const auto& speaker_embedding = w_["speaker_embedding.weight"];  // (P, speakers, d)
-  auto mixed_speaker = torch::bmm(speaker_weights.to(speaker_embedding.dtype()), speaker_embedding);
-  auto speaker_token = torch::where(condition, mixed_speaker, w_["null_speaker"].unsqueeze(1));  // (P, B, d)
-  auto projected = Linear(speech.to(options.dtype()).reshape({1, batch * length, -1}).expand({groups, -1, -1}),
-                          w_["speech_projection.weight"], w_["speech_projection.bias"])
-                       .view({groups, batch, length, dim});
-  auto speech_tokens = torch::where(condition.unsqueeze(-1), projected, w_["null_speech"].view({groups, 1, 1, dim}));
-  const auto& segments = w_["segment_embedding.weight"];  // (P, 3, d)
-  auto sequence = torch::cat({(speaker_token + segments.select(1, 0).unsqueeze(1)).unsqueeze(2),
-                              speech_tokens + positions + segments.select(1, 1).view({groups, 1, 1, dim}),
-                              Embed(w_["token_embedding.weight"], tokens) + positions +
-                                  segments.select(1, 2).view({groups, 1, 1, dim})},
+  auto mixed_speaker = torch::bmm(speaker_weights.to(speaker_embedding_.dtype()), speaker_embedding_);
+  auto speaker_token = torch::where(condition, mixed_speaker, null_speaker_.unsqueeze(1));  // (P, B, d)
+  auto projected =
+      Linear(speech.to(speech_projection_weight_.dtype()).reshape({1, batch * length, -1}).expand({groups, -1, -1}),
+             speech_projection_weight_, speech_projection_bias_)
+          .view({groups, batch, length, dim});
+  auto speech_tokens = torch::where(condition.unsqueeze(-1), projected, null_speech_.view({groups, 1, 1, dim}));
+  auto sequence = torch::cat({(speaker_token + segment_embedding_.select(1, 0).unsqueeze(1)).unsqueeze(2),
+                              speech_tokens + positions + segment_embedding_.select(1, 1).view({groups, 1, 1, dim}),
+                              Embed(token_embedding_, tokens) + positions +
+                                  segment_embedding_.select(1, 2).view({groups, 1, 1, dim})},
                              2);
-  auto hidden = Transformer(w_, config_, sequence).narrow(2, 1 + length, length).reshape({groups, batch * length, dim});
-  return Linear(HeadHidden(w_, hidden), w_.Fp32("head.out.weight"), w_.Fp32("head.out.bias"))
-      .view({groups, batch, length, -1});
+  auto hidden = Transformer(transformer_, config_, sequence)
+                    .narrow(2, 1 + length, length)
+                    .reshape({groups, batch * length, dim});
+  return Linear(HeadHidden(head_, hidden), head_out_weight_, head_out_bias_).view({groups, batch, length, -1});
 }
 
 GroupedStyleTransformer::GroupedStyleTransformer(const std::vector<StyleResidualTransformer>& parts,
                                                  const TransformerConfig& config)
-    : w_(AsModules(parts), {"head.dense.weight", "head.dense.bias", "head.norm.weight", "head.norm.bias",
-                            "style_embedding", "output_bias"}),
-      config_(config),
-      num_style_layers_(parts.front()->num_style_layers()) {
-  positions_ = SinusoidalPositions(4096, config.latent_dim).to(w_["null_style"].options());
+    : config_(config), num_style_layers_(parts.front()->num_style_layers()) {
+  const StackedParameters w(AsModules(parts), {"head.dense.weight", "head.dense.bias", "head.norm.weight",
+                                               "head.norm.bias", "style_embedding", "output_bias"});
+  transformer_ = ResolveTransformer(w, config);
+  head_ = ResolveHead(w);
+  style_embedding_ = w["style_embedding"];
+  style_embedding_fp32_ = w.Fp32("style_embedding");
+  output_bias_fp32_ = w.Fp32("output_bias");
+  content_embedding_ = w["content_embedding.weight"];
+  null_style_ = w["null_style"];
+  layer_embedding_ = w["layer_embedding.weight"];
+  positions_ = SinusoidalPositions(4096, config.latent_dim).to(null_style_.options());
 }
 
 torch::Tensor GroupedStyleTransformer::InputEmbedding(const torch::Tensor& content) const {
-  return Embed(w_["content_embedding.weight"], content);
+  return Embed(content_embedding_, content);
 }
 
 torch::Tensor GroupedStyleTransformer::AddLayer(const torch::Tensor& history, const torch::Tensor& ids,
                                                 int64_t layer) const {
-  return history + Embed(w_["style_embedding"].select(1, layer), ids);
+  return history + Embed(style_embedding_.select(1, layer), ids);
 }
 
 torch::Tensor GroupedStyleTransformer::forward(const torch::Tensor& history, int64_t layer,
@@ -158,13 +189,14 @@ torch::Tensor GroupedStyleTransformer::forward(const torch::Tensor& history, int
   const int64_t groups = history.size(0), batch = history.size(1), length = history.size(2);
   const int64_t dim = config_.latent_dim;
   auto style = global_style.to(history.dtype()).transpose(0, 1);  // (P, B, d)
-  auto style_token = torch::where(use_condition.view({1, batch, 1}), style, w_["null_style"].unsqueeze(1));
-  auto layer_token = w_["layer_embedding.weight"].select(1, layer).view({groups, 1, 1, dim}).expand({groups, batch, 1, dim});
+  auto style_token = torch::where(use_condition.view({1, batch, 1}), style, null_style_.unsqueeze(1));
+  auto layer_token = layer_embedding_.select(1, layer).view({groups, 1, 1, dim}).expand({groups, batch, 1, dim});
   auto sequence = torch::cat({style_token.unsqueeze(2), layer_token, history + positions_.narrow(0, 0, length)}, 2);
-  auto hidden = HeadHidden(w_, Transformer(w_, config_, sequence).narrow(2, 2, length).reshape({groups, batch * length, dim}));
+  auto hidden = HeadHidden(
+      head_, Transformer(transformer_, config_, sequence).narrow(2, 2, length).reshape({groups, batch * length, dim}));
   // Tied projection: h . E_layer^T + b_layer.
-  auto logits = BatchedMatmul(hidden, w_.Fp32("style_embedding").select(1, layer), /*transpose_b=*/true) +
-                w_.Fp32("output_bias").select(1, layer).unsqueeze(1);
+  auto logits = BatchedMatmul(hidden, style_embedding_fp32_.select(1, layer), /*transpose_b=*/true) +
+                output_bias_fp32_.select(1, layer).unsqueeze(1);
   return logits.view({groups, batch, length, -1});
 }
 

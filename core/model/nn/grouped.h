@@ -7,7 +7,8 @@
 // ContentMaskedTransformer / StyleResidualTransformer in eval mode
 // (generation_test checks they agree).
 //
-// Snapshots the weights at construction: rebuild after the weights change.
+// Snapshots the weights at construction, each resolved by name once:
+// rebuild after the weights change.
 // Not thread-safe (one owner, like the model).
 #ifndef PERSONA_CORE_MODEL_NN_GROUPED_H_
 #define PERSONA_CORE_MODEL_NN_GROUPED_H_
@@ -42,6 +43,23 @@ class StackedParameters {
   std::map<std::string, torch::Tensor> fp32_;
 };
 
+// One pre-norm Transformer layer's stacked weights, resolved by name once.
+struct GroupedLayerWeights {
+  torch::Tensor norm1_weight, norm1_bias, qkv_weight, qkv_bias, out_weight, out_bias;
+  torch::Tensor norm2_weight, norm2_bias, ff1_weight, ff1_bias, ff2_weight, ff2_bias;
+};
+
+// A TransformerStack's stacked weights.
+struct GroupedTransformerWeights {
+  std::vector<GroupedLayerWeights> layers;
+  torch::Tensor final_norm_weight, final_norm_bias;
+};
+
+// A ClassifierHead's hidden-layer weights, fp32 (see StackedParameters::Fp32).
+struct GroupedHeadWeights {
+  torch::Tensor dense_weight, dense_bias, norm_weight, norm_bias;
+};
+
 class GroupedContentTransformer {
  public:
   GroupedContentTransformer(const std::vector<ContentMaskedTransformer>& parts, const TransformerConfig& config);
@@ -56,8 +74,12 @@ class GroupedContentTransformer {
   int64_t num_speakers() const { return num_speakers_; }
 
  private:
-  StackedParameters w_;
   TransformerConfig config_;
+  GroupedTransformerWeights transformer_;
+  GroupedHeadWeights head_;
+  torch::Tensor head_out_weight_, head_out_bias_;  // fp32
+  torch::Tensor speaker_embedding_, null_speaker_, speech_projection_weight_, speech_projection_bias_;
+  torch::Tensor null_speech_, segment_embedding_, token_embedding_;
   int64_t mask_id_;
   int64_t num_speakers_;
   torch::Tensor positions_;
@@ -77,8 +99,11 @@ class GroupedStyleTransformer {
   int64_t num_style_layers() const { return num_style_layers_; }
 
  private:
-  StackedParameters w_;
   TransformerConfig config_;
+  GroupedTransformerWeights transformer_;
+  GroupedHeadWeights head_;
+  torch::Tensor style_embedding_, style_embedding_fp32_, output_bias_fp32_;
+  torch::Tensor content_embedding_, null_style_, layer_embedding_;
   int64_t num_style_layers_;
   torch::Tensor positions_;
 };

@@ -815,7 +815,7 @@ TEST(EngineTest, BadAudioGetsPreciseErrors) {
   auto options = harness.Options();
   options.audio.sample_rate_hz = 96000;
   EXPECT_THAT(harness.engine->OpenSession(options, std::make_shared<RecordingSink>()),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("sample rate")));
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("audio.sample_rate_hz 96000")));
   EXPECT_EQ(harness.engine->active_sessions(), 0);
 }
 

@@ -7,9 +7,7 @@
 #include <cstddef>
 
 #include "absl/synchronization/mutex.h"
-#include "core/audio/features.h"
 #include "core/engine/session.h"
-#include "core/motion/smplx_layout.h"
 
 namespace persona::engine {
 
@@ -18,16 +16,13 @@ class SessionTestPeer {
   // Bytes the session holds for audio features, windows, frames and words.
   static size_t RetainedBytes(const Session& session) {
     absl::MutexLock lock(&session.mu_);
-    return session.features_.frame_features().capacity() * sizeof(float) +
-           session.features_.mel_frames().capacity() * sizeof(float) +
-           session.overlap_add_.retained_frames() * motion::kFrameFeatureDims * sizeof(double) +
-           session.rms_.size() * sizeof(float) + session.arrivals_.size() * sizeof(session.arrivals_.front()) +
-           session.words_.capacity() * sizeof(WordTiming);
+    return session.timeline_.RetainedBytes() + session.finaliser_.RetainedBytes() +
+           session.transcript_.RetainedBytes();
   }
   // Seconds of audio the session has received.
   static double ReceivedAudioSeconds(const Session& session) {
     absl::MutexLock lock(&session.mu_);
-    return static_cast<double>(session.features_.total_samples()) / audio::kSampleRateHz;
+    return session.timeline_.received_seconds();
   }
 };
 

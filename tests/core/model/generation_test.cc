@@ -18,6 +18,7 @@
 #include "core/motion/body_parts.h"
 #include "core/motion/motion_clip.h"
 #include "tests/core/model/test_configs.h"
+#include "tests/core/model/window_generator_test_peer.h"
 #include "tests/testing/fixtures.h"
 #include "tests/testing/status_matchers.h"
 
@@ -151,7 +152,7 @@ TEST_F(GenerationTest, LockedTokensNeverChangeAcrossDecodingSteps) {
     EXPECT_TRUE(ids.narrow(1, 0, locked).equal(batch.locked_tokens[part].narrow(1, 0, locked)))
         << "part " << part << " step " << step;
   };
-  GenerationResult result = Generate(net_, batch, observer);
+  GenerationResult result = WindowGeneratorTestPeer::Generate(net_, batch, observer);
   EXPECT_EQ(observed, nn::kNumParts * batch.params.steps);
   for (int part = 0; part < nn::kNumParts; ++part) {
     EXPECT_TRUE(result.content_tokens[part].narrow(1, 0, locked).equal(
@@ -172,7 +173,7 @@ TEST_F(GenerationTest, LockedStyleTokensKeepThePrefixsStyleAndTheRestIsDrawn) {
     style.narrow(1, 0, locked).copy_(torch::randint(0, c.rvq.num_codes, {2, locked, layers}, torch::kLong));
     batch.locked_style_tokens.push_back(style);
   }
-  GenerationResult result = Generate(net_, batch);
+  GenerationResult result = WindowGeneratorTestPeer::Generate(net_, batch);
   for (int part = 0; part < nn::kNumStyledParts; ++part) {
     const auto& style = result.style_tokens[part];
     ASSERT_EQ(style.sizes(), (std::vector<int64_t>{2, tokens, layers}));
@@ -181,7 +182,7 @@ TEST_F(GenerationTest, LockedStyleTokensKeepThePrefixsStyleAndTheRestIsDrawn) {
   }
   // Without locking, the prefix's style is drawn afresh (and differs).
   batch.locked_style_tokens.clear();
-  GenerationResult free = Generate(net_, batch);
+  GenerationResult free = WindowGeneratorTestPeer::Generate(net_, batch);
   bool differs = false;
   for (int part = 0; part < nn::kNumStyledParts; ++part) {
     differs = differs || !free.style_tokens[part].narrow(1, 0, locked).equal(result.style_tokens[part].narrow(1, 0, locked));
@@ -193,7 +194,7 @@ TEST_F(GenerationTest, SmocSamplingDrawsBodyCodesOnlyFromTheRegionsPsiRoutesTheS
   torch::InferenceMode guard;
   GenerationBatch batch = RandomBatch(net_, 3, 0, 13);
   batch.params.smoc_sampling = 1;
-  GenerationResult result = Generate(net_, batch);
+  GenerationResult result = WindowGeneratorTestPeer::Generate(net_, batch);
   auto& rvq = net_->rvq();
   auto speech = rvq->EncodeSpeech(batch.frame_features, batch.mel);
   auto logits = rvq->SemanticLogits(speech, rvq->EncodeText(batch.word_ids, 3, speech.size(1)));
@@ -211,7 +212,7 @@ TEST_F(GenerationTest, TheSpeechFacePathSetsTheFaceFromTheAudioAndLeavesTheBody)
   ASSERT_EQ(net_->config().face_path, kFacePathSpeech);
   ASSERT_TRUE(net_->speech_face());
   GenerationBatch batch = RandomBatch(net_, 2, 0, 14);
-  GenerationResult result = Generate(net_, batch);
+  GenerationResult result = WindowGeneratorTestPeer::Generate(net_, batch);
   auto expected = net_->speech_face()->forward(batch.frame_features, batch.speaker) *
                       net_->normalizer_std.narrow(0, motion::kFaceOffset, motion::kFaceDims) +
                   net_->normalizer_mean.narrow(0, motion::kFaceOffset, motion::kFaceDims);
@@ -236,7 +237,7 @@ TEST_F(GenerationTest, RemaskedTokenCountFollowsTheCosineSchedule) {
   batch.params.steps = 10;
   const int64_t free = net_->config().tokens_per_window() - locked;
   std::vector<int64_t> counts;
-  Generate(net_, batch, [&](int part, int step, const torch::Tensor&, const torch::Tensor& is_mask) {
+  WindowGeneratorTestPeer::Generate(net_, batch, [&](int part, int step, const torch::Tensor&, const torch::Tensor& is_mask) {
     if (part != 0) return;
     for (int64_t b = 0; b < is_mask.size(0); ++b) {
       EXPECT_EQ(is_mask[b].sum().item<int64_t>(), MaskedCount(step, batch.params.steps, free))
@@ -426,10 +427,10 @@ TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
   PERSONA_ASSERT_OK_AND_ASSIGN(auto b, model->GenerateWindows(requests, nullptr));
   EXPECT_EQ(a[0].motion_features, b[0].motion_features);
   EXPECT_THAT(model->EncodeStyle(SyntheticClip(3, 0.1f, 0.1f)),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("at least 4")));
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("has 3 frames (30 fps); allowed 4..3600")));
   // Longer than the model encodes: refused, not cut.
   EXPECT_THAT(model->EncodeStyle(SyntheticClip(kMaxStyleReferenceFrames + 1, 0.1f, 0.1f)),
-              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("at most 3600")));
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("allowed 4..3600")));
 }
 
 // Part-wise mixing: each styled part follows the reference that drives it,
@@ -480,9 +481,9 @@ TEST_F(GenerationTest, ContentTransformersReadTheirOwnSpeechEncoder) {
   torch::InferenceMode guard;
   ASSERT_EQ(net_->config().cmt_speech, kCmtSpeechOwnEncoder);
   ASSERT_TRUE(net_->cmt_speech_encoder());
-  GenerationResult before = Generate(net_, RandomBatch(net_, 2, 0, 9));
+  GenerationResult before = WindowGeneratorTestPeer::Generate(net_, RandomBatch(net_, 2, 0, 9));
   for (auto& parameter : net_->cmt_speech_encoder()->parameters()) parameter.add_(torch::randn_like(parameter));
-  GenerationResult after = Generate(net_, RandomBatch(net_, 2, 0, 9));
+  GenerationResult after = WindowGeneratorTestPeer::Generate(net_, RandomBatch(net_, 2, 0, 9));
   bool changed = false;
   for (int part = 0; part < nn::kNumParts; ++part) {
     changed = changed || !torch::equal(before.content_tokens[part], after.content_tokens[part]);
@@ -620,8 +621,8 @@ TEST_F(CheckpointTest, SaveLoadGenerateIsIdentical) {
   EXPECT_EQ(SerializeSafetensors(ExportState(loaded, false)), SerializeSafetensors(ExportState(net_, false)));
   net_->eval();
   torch::InferenceMode guard;
-  GenerationResult a = Generate(net_, RandomBatch(net_, 2, 3, 5));
-  GenerationResult b = Generate(loaded, RandomBatch(loaded, 2, 3, 5));
+  GenerationResult a = WindowGeneratorTestPeer::Generate(net_, RandomBatch(net_, 2, 3, 5));
+  GenerationResult b = WindowGeneratorTestPeer::Generate(loaded, RandomBatch(loaded, 2, 3, 5));
   for (int part = 0; part < nn::kNumParts; ++part) {
     EXPECT_TRUE(a.content_tokens[part].equal(b.content_tokens[part]));
   }

@@ -1,0 +1,52 @@
+// FrameFinaliser: the output end of a session. It blends decoded windows
+// by overlap-add, and once no later window can change a frame, post-
+// processes it (FrameAssembler) and stamps its time code, in frame order.
+// Retains at most one window of frames.
+//
+// Not thread-safe: owned by one Session and used under its lock.
+#ifndef PERSONA_CORE_ENGINE_FRAME_FINALISER_H_
+#define PERSONA_CORE_ENGINE_FRAME_FINALISER_H_
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "absl/functional/function_ref.h"
+#include "absl/types/span.h"
+
+#include "core/engine/frame_assembler.h"
+#include "core/engine/frame_sink.h"
+#include "core/engine/overlap_add.h"
+#include "core/engine/window_plan.h"
+
+namespace persona::engine {
+
+class FrameFinaliser {
+ public:
+  // `rest_pose`: as for FrameAssembler.
+  FrameFinaliser(const WindowPlan& plan, std::vector<float> rest_pose);
+
+  // Window k's decoded motion features (window_frames x kFrameFeatureDims);
+  // windows in order 0, 1, 2, ...
+  void AddWindow(int64_t k, absl::Span<const float> motion_features);
+  // The frames below `limit` that are final (every added one with
+  // `end_of_stream`), ready to send. `frame_rms(t)` is frame t's audio RMS,
+  // which decides when the avatar settles in silence.
+  std::vector<OutputFrame> PopFinal(int64_t limit, bool end_of_stream, absl::FunctionRef<float(int64_t)> frame_rms);
+  // Frames popped so far.
+  int64_t frames_emitted() const { return overlap_add_.next_frame(); }
+
+  // Frees the blending buffers (the session closed).
+  void Clear();
+  size_t RetainedBytes() const;
+
+ private:
+  const WindowPlan plan_;
+  OverlapAdd overlap_add_;
+  FrameAssembler assembler_;
+  std::vector<float> scratch_;
+};
+
+}  // namespace persona::engine
+
+#endif  // PERSONA_CORE_ENGINE_FRAME_FINALISER_H_
