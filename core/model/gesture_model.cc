@@ -24,4 +24,15 @@ int32_t HashWord(const std::string& word, int buckets) {
   return 1 + static_cast<int32_t>(hash % static_cast<uint32_t>(buckets));
 }
 
+absl::Status ValidateOneDecodingSetup(absl::Span<const WindowRequest> requests) {
+  for (size_t i = 1; i < requests.size(); ++i) {
+    if (!(requests[i].decoding == requests[0].decoding)) {
+      return absl::InvalidArgumentError(absl::StrCat("window request ", i,
+                                                     ": decoding options differ from request 0's (one call takes "
+                                                     "one decoding setup)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace persona::model

@@ -9,6 +9,7 @@
 
 #include <chrono>
 #include <map>
+#include <numeric>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
@@ -191,21 +192,12 @@ class TorchGestureModel : public GestureModel {
     for (size_t i = 0; i < requests.size(); ++i) {
       PERSONA_RETURN_IF_ERROR(Annotate(ValidateRequest(requests[i]), absl::StrCat("window request ", i)));
     }
+    PERSONA_RETURN_IF_ERROR(ValidateOneDecodingSetup(requests));
     std::vector<WindowResult> results(requests.size());
-    // Requests with different decoding settings cannot share a pass.
-    std::vector<bool> done(requests.size(), false);
+    std::vector<size_t> all(requests.size());
+    std::iota(all.begin(), all.end(), 0);
     BatchTimings total;
-    for (size_t first = 0; first < requests.size(); ++first) {
-      if (done[first]) continue;
-      std::vector<size_t> group;
-      for (size_t i = first; i < requests.size(); ++i) {
-        if (!done[i] && requests[i].decoding == requests[first].decoding) {
-          group.push_back(i);
-          done[i] = true;
-        }
-      }
-      PERSONA_RETURN_IF_ERROR(RunGroupParallel(requests, group, &results, &total));
-    }
+    PERSONA_RETURN_IF_ERROR(RunGroupParallel(requests, all, &results, &total));
     total.total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (timings != nullptr) *timings = total;
     return results;

@@ -95,6 +95,8 @@ absl::StatusOr<std::vector<model::WindowResult>> FakeGestureModel::GenerateWindo
       log_->calls.push_back(Call{});
     }
   }
+  // The contract the worker must keep, checked as the real model does.
+  PERSONA_RETURN_IF_ERROR(model::ValidateOneDecodingSetup(requests));
   const int frames = config_.window_frames, tokens = config_.tokens_per_window();
   std::vector<model::WindowResult> results;
   std::vector<float> row;

@@ -413,6 +413,11 @@ TEST(GestureModelTest, RejectsMalformedRequestsNamingTheField) {
   requests[1].locked_tokens[2].push_back(1);
   EXPECT_THAT(model->GenerateWindows(requests, nullptr),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("locked_tokens[2]")));
+  requests = Requests(config, 3);
+  requests[2].decoding.steps += 1;
+  EXPECT_THAT(model->GenerateWindows(requests, nullptr),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("window request 2: decoding options differ from request 0's")));
 }
 
 TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
