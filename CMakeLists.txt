@@ -40,6 +40,8 @@ find_package(OpenMP REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
 # libzip-dev ships a CMake config that needs the zipcmp tools; pkg-config does not.
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+# zlib: the CRC-32 of npz members written in chunks (WriteNpzChunks).
+find_package(ZLIB REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 pkg_check_modules(SNDFILE REQUIRED IMPORTED_TARGET sndfile)
 pkg_check_modules(SAMPLERATE REQUIRED IMPORTED_TARGET samplerate)

@@ -72,7 +72,7 @@ add_library(persona_npy STATIC
   util/npy.cc)
 persona_target_defaults(persona_npy)
 target_compile_options(persona_npy PRIVATE ${PERSONA_FUZZ_INSTRUMENT})
-target_link_libraries(persona_npy PUBLIC persona_util absl::span PRIVATE PkgConfig::LIBZIP)
+target_link_libraries(persona_npy PUBLIC persona_util absl::span PRIVATE PkgConfig::LIBZIP ZLIB::ZLIB)
 add_library(persona::npy ALIAS persona_npy)
 
 # persona_motion: SMPL-X layout, rotations, BEAT2 npz, body-part features,

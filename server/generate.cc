@@ -1,6 +1,7 @@
 #include "server/generate.h"
 
 #include <algorithm>
+#include <cmath>
 #include <optional>
 #include <utility>
 
@@ -8,6 +9,8 @@
 #include "core/audio/audio_file.h"
 #include "core/audio/resampler.h"
 #include "core/motion/motion_clip.h"
+#include "core/util/npy.h"
+#include "core/util/status_macros.h"
 
 namespace persona::server {
 namespace {
@@ -131,6 +134,13 @@ absl::Status GenerateStream::FeedSession() {
     return absl::OutOfRangeError(absl::StrCat(name, " is ", *seconds, " s long; npz results are limited to ",
                                               kMaxNpzAudioSeconds, " s, use RESULT_FORMAT_FRAMES"));
   }
+  if (npz && seconds) {
+    // Arrays sized once from the header (bounded just above): growing them
+    // by doubling would hold the largest twice at each reallocation. What
+    // the budget is charged follows the audio actually decoded (below).
+    absl::MutexLock lock(&mu_);
+    npz_.Reserve(static_cast<int64_t>(std::ceil(*seconds * audio::kMotionFrameRateHz)) + 1);
+  }
   auto resampler = audio::StreamingResampler::Create((*reader)->sample_rate_hz(), audio::kSampleRateHz);
   if (!resampler.ok()) return resampler.status();
   const int64_t piece = (*reader)->sample_rate_hz() * kFeedSeconds;
@@ -156,6 +166,9 @@ absl::Status GenerateStream::FeedSession() {
     } else if (absl::Status processed = (*resampler)->Process(mono, &resampled); !processed.ok()) {
       return processed;
     }
+    if (npz) {
+      PERSONA_RETURN_IF_ERROR(ReserveNpzResult(static_cast<int64_t>(resampled.size())));
+    }
     // The client reads at its own pace; the engine must not run ahead of it.
     if (!AwaitOutputRoom()) return absl::OkStatus();  // Cancelled: nothing to report.
     bool pause = false;
@@ -170,7 +183,34 @@ absl::Status GenerateStream::FeedSession() {
   return absl::OkStatus();
 }
 
-GenerateStream::~GenerateStream() { ReleaseUpload(); }
+GenerateStream::~GenerateStream() {
+  ReleaseUpload();
+  ReleaseNpzResult();
+}
+
+absl::Status GenerateStream::ReserveNpzResult(int64_t audio_samples_16k) {
+  // Frames are round(30 D); one more per piece covers the rounding.
+  const int64_t frames = audio_samples_16k * audio::kMotionFrameRateHz / audio::kSampleRateHz + 1;
+  const int64_t bytes = frames * motion::Beat2NpzBuilder::kBytesPerFrame;
+  if (!context_->upload_budget->TryReserve(bytes)) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "the npz result with the uploads and results in progress exceeds the server's max_total_upload_bytes (",
+        context_->upload_budget->capacity_bytes(), "); retry later, on another server or with RESULT_FORMAT_FRAMES"));
+  }
+  absl::MutexLock lock(&mu_);
+  npz_reserved_bytes_ += bytes;
+  return absl::OkStatus();
+}
+
+void GenerateStream::ReleaseNpzResult() {
+  int64_t reserved = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    reserved = std::exchange(npz_reserved_bytes_, 0);
+    npz_ = motion::Beat2NpzBuilder();
+  }
+  if (reserved > 0) context_->upload_budget->Release(reserved);
+}
 
 void GenerateStream::ReleaseUpload() {
   int64_t reserved = 0;
@@ -198,8 +238,7 @@ void GenerateStream::RunJob() {
 }
 
 void GenerateStream::SendNpz() {
-  std::vector<engine::OutputFrame> frames;
-  std::vector<float> betas;
+  absl::StatusOr<NpzContents> npz = absl::InternalError("npz result missing");
   engine::SessionSummary summary;
   {
     absl::MutexLock lock(&mu_);
@@ -207,22 +246,33 @@ void GenerateStream::SendNpz() {
     auto done = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return finished_ || !session_open_locked(); };
     mu_.Await(absl::Condition(&done));
     if (!finished_) return;
-    frames.swap(npz_frames_);
-    betas = betas_;
+    // BEAT2 files carry 300 betas; the speaker's, zero-padded.
+    std::vector<float> betas = betas_;
+    betas.resize(motion::kNumBetas, 0.0f);
+    npz = npz_.Finish(betas);
     summary = summary_;
   }
-  auto bytes = motion::WriteBeat2NpzBytes(FramesToClip(frames, betas));
-  frames.clear();
-  frames.shrink_to_fit();
-  if (!bytes.ok()) {
-    Fail(bytes.status());
+  if (!npz.ok()) {
+    Fail(npz.status());
     return;
   }
-  for (size_t offset = 0; offset < bytes->size(); offset += kNpzChunkBytes) {
-    if (!AwaitOutputRoom()) return;
+  bool cancelled = false;
+  const absl::Status written = WriteNpzChunks(*npz, kNpzChunkBytes, [&](absl::string_view chunk) {
+    if (!AwaitOutputRoom()) {
+      cancelled = true;
+      return false;
+    }
     persona::v1::GenerateResponse response;
-    response.set_npz_chunk(bytes->substr(offset, kNpzChunkBytes));
+    response.set_npz_chunk(std::string(chunk));
     Send(std::move(response));
+    return true;
+  });
+  npz = absl::CancelledError();  // Frees the arrays before the summary goes out.
+  ReleaseNpzResult();
+  if (cancelled) return;
+  if (!written.ok()) {
+    Fail(written);
+    return;
   }
   SessionStream::OnSessionFinished(summary);
 }
@@ -231,7 +281,9 @@ void GenerateStream::OnFrameBatch(const std::vector<engine::OutputFrame>& frames
   {
     absl::MutexLock lock(&mu_);
     if (wants_npz_) {
-      npz_frames_.insert(npz_frames_.end(), frames.begin(), frames.end());
+      for (const engine::OutputFrame& frame : frames) {
+        npz_.AddFrame(frame.poses.data(), frame.expressions.data(), frame.transl.data());
+      }
       return;
     }
   }

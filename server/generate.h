@@ -2,21 +2,26 @@
 // buffered (up to max_upload_bytes); a job thread checks the file's length
 // from its header, then decodes it piece by piece and feeds the engine
 // session as fast as the engine and the client's reading allow. The result
-// streams back as MotionFrames or as the chunked bytes of a BEAT2 npz (built
-// on the job thread, not the inference worker).
+// streams back as MotionFrames or as the chunked bytes of a BEAT2 npz: its
+// arrays grow frame by frame as the engine delivers (charged, with the
+// upload, to the server's max_total_upload_bytes) and the zip is written
+// chunk by chunk on the job thread as the client reads, never whole.
 #ifndef PERSONA_SERVER_GENERATE_H_
 #define PERSONA_SERVER_GENERATE_H_
 
 #include <string>
 #include <vector>
 
+#include "core/motion/motion_clip.h"
 #include "proto/persona/v1/gesture_service.grpc.pb.h"
 #include "server/session_stream.h"
 
 namespace persona::server {
 
-// Longest audio a Generate call may ask to receive as one npz (the result is
-// assembled in memory); longer files must use RESULT_FORMAT_FRAMES.
+// Longest audio a Generate call may ask to receive as one npz (the result's
+// arrays are assembled in memory: 1484 bytes a frame, 160 MB for an hour,
+// charged to max_total_upload_bytes); longer files must use
+// RESULT_FORMAT_FRAMES.
 inline constexpr double kMaxNpzAudioSeconds = 3600;
 
 class GenerateStream : public SessionStream<persona::v1::GenerateRequest, persona::v1::GenerateResponse> {
@@ -46,6 +51,11 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
   // Frees the buffered upload and gives its bytes back to the server's
   // upload budget. Idempotent.
   void ReleaseUpload();
+  // Takes what `audio_samples_16k` more of audio adds to the npz result from
+  // the server's byte budget; RESOURCE_EXHAUSTED when it is spent.
+  absl::Status ReserveNpzResult(int64_t audio_samples_16k);
+  // Frees the npz result and gives its bytes back. Idempotent.
+  void ReleaseNpzResult();
 
   bool configured_ ABSL_GUARDED_BY(mu_) = false;
   bool uploaded_ ABSL_GUARDED_BY(mu_) = false;
@@ -55,7 +65,9 @@ class GenerateStream : public SessionStream<persona::v1::GenerateRequest, person
   std::string upload_ ABSL_GUARDED_BY(mu_);
   // upload_'s capacity, taken from context_->upload_budget.
   int64_t upload_reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;
-  std::vector<engine::OutputFrame> npz_frames_ ABSL_GUARDED_BY(mu_);
+  motion::Beat2NpzBuilder npz_ ABSL_GUARDED_BY(mu_);
+  // The npz result's share of context_->upload_budget.
+  int64_t npz_reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;
   engine::SessionSummary summary_ ABSL_GUARDED_BY(mu_);
   std::vector<float> betas_ ABSL_GUARDED_BY(mu_);  // Copied at config: the engine may go first.
 };

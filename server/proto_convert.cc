@@ -373,20 +373,4 @@ persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerO
   return info;
 }
 
-motion::MotionClip FramesToClip(const std::vector<engine::OutputFrame>& frames, const std::vector<float>& betas) {
-  motion::MotionClip clip;
-  clip.num_frames = static_cast<int>(frames.size());
-  clip.poses.reserve(frames.size() * motion::kPoseDims);
-  clip.expressions.reserve(frames.size() * motion::kNumExpressions);
-  clip.trans.reserve(frames.size() * 3);
-  for (const engine::OutputFrame& frame : frames) {
-    clip.poses.insert(clip.poses.end(), frame.poses.begin(), frame.poses.end());
-    clip.expressions.insert(clip.expressions.end(), frame.expressions.begin(), frame.expressions.end());
-    clip.trans.insert(clip.trans.end(), frame.transl.begin(), frame.transl.end());
-  }
-  clip.betas = betas;
-  clip.betas.resize(motion::kNumBetas, 0.0f);
-  return clip;
-}
-
 }  // namespace persona::server

@@ -49,9 +49,6 @@ persona::v1::StreamSummary MakeSummary(const engine::SessionSummary& summary, co
 
 persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerOptions& options);
 
-// A BEAT2-layout clip (poses, expressions, translation, betas) of frames.
-motion::MotionClip FramesToClip(const std::vector<engine::OutputFrame>& frames, const std::vector<float>& betas);
-
 }  // namespace persona::server
 
 #endif  // PERSONA_SERVER_PROTO_CONVERT_H_

@@ -169,8 +169,9 @@ void ServerApp::Housekeeping() {
     // The model keeps freed tensors in the heap (torch_runtime.cc raises
     // glibc's trim threshold to 512 MiB for speed), so memory would stay at
     // the highest concurrency ever reached: hand it back once the server
-    // falls idle.
-    const int active = engine_->active_sessions();
+    // falls idle: no session in the engine and no RPC open (a Generate call
+    // builds and sends its npz result after its session ended).
+    const int active = engine_->active_sessions() + static_cast<int>(streams_.size());
     if (active == 0 && previously_active > 0) malloc_trim(0);
     previously_active = active;
     if (now - last_tick >= absl::Seconds(1)) {

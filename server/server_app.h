@@ -52,8 +52,9 @@ class ServerApp {
   int grpc_port() const { return grpc_port_; }
   int metrics_port() const { return metrics_port_; }
   engine::Engine& engine() { return *engine_; }
-  // Bytes Generate's upload buffers hold right now (their capacity; bounded
-  // by max_total_upload_bytes).
+  // Bytes Generate's upload buffers and npz results hold right now (the
+  // buffers' capacity, the results' arrays; bounded by
+  // max_total_upload_bytes).
   int64_t buffered_upload_bytes() const { return upload_budget_.used_bytes(); }
 
   // Readiness turns NOT_SERVING, new sessions are refused (the port stays

@@ -150,18 +150,76 @@ absl::StatusOr<MotionClip> ReadBeat2Npz(const std::string& path) {
 
 absl::StatusOr<std::string> WriteBeat2NpzBytes(const MotionClip& clip) {
   PERSONA_RETURN_IF_ERROR(clip.Validate("motion clip"));
-  const int64_t frames = clip.num_frames;
-  std::vector<double> expressions(clip.expressions.begin(), clip.expressions.end());
-  const int32_t frame_rate = clip.frame_rate_hz;
-  NpzContents npz;
-  npz["betas"] = NpyArray::FromFloats({static_cast<int64_t>(clip.betas.size())}, clip.betas);
-  npz["poses"] = NpyArray::FromFloats({frames, kPoseDims}, clip.poses);
-  npz["expressions"] = NpyArray::FromDoubles({frames, kNumExpressions}, expressions);
-  npz["trans"] = NpyArray::FromDoubles({frames, 3}, clip.trans);
-  npz["model"] = NpyArray::FromString(clip.model);
-  npz["gender"] = NpyArray::FromString(clip.gender);
-  npz["mocap_frame_rate"] = NpyArray::FromInt32({}, absl::MakeConstSpan(&frame_rate, 1));
+  Beat2NpzBuilder builder;
+  for (int t = 0; t < clip.num_frames; ++t) {
+    builder.AddFrame(clip.poses.data() + static_cast<size_t>(t) * kPoseDims,
+                     clip.expressions.data() + static_cast<size_t>(t) * kNumExpressions,
+                     clip.trans.data() + static_cast<size_t>(t) * 3);
+  }
+  PERSONA_ASSIGN_OR_RETURN(NpzContents npz, builder.Finish(clip.betas, clip.model, clip.gender, clip.frame_rate_hz));
   return WriteNpzBytes(npz);
+}
+
+namespace {
+
+template <typename T, typename From>
+void AppendAs(const From* values, int count, bool* finite, std::string* out) {
+  for (int i = 0; i < count; ++i) {
+    const T value = static_cast<T>(values[i]);
+    *finite = *finite && std::isfinite(value);
+    out->append(reinterpret_cast<const char*>(&value), sizeof(value));
+  }
+}
+
+}  // namespace
+
+template <typename Trans>
+void Beat2NpzBuilder::Add(const float* poses165, const float* expressions100, const Trans* trans3) {
+  AppendAs<float>(poses165, kPoseDims, &finite_, &poses_);
+  AppendAs<double>(expressions100, kNumExpressions, &finite_, &expressions_);
+  AppendAs<double>(trans3, 3, &finite_, &trans_);
+  ++num_frames_;
+}
+
+void Beat2NpzBuilder::AddFrame(const float* poses165, const float* expressions100, const float* trans3) {
+  Add(poses165, expressions100, trans3);
+}
+
+void Beat2NpzBuilder::AddFrame(const float* poses165, const float* expressions100, const double* trans3) {
+  Add(poses165, expressions100, trans3);
+}
+
+void Beat2NpzBuilder::Reserve(int64_t frames) {
+  if (frames <= 0) return;
+  poses_.reserve(static_cast<size_t>(frames) * kPoseDims * sizeof(float));
+  expressions_.reserve(static_cast<size_t>(frames) * kNumExpressions * sizeof(double));
+  trans_.reserve(static_cast<size_t>(frames) * 3 * sizeof(double));
+}
+
+absl::StatusOr<NpzContents> Beat2NpzBuilder::Finish(absl::Span<const float> betas, const std::string& model,
+                                                     const std::string& gender, int frame_rate_hz) {
+  if (!finite_) return absl::InvalidArgumentError("motion npz: NaN or Inf in a frame");
+  if (betas.size() > static_cast<size_t>(kNumBetas)) {
+    return absl::InvalidArgumentError(absl::StrCat("motion npz: ", betas.size(), " betas (at most ", kNumBetas, ")"));
+  }
+  const int64_t frames = std::exchange(num_frames_, 0);
+  auto array = [](NpyDtype dtype, std::vector<int64_t> shape, std::string* data) {
+    NpyArray out;
+    out.dtype = dtype;
+    out.shape = std::move(shape);
+    out.data = std::exchange(*data, std::string());
+    return out;
+  };
+  NpzContents npz;
+  npz["betas"] = NpyArray::FromFloats({static_cast<int64_t>(betas.size())}, betas);
+  npz["poses"] = array(NpyDtype::kFloat32, {frames, kPoseDims}, &poses_);
+  npz["expressions"] = array(NpyDtype::kFloat64, {frames, kNumExpressions}, &expressions_);
+  npz["trans"] = array(NpyDtype::kFloat64, {frames, 3}, &trans_);
+  npz["model"] = NpyArray::FromString(model);
+  npz["gender"] = NpyArray::FromString(gender);
+  npz["mocap_frame_rate"] = NpyArray::FromInt32({}, absl::MakeConstSpan(&frame_rate_hz, 1));
+  finite_ = true;
+  return npz;
 }
 
 absl::Status WriteBeat2Npz(const std::string& path, const MotionClip& clip) {

@@ -14,6 +14,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "absl/types/span.h"
 #include "core/motion/smplx_layout.h"
 #include "core/util/npy.h"
 
@@ -55,6 +56,37 @@ NpzLimits Beat2NpzLimitsForFrames(int64_t max_frames);
 // Validates `clip` and writes it with BEAT2's keys and dtypes.
 absl::Status WriteBeat2Npz(const std::string& path, const MotionClip& clip);
 absl::StatusOr<std::string> WriteBeat2NpzBytes(const MotionClip& clip);
+
+// Builds a BEAT2 npz's arrays frame by frame, straight into the bytes the
+// file holds (BEAT2's keys and dtypes, as WriteBeat2NpzBytes writes), so a
+// long result is held once: 1484 bytes per frame. Finish hands them over
+// for WriteNpzBytes or WriteNpzChunks. A value type; not synchronised.
+class Beat2NpzBuilder {
+ public:
+  // Bytes held per frame: poses f4, expressions f8, trans f8.
+  static constexpr int64_t kBytesPerFrame = kPoseDims * 4 + kNumExpressions * 8 + 3 * 8;
+
+  // One frame: 165 axis-angle pose values, 100 expressions, 3 translation
+  // values (metres). Non-finite values are refused at Finish.
+  void AddFrame(const float* poses165, const float* expressions100, const float* trans3);
+  void AddFrame(const float* poses165, const float* expressions100, const double* trans3);
+  int64_t num_frames() const { return num_frames_; }
+  // Room for `frames` frames in all, so that growing never holds an array
+  // twice (reallocation copies) when the length is known ahead.
+  void Reserve(int64_t frames);
+  // The npz contents; the builder is empty afterwards. INVALID_ARGUMENT for
+  // NaN/Inf values or more than 300 betas.
+  absl::StatusOr<NpzContents> Finish(absl::Span<const float> betas, const std::string& model = "smplx2020",
+                                     const std::string& gender = "neutral", int frame_rate_hz = 30);
+
+ private:
+  template <typename Trans>
+  void Add(const float* poses165, const float* expressions100, const Trans* trans3);
+
+  int64_t num_frames_ = 0;
+  bool finite_ = true;
+  std::string poses_, expressions_, trans_;
+};
 
 // A clip of `num_frames` frames, all zero (rest pose at the origin), with
 // 300 zero betas.

@@ -1,6 +1,7 @@
 #include "core/util/npy.h"
 
 #include <zip.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <cstring>
@@ -473,7 +474,7 @@ absl::StatusOr<NpyArray> ParseNpy(absl::string_view bytes, absl::string_view nam
   return array;
 }
 
-std::string SerializeNpy(const NpyArray& array) {
+std::string NpyHeader(const NpyArray& array) {
   std::string shape;
   if (array.shape.size() == 1) {
     shape = absl::StrCat("(", array.shape[0], ",)");
@@ -492,9 +493,10 @@ std::string SerializeNpy(const NpyArray& array) {
   out.push_back('\x00');
   AppendRaw(static_cast<uint16_t>(dict.size()), &out);
   out += dict;
-  out += array.data;
   return out;
 }
+
+std::string SerializeNpy(const NpyArray& array) { return absl::StrCat(NpyHeader(array), array.data); }
 
 absl::StatusOr<NpyArray> ReadNpyFile(const std::string& path) {
   PERSONA_ASSIGN_OR_RETURN(std::string bytes, ReadFileToString(path));
@@ -667,6 +669,120 @@ absl::Status WriteNpzFile(const std::string& path, const NpzContents& contents) 
   absl::StatusOr<std::string> bytes = WriteNpzBytes(contents);
   if (!bytes.ok()) return Annotate(bytes.status(), path);
   return WriteStringToFile(path, *bytes);
+}
+
+namespace {
+
+// The zip fields np.savez writes for a stored member (no compression, no
+// data descriptor, no extra fields), with WriteNpzBytes's fixed time.
+constexpr uint16_t kZipVersion = 20;                   // 2.0: stored files.
+constexpr uint16_t kZipDosTime = 0;                    // 00:00:00
+constexpr uint16_t kZipDosDate = (40 << 9) | (1 << 5) | 1;  // 2020-01-01
+
+void AppendU16(uint16_t value, std::string* out) { AppendRaw(value, out); }
+void AppendU32(uint32_t value, std::string* out) { AppendRaw(value, out); }
+
+// The fields a local header and its central directory entry share, from
+// "version needed" to the name's length.
+void AppendZipEntryFields(uint32_t crc, uint32_t size, const std::string& name, std::string* out) {
+  AppendU16(kZipVersion, out);
+  AppendU16(0, out);  // Flags.
+  AppendU16(0, out);  // Stored.
+  AppendU16(kZipDosTime, out);
+  AppendU16(kZipDosDate, out);
+  AppendU32(crc, out);
+  AppendU32(size, out);  // Compressed size.
+  AppendU32(size, out);  // Uncompressed size.
+  AppendU16(static_cast<uint16_t>(name.size()), out);
+  AppendU16(0, out);  // Extra field length.
+}
+
+}  // namespace
+
+absl::Status WriteNpzChunks(const NpzContents& contents, size_t chunk_bytes,
+                            absl::FunctionRef<bool(absl::string_view chunk)> emit) {
+  if (chunk_bytes == 0) return absl::InvalidArgumentError("npz: chunk_bytes must be > 0");
+  struct Member {
+    std::string name, npy_header;
+    const std::string* data;
+    uint32_t crc, size, offset;
+  };
+  std::vector<Member> members;
+  uint64_t offset = 0;
+  for (const auto& [key, array] : contents) {
+    if (array.NumElements() < 0 ||
+        static_cast<uint64_t>(array.NumElements()) * static_cast<uint64_t>(array.ItemSize()) != array.data.size()) {
+      return absl::InvalidArgumentError(absl::StrCat("npz: array '", key, "' of shape ", array.ShapeString(),
+                                                     " and dtype ", array.DtypeString(), " holds ",
+                                                     array.data.size(), " bytes"));
+    }
+    Member member{absl::StrCat(key, ".npy"), NpyHeader(array), &array.data, 0, 0, 0};
+    const uint64_t size = member.npy_header.size() + array.data.size();
+    // Without zip64 every size and offset must fit 32 bits.
+    if (offset + 30 + member.name.size() + size > std::numeric_limits<uint32_t>::max()) {
+      return absl::OutOfRangeError("npz: members past 4 GiB need zip64, which this writer does not write");
+    }
+    uLong crc = crc32(0L, Z_NULL, 0);
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(member.npy_header.data()),
+                static_cast<uInt>(member.npy_header.size()));
+    crc = crc32_z(crc, reinterpret_cast<const Bytef*>(array.data.data()), array.data.size());
+    member.crc = static_cast<uint32_t>(crc);
+    member.size = static_cast<uint32_t>(size);
+    member.offset = static_cast<uint32_t>(offset);
+    offset += 30 + member.name.size() + size;
+    members.push_back(std::move(member));
+  }
+
+  // Bytes are gathered into `pending` and handed over chunk_bytes at a time;
+  // array data is copied slice by slice, never as a whole.
+  std::string pending;
+  bool stopped = false;
+  auto flush = [&](bool all) {
+    while (!stopped && (pending.size() >= chunk_bytes || (all && !pending.empty()))) {
+      const size_t n = std::min(chunk_bytes, pending.size());
+      if (!emit(absl::string_view(pending).substr(0, n))) stopped = true;
+      pending.erase(0, n);
+    }
+  };
+  for (const Member& member : members) {
+    AppendU32(0x04034b50, &pending);  // Local file header.
+    AppendZipEntryFields(member.crc, member.size, member.name, &pending);
+    pending += member.name;
+    pending += member.npy_header;
+    for (size_t at = 0; at < member.data->size() && !stopped;) {
+      const size_t n = std::min(member.data->size() - at, chunk_bytes);
+      pending.append(*member.data, at, n);
+      at += n;
+      flush(false);
+    }
+    flush(false);
+  }
+  const uint64_t directory_offset = offset;
+  std::string directory;
+  for (const Member& member : members) {
+    AppendU32(0x02014b50, &directory);  // Central directory entry.
+    AppendU16(kZipVersion, &directory);  // Version made by (MS-DOS).
+    AppendZipEntryFields(member.crc, member.size, member.name, &directory);
+    AppendU16(0, &directory);  // Comment length.
+    AppendU16(0, &directory);  // Disk number.
+    AppendU16(0, &directory);  // Internal attributes.
+    AppendU32(0, &directory);  // External attributes.
+    AppendU32(member.offset, &directory);
+    directory += member.name;
+  }
+  const auto directory_size = static_cast<uint32_t>(directory.size());
+  AppendU32(0x06054b50, &directory);  // End of central directory.
+  AppendU16(0, &directory);
+  AppendU16(0, &directory);
+  AppendU16(static_cast<uint16_t>(members.size()), &directory);
+  AppendU16(static_cast<uint16_t>(members.size()), &directory);
+  AppendU32(directory_size, &directory);
+  AppendU32(static_cast<uint32_t>(directory_offset), &directory);
+  AppendU16(0, &directory);  // Comment length.
+  pending += directory;
+  flush(true);
+  if (stopped) return absl::CancelledError("npz: the receiver stopped taking chunks");
+  return absl::OkStatus();
 }
 
 }  // namespace persona

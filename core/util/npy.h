@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
@@ -101,6 +102,12 @@ absl::StatusOr<NpzContents> ReadNpzBytes(absl::string_view bytes, absl::string_v
 // entry. The file is written to a temporary name and renamed into place.
 absl::Status WriteNpzFile(const std::string& path, const NpzContents& contents);
 absl::StatusOr<std::string> WriteNpzBytes(const NpzContents& contents);
+// The same archive (stored members, as np.savez writes) handed to `emit` in
+// chunks of at most `chunk_bytes`, so a large result never exists twice in
+// memory: only `contents` and one chunk. `emit` returns false to stop
+// (CANCELLED). OUT_OF_RANGE past 4 GiB (no zip64).
+absl::Status WriteNpzChunks(const NpzContents& contents, size_t chunk_bytes,
+                            absl::FunctionRef<bool(absl::string_view chunk)> emit);
 
 }  // namespace persona
 

@@ -401,6 +401,39 @@ TEST_F(ServerIntegrationTest, GenerateReturnsABeat2NpzForAWholeFile) {
   EXPECT_FLOAT_EQ(clip->betas[0], 0.1f);
 }
 
+TEST_F(ServerIntegrationTest, AnNpzResultIsChargedToTheServersByteBudget) {
+  // 30 s of mono 8 kHz FLAC: an upload within the suite's limits whose npz
+  // arrays (900 frames x 1484 bytes, 1.3 MB) do not fit its 1 MiB budget.
+  audio::AudioBuffer buffer{8000, 1, Tone(30.0, 8000)};
+  auto file = audio::EncodeAudio(buffer, audio::AudioFileFormat::kFlac);
+  ASSERT_TRUE(file.ok()) << file.status();
+  ASSERT_LT(file->size(), 512u << 10) << "the upload alone must fit";
+  auto generate = [&](persona::v1::ResultFormat format, uint64_t* frames) {
+    grpc::ClientContext context;
+    auto stream = stub_->Generate(&context);
+    persona::v1::GenerateConfig config;
+    config.set_result_format(format);
+    config.set_file_name("long.flac");
+    EXPECT_TRUE(UploadForGeneration(*stream, config, *file, 64 << 10));
+    persona::v1::GenerateResponse response;
+    while (stream->Read(&response)) {
+      if (response.has_summary()) *frames = response.summary().frames();
+    }
+    return stream->Finish();
+  };
+  uint64_t frames = 0;
+  const grpc::Status npz = generate(persona::v1::RESULT_FORMAT_BEAT2_NPZ, &frames);
+  EXPECT_EQ(npz.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << npz.error_message();
+  EXPECT_THAT(npz.error_message(), HasSubstr("max_total_upload_bytes"));
+  EXPECT_THAT(npz.error_message(), HasSubstr("RESULT_FORMAT_FRAMES"));
+  const grpc::Status streamed = generate(persona::v1::RESULT_FORMAT_FRAMES, &frames);
+  EXPECT_TRUE(streamed.ok()) << streamed.error_message();
+  EXPECT_EQ(frames, 900u) << "frames are streamed, not held: the same file succeeds";
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (app_->buffered_upload_bytes() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(10));
+  EXPECT_EQ(app_->buffered_upload_bytes(), 0) << "the refused result gave its bytes back";
+}
+
 TEST_F(ServerIntegrationTest, GenerateRejectsAFileItCannotDecode) {
   grpc::ClientContext context;
   auto stream = stub_->Generate(&context);

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <string>
+#include <vector>
 
 #include "core/motion/smplx_layout.h"
 #include "core/util/file_io.h"
@@ -56,6 +57,52 @@ TEST(MotionClipTest, WriteThenReadIsExact) {
   EXPECT_EQ(back.betas, clip.betas);
   EXPECT_EQ(back.model, clip.model);
   EXPECT_EQ(back.gender, clip.gender);
+}
+
+TEST(Beat2NpzBuilderTest, FrameByFrameGivesTheFileWriteBeat2NpzBytesWrites) {
+  const MotionClip clip = SmallClip(9);
+  Beat2NpzBuilder builder;
+  std::vector<float> trans32(3);
+  for (int t = 0; t < clip.num_frames; ++t) {
+    for (int i = 0; i < 3; ++i) trans32[i] = static_cast<float>(clip.trans[t * 3 + i]);
+    builder.AddFrame(clip.poses.data() + t * kPoseDims, clip.expressions.data() + t * kNumExpressions,
+                     trans32.data());
+  }
+  EXPECT_EQ(builder.num_frames(), 9);
+  PERSONA_ASSERT_OK_AND_ASSIGN(NpzContents npz, builder.Finish(clip.betas));
+  EXPECT_EQ(builder.num_frames(), 0) << "Finish hands the arrays over";
+  EXPECT_EQ(npz["poses"].data.size() + npz["expressions"].data.size() + npz["trans"].data.size(),
+            static_cast<size_t>(9 * Beat2NpzBuilder::kBytesPerFrame));
+  std::string bytes;
+  PERSONA_ASSERT_OK(WriteNpzChunks(npz, 1000, [&](absl::string_view chunk) {
+    bytes.append(chunk.data(), chunk.size());
+    return true;
+  }));
+  PERSONA_ASSERT_OK_AND_ASSIGN(MotionClip back, ReadBeat2NpzBytes(bytes, "built.npz"));
+  EXPECT_EQ(back.num_frames, 9);
+  EXPECT_EQ(back.poses, clip.poses);
+  EXPECT_EQ(back.expressions, clip.expressions);
+  EXPECT_EQ(back.betas, clip.betas);
+  for (size_t i = 0; i < clip.trans.size(); ++i) {
+    EXPECT_EQ(back.trans[i], static_cast<double>(static_cast<float>(clip.trans[i]))) << "float translation, widened";
+  }
+  // The same keys and dtypes as the whole-clip writer.
+  PERSONA_ASSERT_OK_AND_ASSIGN(NpzContents whole, ReadNpzBytes(*WriteBeat2NpzBytes(clip), "whole.npz"));
+  PERSONA_ASSERT_OK_AND_ASSIGN(NpzContents built, ReadNpzBytes(bytes, "built.npz"));
+  ASSERT_EQ(built.size(), whole.size());
+  for (const auto& [key, array] : whole) {
+    ASSERT_TRUE(built.count(key)) << key;
+    EXPECT_EQ(built[key].DtypeString(), array.DtypeString()) << key;
+    EXPECT_EQ(built[key].shape, array.shape) << key;
+  }
+}
+
+TEST(Beat2NpzBuilderTest, RefusesNonFiniteFrames) {
+  Beat2NpzBuilder builder;
+  std::vector<float> poses(kPoseDims, 0.0f), expressions(kNumExpressions, 0.0f), trans(3, 0.0f);
+  expressions[4] = std::nanf("");
+  builder.AddFrame(poses.data(), expressions.data(), trans.data());
+  EXPECT_THAT(builder.Finish({}).status(), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("NaN")));
 }
 
 TEST(MotionClipTest, UntrustedFilesAreBoundedByFrameCount) {

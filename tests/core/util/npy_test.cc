@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -182,6 +183,64 @@ TEST(NpzTest, RejectsInconsistentArraysOnWrite) {
   NpzContents contents;
   contents["x"] = NpyArray::FromFloats({3}, std::vector<float>{1, 2});
   EXPECT_THAT(WriteNpzBytes(contents), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("'x'")));
+}
+
+TEST(NpzTest, ChunkedWritingGivesAnArchiveThatReadsBackWhateverTheChunkSize) {
+  NpzContents contents = SampleContents();
+  std::vector<float> big(10000);
+  for (size_t i = 0; i < big.size(); ++i) big[i] = static_cast<float>(i) * 0.5f;
+  contents["big"] = NpyArray::FromFloats({100, 100}, big);
+  for (size_t chunk_bytes : {size_t{1}, size_t{7}, size_t{4096}, size_t{1} << 20}) {
+    std::string bytes;
+    size_t largest = 0;
+    PERSONA_ASSERT_OK(WriteNpzChunks(contents, chunk_bytes, [&](absl::string_view chunk) {
+      largest = std::max(largest, chunk.size());
+      bytes.append(chunk.data(), chunk.size());
+      return true;
+    }));
+    EXPECT_LE(largest, chunk_bytes);
+    PERSONA_ASSERT_OK_AND_ASSIGN(NpzContents back, ReadNpzBytes(bytes, "chunked.npz"));
+    ASSERT_EQ(back.size(), contents.size()) << chunk_bytes;
+    for (const auto& [key, array] : contents) {
+      EXPECT_EQ(back[key].DtypeString(), array.DtypeString()) << key;
+      EXPECT_EQ(back[key].shape, array.shape) << key;
+      EXPECT_EQ(back[key].data, array.data) << key;
+    }
+  }
+}
+
+TEST(NpzTest, ChunkedWritingStopsWhenTheReceiverDoesAndChecksArrays) {
+  int calls = 0;
+  EXPECT_THAT(WriteNpzChunks(SampleContents(), 16, [&](absl::string_view) { return ++calls < 3; }),
+              StatusIs(absl::StatusCode::kCancelled));
+  EXPECT_EQ(calls, 3) << "nothing more is offered once the receiver stops";
+  NpzContents bad;
+  bad["x"] = NpyArray::FromFloats({3}, std::vector<float>{1, 2});
+  EXPECT_THAT(WriteNpzChunks(bad, 16, [](absl::string_view) { return true; }),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("'x'")));
+}
+
+TEST(NpzTest, ChunkedArchivesLoadInNumpy) {
+  PERSONA_REQUIRE_NUMPY();
+  std::string bytes;
+  PERSONA_ASSERT_OK(WriteNpzChunks(SampleContents(), 5, [&](absl::string_view chunk) {
+    bytes.append(chunk.data(), chunk.size());
+    return true;
+  }));
+  const std::string path = persona::testing::MakeTempDir("npz_chunked") + "/chunked.npz";
+  PERSONA_ASSERT_OK(WriteStringToFile(path, bytes));
+  const auto result = persona::testing::RunNumpy(
+      "import sys, zipfile, numpy as np\n"
+      "assert zipfile.ZipFile(sys.argv[1]).testzip() is None\n"
+      "d = np.load(sys.argv[1])\n"
+      "for k in sorted(d.files): print(k, d[k].dtype.str, d[k].shape, d[k].tolist())\n",
+      {path});
+  ASSERT_EQ(result.exit_code, 0) << result.stderr_text;
+  EXPECT_EQ(result.stdout_text,
+            "gender <U7 () neutral\n"
+            "mocap_frame_rate <i4 () 30\n"
+            "poses <f4 (2, 2) [[1.0, 2.0], [3.0, 4.0]]\n"
+            "trans <f8 (1, 3) [[0.5, 1.25, -3.0]]\n");
 }
 
 TEST(NpzTest, MissingFileIsNotFound) {
