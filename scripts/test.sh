@@ -20,5 +20,9 @@ ctest --output-on-failure --timeout 1800 -j "${PERSONA_TEST_JOBS:-2}"
 # (build-clang/; GCC ignores ABSL_GUARDED_BY).
 "$root/scripts/thread_safety.sh"
 
+# The torch-including units against a newer libtorch's headers (Debian
+# trixie's 2.6, fetched as a package): the CUDA image builds against 2.x.
+"$root/scripts/check_libtorch_headers.sh"
+
 # Bounded libFuzzer runs of the file and stream parsers (clang, build-fuzz/).
 "$root/scripts/fuzz.sh"

@@ -1581,11 +1581,11 @@ absl::StatusOr<double> FrechetDistance(const std::vector<float>& a, const std::v
     // np.cov(rowvar=False): unbiased.
     auto cov_x = torch::matmul((x - mu_x).t(), x - mu_x) / static_cast<double>(rows_a - 1);
     auto cov_y = torch::matmul((y - mu_y).t(), y - mu_y) / static_cast<double>(rows_b - 1);
-    auto [values_x, vectors_x] = torch::linalg::eigh(cov_x, "L");
+    auto [values_x, vectors_x] = torch::linalg_eigh(cov_x, "L");
     auto root_x = torch::matmul(vectors_x * values_x.clamp_min(0).sqrt().unsqueeze(0), vectors_x.t());
     auto middle = torch::matmul(torch::matmul(root_x, cov_y), root_x);
     middle = (middle + middle.t()) / 2.0;
-    auto trace_root = torch::linalg::eigvalsh(middle, "L").clamp_min(0).sqrt().sum();
+    auto trace_root = torch::linalg_eigvalsh(middle, "L").clamp_min(0).sqrt().sum();
     const double distance = (mu_x - mu_y).pow(2).sum().item<double>() + cov_x.trace().item<double>() +
                             cov_y.trace().item<double>() - 2.0 * trace_root.item<double>();
     // Rounding can leave an identical pair a hair below zero.

@@ -3,6 +3,10 @@
 #include <cstdio>
 #include <cstring>
 #include <mutex>
+#include <sstream>
+#include <string>
+#include <type_traits>
+#include <utility>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
@@ -40,10 +44,22 @@ TensorRecord ToRecord(const torch::Tensor& tensor) {
   return record;
 }
 
-std::string OptimizerKey(const torch::Tensor& parameter) {
-  // The key torch::optim uses for a parameter's state.
-  return c10::guts::to_string(parameter.unsafeGetTensorImpl());
+// The key torch::optim uses for a parameter's state: its TensorImpl's
+// address as text (`ostream << pointer`) in libtorch 1.x, the address
+// itself in 2.x; `Key` is the state map's key type, so either compiles.
+template <typename Key>
+Key OptimizerKey(const torch::Tensor& parameter) {
+  void* impl = parameter.unsafeGetTensorImpl();
+  if constexpr (std::is_same_v<Key, std::string>) {
+    std::ostringstream text;
+    text << impl;
+    return text.str();
+  } else {
+    return static_cast<Key>(impl);
+  }
 }
+
+using OptimizerStateKey = std::decay_t<decltype(std::declval<torch::optim::Adam&>().state())>::key_type;
 
 // A checkpoint's PersonaNet tensors under their module paths.
 SafetensorsFile ModelTensorsOf(const SafetensorsFile& file) {
@@ -104,7 +120,7 @@ void CheckpointWriter::AddOptimizer(const std::string& name, torch::optim::Adam&
   auto& states = optimizer.state();
   for (auto& group : optimizer.param_groups()) {
     for (auto& parameter : group.params()) {
-      auto it = states.find(OptimizerKey(parameter));
+      auto it = states.find(OptimizerKey<OptimizerStateKey>(parameter));
       if (it == states.end()) continue;  // Never stepped (no gradient yet).
       const auto& state = static_cast<const torch::optim::AdamParamState&>(*it->second);
       const std::string prefix = absl::StrCat("optim.", name, ".", names.at(parameter.unsafeGetTensorImpl()));
@@ -197,7 +213,7 @@ absl::Status CheckpointReader::RestoreOptimizer(const std::string& name, torch::
       state->step(steps.item<int64_t>());
       state->exp_avg(exp_avg.to(parameter.device(), parameter.scalar_type()));
       state->exp_avg_sq(exp_avg_sq.to(parameter.device(), parameter.scalar_type()));
-      states[OptimizerKey(parameter)] = std::move(state);
+      states[OptimizerKey<OptimizerStateKey>(parameter)] = std::move(state);
     }
   }
   return absl::OkStatus();
