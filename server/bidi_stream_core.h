@@ -11,6 +11,7 @@
 #ifndef PERSONA_SERVER_BIDI_STREAM_CORE_H_
 #define PERSONA_SERVER_BIDI_STREAM_CORE_H_
 
+#include <grpc/grpc.h>
 #include <grpcpp/server_context.h>
 #include <grpcpp/support/server_callback.h>
 #include <grpcpp/support/status.h>
@@ -121,8 +122,13 @@ class BidiStreamCore {
       // until TryCancel has returned.
       ++starting_;
     }
-    // gRPC may run OnWriteDone(false) inline; no lock is held here.
-    rpc_context_->TryCancel();
+    // gRPC may run OnWriteDone(false) inline; no lock is held here. Not
+    // TryCancel, whose status is always CANCELLED: cancelling with `status`
+    // sends it in the trailers, which HTTP/2 flow control does not hold
+    // back, so even a client whose window stays closed reads why
+    // (server_integration_test's raw HTTP/2 client checks it).
+    grpc_call_cancel_with_status(rpc_context_->c_call(), static_cast<grpc_status_code>(status.error_code()),
+                                 status.error_message().c_str(), nullptr);
     EndStarting();
     return true;
   }

@@ -181,6 +181,14 @@ set_tests_properties(python_client PROPERTIES
   LABELS integration TIMEOUT 600 SKIP_RETURN_CODE 77
   ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
 
+# A raw HTTP/2 client that stops reading (python3-h2): the stalled-reader
+# cancellation still reaches it as DEADLINE_EXCEEDED. Exit 77 skips.
+add_test(NAME raw_http2_stalled_reader
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/raw_http2_test.py --bin-dir ${PROJECT_BINARY_DIR}/bin)
+set_tests_properties(raw_http2_stalled_reader PROPERTIES
+  LABELS integration TIMEOUT 300 SKIP_RETURN_CODE 77
+  ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
+
 # The browser preview in Debian's headless Chromium, driven by playwright-core
 # (web/node_modules): from files and live (tests/client/preview_browser_test.mjs).
 # Exit 77 skips where chromium or the npm packages are missing; CI has both.

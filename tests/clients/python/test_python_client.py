@@ -8,15 +8,12 @@ and describes the health service through server reflection alone, as
 grpcurl does without a .proto. Exits 77 (skipped) where grpcio is missing.
 """
 
-import argparse
 import io
 import math
 import os
-import re
 import subprocess
 import sys
 import tempfile
-import threading
 import unittest
 import wave
 
@@ -30,39 +27,11 @@ except ImportError as missing:  # Debian: python3-grpcio, python3-protobuf, pyth
 
 from persona_client import Client, GestureError, read_wav
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "testing"))
+from persona_server import Server, test_main  # noqa: E402  (tests/testing/persona_server.py)
+
 BIN_DIR = None
 SERVER = None
-
-
-class Server:
-    """persona-server on free ports; its stderr kept for failures."""
-
-    def __init__(self, bin_dir):
-        self.process = subprocess.Popen(
-            [os.path.join(bin_dir, "persona-server"), "--port=0", "--metrics_port=-1", "--listen_address=127.0.0.1"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-            env=dict(os.environ, OMP_WAIT_POLICY="PASSIVE"))
-        self.lines, self.port = [], None
-        ready = threading.Event()
-
-        def pump():
-            for line in self.process.stderr:
-                self.lines.append(line)
-                found = re.search(r"\bgrpc_port=(\d+)", line)
-                if found and self.port is None:
-                    self.port = int(found.group(1))
-                    ready.set()
-            ready.set()
-
-        threading.Thread(target=pump, daemon=True).start()
-        ready.wait(180)
-        if self.port is None:
-            raise RuntimeError("persona-server did not start:\n" + "".join(self.lines[-30:]))
-        self.target = f"127.0.0.1:{self.port}"
-
-    def stop(self):
-        self.process.terminate()
-        self.process.wait(60)
 
 
 def speechlike(seconds, rate=16000):
@@ -254,22 +223,11 @@ class ReflectionTest(unittest.TestCase):
             self.assertEqual(status, "SERVING")
 
 
-def main():
+def start(bin_dir):
     global BIN_DIR, SERVER
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--bin-dir", required=True)
-    args, rest = parser.parse_known_args()
-    BIN_DIR = args.bin_dir
-    if not os.path.exists(os.path.join(BIN_DIR, "persona-server")):
-        print(f"skipped: {BIN_DIR}/persona-server is not built", file=sys.stderr)
-        return 77
-    SERVER = Server(BIN_DIR)
-    try:
-        result = unittest.main(argv=[sys.argv[0]] + rest, exit=False, verbosity=2).result
-    finally:
-        SERVER.stop()
-    return 0 if result.wasSuccessful() else 1
+    BIN_DIR = bin_dir
+    SERVER = Server(bin_dir)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(test_main(on_start=start, on_stop=lambda: SERVER.stop()))
