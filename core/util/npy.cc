@@ -295,25 +295,13 @@ struct ZipDiscarder {
 struct ZipFileCloser {
   void operator()(zip_file_t* file) const { zip_fclose(file); }
 };
-struct ZipSourceFreer {
-  void operator()(zip_source_t* source) const { zip_source_free(source); }
-};
 using ZipPtr = std::unique_ptr<zip_t, ZipDiscarder>;
 using ZipFilePtr = std::unique_ptr<zip_file_t, ZipFileCloser>;
-using ZipSourcePtr = std::unique_ptr<zip_source_t, ZipSourceFreer>;
 
 std::string ZipErrorString(zip_error_t* error) {
   std::string text = zip_error_strerror(error);
   zip_error_fini(error);
   return text;
-}
-
-// np.savez writes a bare end-of-central-directory record for no arrays;
-// libzip writes nothing at all, which no reader accepts.
-std::string EmptyZip() {
-  std::string bytes = "PK\x05\x06";
-  bytes.append(18, '\0');
-  return bytes;
 }
 
 }  // namespace
@@ -613,55 +601,12 @@ absl::StatusOr<NpzContents> ReadNpzFile(const std::string& path) {
 }
 
 absl::StatusOr<std::string> WriteNpzBytes(const NpzContents& contents) {
-  if (contents.empty()) return EmptyZip();
-  zip_error_t error;
-  zip_error_init(&error);
-  ZipSourcePtr sink(zip_source_buffer_create(nullptr, 0, 0, &error));
-  if (sink == nullptr) return absl::InternalError(absl::StrCat("npz: ", ZipErrorString(&error)));
-  ZipPtr archive(zip_open_from_source(sink.get(), ZIP_TRUNCATE, &error));
-  if (archive == nullptr) return absl::InternalError(absl::StrCat("npz: ", ZipErrorString(&error)));
-  zip_error_fini(&error);
-  zip_source_keep(sink.get());  // The archive takes a reference; keep ours.
-  // libzip reads member data at zip_close(), so it must outlive the loop.
-  std::vector<std::string> serialized;
-  serialized.reserve(contents.size());
-  for (const auto& [key, array] : contents) {
-    if (array.NumElements() < 0 ||
-        static_cast<uint64_t>(array.NumElements()) * static_cast<uint64_t>(array.ItemSize()) != array.data.size()) {
-      return absl::InvalidArgumentError(absl::StrCat("npz: array '", key, "' of shape ", array.ShapeString(),
-                                                     " and dtype ", array.DtypeString(), " holds ",
-                                                     array.data.size(), " bytes"));
-    }
-    serialized.push_back(SerializeNpy(array));
-    zip_source_t* member = zip_source_buffer(archive.get(), serialized.back().data(), serialized.back().size(), 0);
-    if (member == nullptr) return absl::InternalError(absl::StrCat("npz: ", zip_strerror(archive.get())));
-    const std::string member_name = absl::StrCat(key, ".npy");
-    const zip_int64_t index = zip_file_add(archive.get(), member_name.c_str(), member, ZIP_FL_ENC_UTF_8);
-    if (index < 0) {
-      zip_source_free(member);
-      return absl::InternalError(absl::StrCat("npz: cannot add '", member_name, "': ", zip_strerror(archive.get())));
-    }
-    // Stored like np.savez, and with a fixed time so equal arrays give equal bytes.
-    if (zip_set_file_compression(archive.get(), index, ZIP_CM_STORE, 0) != 0 ||
-        zip_file_set_mtime(archive.get(), index, 1577836800, 0) != 0) {
-      return absl::InternalError(absl::StrCat("npz: ", zip_strerror(archive.get())));
-    }
-  }
-  if (zip_close(archive.get()) != 0) {
-    return absl::InternalError(absl::StrCat("npz: cannot finish zip: ", zip_strerror(archive.get())));
-  }
-  archive.release();  // zip_close freed it.
-  zip_stat_t stat;
-  zip_stat_init(&stat);
-  if (zip_source_stat(sink.get(), &stat) != 0 || zip_source_open(sink.get()) != 0) {
-    return absl::InternalError("npz: cannot read back the written zip");
-  }
-  std::string out(stat.size, '\0');
-  const zip_int64_t got = zip_source_read(sink.get(), out.data(), stat.size);
-  zip_source_close(sink.get());
-  if (got < 0 || static_cast<uint64_t>(got) != stat.size) {
-    return absl::InternalError("npz: short read of the written zip");
-  }
+  // The one zip writer, gathered whole. Equal arrays give equal bytes.
+  std::string out;
+  PERSONA_RETURN_IF_ERROR(WriteNpzChunks(contents, size_t{1} << 20, [&out](absl::string_view chunk) {
+    out.append(chunk.data(), chunk.size());
+    return true;
+  }));
   return out;
 }
 

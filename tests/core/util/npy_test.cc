@@ -220,29 +220,6 @@ TEST(NpzTest, ChunkedWritingStopsWhenTheReceiverDoesAndChecksArrays) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("'x'")));
 }
 
-TEST(NpzTest, ChunkedArchivesLoadInNumpy) {
-  PERSONA_REQUIRE_NUMPY();
-  std::string bytes;
-  PERSONA_ASSERT_OK(WriteNpzChunks(SampleContents(), 5, [&](absl::string_view chunk) {
-    bytes.append(chunk.data(), chunk.size());
-    return true;
-  }));
-  const std::string path = persona::testing::MakeTempDir("npz_chunked") + "/chunked.npz";
-  PERSONA_ASSERT_OK(WriteStringToFile(path, bytes));
-  const auto result = persona::testing::RunNumpy(
-      "import sys, zipfile, numpy as np\n"
-      "assert zipfile.ZipFile(sys.argv[1]).testzip() is None\n"
-      "d = np.load(sys.argv[1])\n"
-      "for k in sorted(d.files): print(k, d[k].dtype.str, d[k].shape, d[k].tolist())\n",
-      {path});
-  ASSERT_EQ(result.exit_code, 0) << result.stderr_text;
-  EXPECT_EQ(result.stdout_text,
-            "gender <U7 () neutral\n"
-            "mocap_frame_rate <i4 () 30\n"
-            "poses <f4 (2, 2) [[1.0, 2.0], [3.0, 4.0]]\n"
-            "trans <f8 (1, 3) [[0.5, 1.25, -3.0]]\n");
-}
-
 TEST(NpzTest, MissingFileIsNotFound) {
   EXPECT_THAT(ReadNpzFile("/nonexistent/dir/x.npz"),
               StatusIs(absl::StatusCode::kNotFound, HasSubstr("/nonexistent/dir/x.npz")));
@@ -253,7 +230,8 @@ TEST(NpzTest, FilesWeWriteLoadInNumpy) {
   const std::string path = persona::testing::MakeTempDir("npz_numpy") + "/ours.npz";
   PERSONA_ASSERT_OK(WriteNpzFile(path, SampleContents()));
   const auto result = persona::testing::RunNumpy(
-      "import sys, numpy as np\n"
+      "import sys, zipfile, numpy as np\n"
+      "assert zipfile.ZipFile(sys.argv[1]).testzip() is None\n"
       "d = np.load(sys.argv[1])\n"
       "for k in sorted(d.files): print(k, d[k].dtype.str, d[k].shape, d[k].tolist())\n",
       {path});
