@@ -8,10 +8,14 @@
 #                -t persona-serve:0.1.0-cuda .                       # NVIDIA GPUs
 #
 # One source of truth: the build stage runs the same scripts/install_deps.sh and
-# scripts/build.sh that developer setup and CI run, and the runtime stage
-# installs scripts/packages/runtime.txt through the same script. Package lists
-# and CMake invocations live there, never here; tests/deploy/ fails when this
-# file drifts from the scripts. Needs BuildKit (the default builder since
+# scripts/build.sh that developer setup and CI run, then
+# scripts/stage_runtime.sh, which gathers the executables and exactly the
+# shared libraries they load; the runtime stage is the slim base plus that
+# stage (no package manager step: Debian's libtorch packages would pull
+# OpenCV, Qt5, FFmpeg and GDAL, 1.45 GB; this image is about 360 MB). Package
+# lists and CMake invocations live in the scripts, never here; tests/deploy/
+# fails when this file drifts from them, and runs stage_runtime.sh's result
+# alone with glibc (deploy_runtime_closure). Needs BuildKit (the default builder since
 # Docker 23): it skips the stages of the variant not selected.
 
 # cpu: Debian's libtorch (CPU only). cuda: the official CUDA libtorch zip.
@@ -53,16 +57,14 @@ ENV PERSONA_TORCH_CMAKE_ARGS="-DCMAKE_PREFIX_PATH=/opt/libtorch"
 FROM torch-${VARIANT} AS build
 COPY . .
 # The ccache cache mount makes rebuilds incremental without entering the image.
-# Tests are CI's job; the image needs only the executables.
+# Tests are CI's job; the image needs only the executables and their
+# libraries, staged in build/runtime.
 RUN --mount=type=cache,target=/src/.cache/ccache \
-    scripts/build.sh -DPERSONA_BUILD_TESTS=OFF ${PERSONA_TORCH_CMAKE_ARGS}
+    scripts/build.sh -DPERSONA_BUILD_TESTS=OFF ${PERSONA_TORCH_CMAKE_ARGS} \
+ && scripts/stage_runtime.sh build/bin build/runtime
 
 # -------------------------------------------------------------- runtime stage
 FROM debian:bookworm-slim AS runtime-base
-COPY scripts/install_deps.sh /tmp/deps/install_deps.sh
-COPY scripts/packages/ /tmp/deps/packages/
-RUN /tmp/deps/install_deps.sh runtime \
- && rm -rf /tmp/deps /var/lib/apt/lists/*
 # A fixed numeric UID/GID: Kubernetes' runAsNonRoot can only verify a numeric
 # USER, and the Deployment's securityContext names the same IDs.
 RUN groupadd --system --gid 10001 persona \
@@ -72,11 +74,9 @@ RUN groupadd --system --gid 10001 persona \
 FROM runtime-base AS runtime-cpu
 
 FROM runtime-base AS runtime-cuda
-# Only the shared libraries of the official libtorch (headers and CMake files
-# stay in the build stage). The binaries' build RPATH points here.
-COPY --from=build /opt/libtorch/lib/ /opt/libtorch/lib/
-ENV LD_LIBRARY_PATH=/opt/libtorch/lib \
-    NVIDIA_VISIBLE_DEVICES=all \
+# The staged libraries include the official libtorch's (CUDA runtime, cuBLAS,
+# cuDNN); the driver's libcuda comes from the host through the toolkit.
+ENV NVIDIA_VISIBLE_DEVICES=all \
     NVIDIA_DRIVER_CAPABILITIES=compute,utility
 
 FROM runtime-${VARIANT} AS runtime
@@ -84,11 +84,16 @@ ARG VARIANT
 LABEL org.opencontainers.image.title="persona-serve" \
       org.opencontainers.image.description="PersonaGest Serve: streamed speech to SMPL-X co-speech gesture frames over gRPC" \
       io.persona.variant="${VARIANT}"
-# persona-bench runs inside the image to measure per-pod capacity on the real
-# node type; persona-train and persona-client are small and useful next to it.
-COPY --from=build /src/build/bin/persona-server /src/build/bin/persona-client \
-                  /src/build/bin/persona-bench /src/build/bin/persona-train \
-                  /usr/local/bin/
+# bin/: persona-server, and persona-bench to measure per-pod capacity on the
+# real node type, persona-train and persona-client, small and useful next to
+# it (scripts/stage_runtime.sh lists them); lib/: their shared libraries.
+COPY --from=build /src/build/runtime/ /opt/persona/
+ENV PATH=/opt/persona/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
+    LD_LIBRARY_PATH=/opt/persona/lib
+# Every symbol of every executable resolves in this image, or the build stops.
+RUN for tool in persona-server persona-client persona-bench persona-train; do \
+      LD_BIND_NOW=1 "$tool" --version >/dev/null || exit 1; \
+    done
 # The server embeds this model; the directory is also shipped so that
 # --model=/opt/persona/models/default and operators' inspection work.
 COPY models/default/ /opt/persona/models/default/

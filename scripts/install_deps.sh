@@ -4,7 +4,7 @@
 # when nothing is missing. Runs apt as root, or through sudo.
 #
 #   scripts/install_deps.sh build test   # what setup and CI use
-#   scripts/install_deps.sh runtime      # the Docker runtime stage
+#   scripts/install_deps.sh cuda-build   # the CUDA image's build stage
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"

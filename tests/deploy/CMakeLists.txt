@@ -35,9 +35,9 @@ function(persona_deploy_test name)
     LABELS "${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT} SKIP_RETURN_CODE 77 ENVIRONMENT "${python_env}")
 endfunction()
 
-# Dockerfile runs scripts/install_deps.sh and scripts/build.sh, installs no
-# package itself, copies what exists; package lists resolve in apt; the
-# built executables' libraries come from runtime.txt.
+# Dockerfile runs scripts/install_deps.sh, scripts/build.sh and
+# scripts/stage_runtime.sh, installs no package itself, copies what exists and
+# ships the stage; package lists resolve in apt.
 persona_deploy_test(deploy_dockerfile COMMAND ${PERSONA_DEPLOY_PYTHON} ${checks} dockerfile)
 # Kustomize overlays cpu/gpu and the Envoy example: structure, probes on
 # exposed ports, grace period >= preStop + drain deadline, HPA metric, flags
@@ -61,6 +61,13 @@ persona_deploy_test(deploy_promtool_rules
     ${deploy_dir}/prometheus/rules/recording.yml ${deploy_dir}/prometheus/rules/alerts.yml)
 persona_deploy_test(deploy_promtool_test_rules
   COMMAND ${PERSONA_PROMTOOL} test rules ${deploy_dir}/prometheus/tests/rules_test.yml)
+
+# The runtime image's files (scripts/stage_runtime.sh) alone with glibc run
+# every executable with all symbols bound and serve a Generate call, within
+# the image's size budget. Skips without user namespaces.
+persona_deploy_test(deploy_runtime_closure TIMEOUT 900
+  COMMAND ${PERSONA_DEPLOY_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/runtime_closure_test.py
+    --bin-dir ${PROJECT_BINARY_DIR}/bin)
 
 # Real Prometheus, generated /metrics page: scrape, quantile query, every
 # recording rule and dashboard query.

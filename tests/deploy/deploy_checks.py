@@ -102,20 +102,37 @@ def check_dockerfile():
     for variant in ("cpu", "cuda"):
         c.check("build" in ran and ran["build"] in lineage("build", variant),
                 f"VARIANT={variant}: the build stage does not run scripts/install_deps.sh build")
-        c.check("runtime" in ran and ran["runtime"] in lineage("runtime", variant),
-                f"VARIANT={variant}: the runtime stage does not run install_deps.sh runtime")
 
-    # ---- What the image ships, for either variant.
+    # ---- What the image ships, for either variant: scripts/stage_runtime.sh's
+    # stage (its executables and their libraries; deploy_runtime_closure runs
+    # it alone with glibc), copied from the build stage.
+    build_runs = " ".join(steps("build", "cpu", "RUN"))
+    staged = re.search(r"scripts/stage_runtime\.sh\s+build/bin\s+(\S+)", build_runs)
+    c.check(staged, "the build stage must run scripts/stage_runtime.sh build/bin <stage dir> after scripts/build.sh")
     executables = set()
     for cmake in lib.cmake_files():
         executables.update(re.findall(r"add_executable\(\s*(persona-[a-z]+)", lib.read(cmake)))
+    stage_script = lib.read(os.path.join("scripts", "stage_runtime.sh"))
+    listed = re.search(r"^executables=\(([^)]*)\)", stage_script, re.MULTILINE)
+    shipped = listed.group(1).split() if listed else []
+    for binary in ("persona-server", "persona-client"):
+        c.check(binary in shipped, f"scripts/stage_runtime.sh does not stage {binary}")
+    for binary in shipped:
+        c.check(binary in executables, f"scripts/stage_runtime.sh stages {binary}: no add_executable({binary})")
     for variant in ("cpu", "cuda"):
         v = f"VARIANT={variant}"
-        copied = " ".join(a for a in steps("runtime", variant, "COPY") if "--from=build" in a)
-        for binary in ("persona-server", "persona-client"):
-            c.check(f"build/bin/{binary}" in copied, f"{v}: the runtime stage does not copy build/bin/{binary}")
-        for binary in re.findall(r"build/bin/(\S+)", copied):
-            c.check(binary in executables, f"{v}: COPY build/bin/{binary}: no add_executable({binary}) in the CMake files")
+        c.check(not any(w == "RUN" and "install_deps.sh" in a for s in lineage("runtime", variant)
+                        for w, a in stages[s]["steps"]),
+                f"{v}: the runtime stage installs packages; it takes the staged libraries instead")
+        copied = [shlex.split(a) for a in steps("runtime", variant, "COPY") if "--from=build" in a]
+        destination = next((args[-1].rstrip("/") for args in copied
+                            if staged and any(a.rstrip("/").endswith(staged.group(1).rstrip("/")) for a in args[:-1])),
+                           None)
+        if c.check(destination, f"{v}: the runtime stage does not copy the build stage's {staged and staged.group(1)}"):
+            env = " ".join(steps("runtime", variant, "ENV"))
+            c.check(re.search(rf"\bLD_LIBRARY_PATH={re.escape(destination)}/lib\b", env),
+                    f"{v}: ENV LD_LIBRARY_PATH={destination}/lib missing")
+            c.check(re.search(rf"\bPATH={re.escape(destination)}/bin\b", env), f"{v}: ENV PATH={destination}/bin missing")
         c.check(any("models/default" in a for a in steps("runtime", variant, "COPY")),
                 f"{v}: the runtime stage does not copy models/default")
         c.check(re.search(r"\bOMP_WAIT_POLICY=PASSIVE\b", " ".join(steps("runtime", variant, "ENV"))),
@@ -147,46 +164,7 @@ def check_dockerfile():
             c.check(candidates.get(package, "(none)") != "(none)",
                     f"package {package} (scripts/packages/) has no candidate in apt-cache policy")
 
-    check_runtime_libraries(c)
     return c.finish()
-
-
-def check_runtime_libraries(c):
-    """The shared libraries the built executables need come from packages
-    that runtime.txt installs (directly or as dependencies)."""
-    binaries = [lib.path("build", "bin", b) for b in ("persona-server", "persona-client", "persona-bench", "persona-train")]
-    binaries = [b for b in binaries if os.path.isfile(b)]
-    if not binaries:
-        print("dockerfile: no build/bin executables; runtime library coverage not checked")
-        return
-    runtime = lib.package_list("runtime")
-    closure_text = subprocess.run(
-        ["apt-cache", "depends", "--recurse", "--no-recommends", "--no-suggests", "--no-conflicts",
-         "--no-breaks", "--no-replaces", "--no-enhances", *runtime],
-        capture_output=True, text=True, check=True).stdout
-    closure = {line.strip() for line in closure_text.splitlines() if line and not line[0].isspace()}
-    needs = []  # (binary, soname, file)
-    for binary in binaries:
-        ldd = subprocess.run(["ldd", binary], capture_output=True, text=True, check=True).stdout
-        resolved = dict(re.findall(r"^\s*(\S+) => (/\S+)", ldd, re.MULTILINE))
-        resolved.update((os.path.basename(f), f) for f in re.findall(r"^\s*(/\S+) \(", ldd, re.MULTILINE))
-        dynamic = subprocess.run(["objdump", "-p", binary], capture_output=True, text=True, check=True).stdout
-        for soname in re.findall(r"NEEDED\s+(\S+)", dynamic):
-            if c.check(resolved.get(soname), f"{os.path.basename(binary)} needs {soname}, which ldd cannot find"):
-                needs.append((os.path.basename(binary), soname, resolved[soname]))
-    # One dpkg -S for every file (it is slow per call); a library may be
-    # registered under its symlink's path or its target's.
-    files = sorted({f for _, _, file in needs for f in (file, os.path.realpath(file))})
-    search = subprocess.run(["dpkg", "-S", *files], capture_output=True, text=True).stdout
-    owners = {}
-    for line in search.splitlines():
-        package, _, file = line.partition(": ")
-        owners[file.strip()] = package.split(":")[0].strip()
-    for binary, soname, file in needs:
-        owner = owners.get(file) or owners.get(os.path.realpath(file))
-        c.check(owner in closure,
-                f"{binary} needs {soname} from package {owner or '(none: ' + file + ')'}, "
-                "which scripts/packages/runtime.txt does not install")
 
 
 # ----------------------------------------------------------------- Kubernetes
