@@ -103,6 +103,7 @@ void InferenceWorker::CancelOwner(uint64_t owner) {
     for (auto it = queue_.begin(); it != queue_.end();) {
       it = it->owner == owner ? queue_.erase(it) : it + 1;
     }
+    if (running_style_owner_ == owner) running_style_cancelled_ = true;
     depth = static_cast<int>(queue_.size());
   }
   if (observer_ != nullptr) observer_->OnQueueDepth(depth);
@@ -148,6 +149,8 @@ void InferenceWorker::Run() {
       if (stopping_) return;
       auto head = NextLocked(absl::Now());
       if (head->is_style) {
+        running_style_owner_ = head->owner;
+        running_style_cancelled_ = false;
         batch.push_back(std::move(*head));
         queue_.erase(head);
       } else {
@@ -185,38 +188,75 @@ void InferenceWorker::Run() {
     }
     if (observer_ != nullptr) observer_->OnQueueDepth(depth);
     if (batch.front().is_style) {
-      batch.front().style_done(EncodeStyles(batch.front().style_references));
+      ServeStyle(std::move(batch.front()));
     } else {
       RunWindows(std::move(batch));
     }
   }
 }
 
-absl::StatusOr<std::shared_ptr<const model::StyleCondition>> InferenceWorker::EncodeStyles(
-    const std::vector<model::StyleReference>& references) {
-  if (options_.style_cache_entries <= 0) return model_->EncodeStyles(references);
+std::shared_ptr<const model::StyleCondition> InferenceWorker::CachedStyle(Job* job) {
   // absl::Hash is seeded per process, so nobody can craft a collision with
   // another session's reference in advance.
   size_t hash = 0;
-  std::vector<int> frames;
-  for (const model::StyleReference& reference : references) {
+  for (const model::StyleReference& reference : job->style_references) {
     const motion::MotionClip& clip = reference.clip;
     hash = absl::HashOf(hash, clip.num_frames, clip.frame_rate_hz, clip.poses, clip.trans, clip.expressions, clip.betas,
                         reference.parts);
-    frames.push_back(clip.num_frames);
+    job->style_frames.push_back(clip.num_frames);
   }
+  job->style_hash = hash;
   for (auto it = style_cache_.begin(); it != style_cache_.end(); ++it) {
-    if (it->hash != hash || it->frames != frames) continue;
-    CachedStyle hit = std::move(*it);
+    if (it->hash != hash || it->frames != job->style_frames) continue;
+    CacheEntry hit = std::move(*it);
     style_cache_.erase(it);
     style_cache_.push_back(std::move(hit));
     return style_cache_.back().style;
   }
-  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style = model_->EncodeStyles(references);
-  if (!style.ok()) return style;
-  if (static_cast<int>(style_cache_.size()) >= options_.style_cache_entries) style_cache_.pop_front();
-  style_cache_.push_back({hash, std::move(frames), *style});
-  return style;
+  return nullptr;
+}
+
+void InferenceWorker::ServeStyle(Job job) {
+  auto finish = [&](absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style) {
+    {
+      absl::MutexLock lock(&mu_);
+      running_style_owner_ = 0;
+    }
+    job.style_done(std::move(style));
+  };
+  if (job.style_encoding == nullptr) {
+    if (options_.style_cache_entries > 0) {
+      if (std::shared_ptr<const model::StyleCondition> cached = CachedStyle(&job)) return finish(std::move(cached));
+    }
+    absl::StatusOr<std::unique_ptr<model::StyleEncoding>> encoding = model_->BeginStyles(job.style_references);
+    if (!encoding.ok()) return finish(encoding.status());
+    job.style_encoding = *std::move(encoding);
+    std::vector<model::StyleReference>().swap(job.style_references);  // The encoding has what it needs.
+  }
+  const absl::Time start = absl::Now();
+  absl::StatusOr<bool> done = job.style_encoding->Advance(options_.style_slice_frames);
+  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style;
+  if (done.ok() && *done) style = job.style_encoding->Finish();
+  load_.AddCall(job.traffic, absl::Now(), absl::ToDoubleSeconds(absl::Now() - start), 0.0);
+  if (!done.ok()) return finish(done.status());
+  if (*done) {
+    if (style.ok() && options_.style_cache_entries > 0) {
+      if (static_cast<int>(style_cache_.size()) >= options_.style_cache_entries) style_cache_.pop_front();
+      style_cache_.push_back({job.style_hash, job.style_frames, *style});
+    }
+    return finish(std::move(style));
+  }
+  int depth = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    running_style_owner_ = 0;
+    if (running_style_cancelled_ && !stopping_) return;  // Its session is gone.
+    // While stopping, Stop() fails what is queued, this job too.
+    job.enqueued = absl::Now();
+    queue_.push_back(std::move(job));
+    depth = static_cast<int>(queue_.size());
+  }
+  if (observer_ != nullptr) observer_->OnQueueDepth(depth);
 }
 
 void InferenceWorker::RunWindows(std::vector<Job> jobs) {

@@ -45,8 +45,13 @@ struct WorkerOptions {
   int max_queued_jobs = 256;                            // Then RESOURCE_EXHAUSTED.
   // Encoded style references kept for reuse, by content (the same avatar
   // clip for many sessions is encoded once; a 2-minute clip costs the paper
-  // preset about 1.4 s of the worker). 0 = no cache.
+  // preset about 0.6 s of the worker). 0 = no cache.
   int style_cache_entries = 16;
+  // A style reference is encoded this many frames at a time, each slice a
+  // turn of its own in the queue: other sessions' windows are served
+  // between slices (a slice of the paper preset is about 0.1 s, like a
+  // window).
+  int style_slice_frames = 480;
   // A queued batch window this old is served in turn with the live ones.
   absl::Duration max_batch_wait = absl::Seconds(10);
   // While live streams are running (a live window queued in the last 5 s,
@@ -122,17 +127,23 @@ class InferenceWorker {
     TrafficClass traffic = TrafficClass::kLive;
     double audio_seconds = 0;
     model::WindowRequest request;
-    std::vector<model::StyleReference> style_references;
+    std::vector<model::StyleReference> style_references;  // Until encoding starts.
+    std::unique_ptr<model::StyleEncoding> style_encoding;  // Once started.
+    size_t style_hash = 0;                                 // The cache key: content hash
+    std::vector<int> style_frames;                         // and clip lengths.
     WindowCallback window_done;
     StyleCallback style_done;
     absl::Time enqueued;
   };
 
   absl::Status Enqueue(Job job);
-  // The encoded style of `references`, from the cache or the model.
-  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyles(
-      const std::vector<model::StyleReference>& references);
   void Run();
+  // One turn of a style job: the cached encoding, or the next slice of its
+  // encoding, after which it goes back to the end of the queue unless done
+  // (or its owner was cancelled meanwhile).
+  void ServeStyle(Job job);
+  // The cached encoding of `job`'s references (computing its key), or null.
+  std::shared_ptr<const model::StyleCondition> CachedStyle(Job* job);
   // The job the next call serves: the oldest live job (window or style
   // encoding) or batch job past max_batch_wait, else the oldest batch job;
   // end() when the queue is empty.
@@ -164,17 +175,21 @@ class InferenceWorker {
   std::vector<std::vector<float>> rest_poses_;
 
   // Worker thread only: (content hash, frames) -> encoding, newest last.
-  struct CachedStyle {
+  struct CacheEntry {
     size_t hash = 0;
     std::vector<int> frames;
     std::shared_ptr<const model::StyleCondition> style;
   };
-  std::deque<CachedStyle> style_cache_;
+  std::deque<CacheEntry> style_cache_;
 
   mutable absl::Mutex mu_;
   std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);
   absl::Time last_live_enqueued_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  // The owner of the style job the worker is running (0: none), and whether
+  // CancelOwner named it meanwhile: its next slice is then dropped.
+  uint64_t running_style_owner_ ABSL_GUARDED_BY(mu_) = 0;
+  bool running_style_cancelled_ ABSL_GUARDED_BY(mu_) = false;
   std::thread thread_;
 };
 

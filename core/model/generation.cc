@@ -281,18 +281,41 @@ int64_t StyleChunkTokens(const ModelConfig& config) {
   return std::max<int64_t>(1, std::llround(kChunkShareOfWindow * config.tokens_per_window()));
 }
 
+int64_t MotionEncoderContextFrames(const ModelConfig& config) {
+  int64_t dilations = 0;
+  for (int64_t i = 0, dilation = 1; i < config.rvq.depth; ++i, dilation *= config.rvq.dilation_growth) {
+    dilations += dilation;
+  }
+  // Input conv (kernel 3); per level a stride-2 conv (kernel 4) and the
+  // dilated residual blocks at the new rate; output conv (kernel 3).
+  int64_t radius = 1, rate = 1;
+  for (int level = 0; level < config.rvq.down_t; ++level) {
+    radius += 2 * rate;
+    rate *= 2;
+    radius += rate * dilations;
+  }
+  radius += rate;
+  const int64_t step = config.downsample_factor();
+  return (radius + step - 1) / step * step + step;
+}
+
+torch::Tensor SumChunkGlobalStyles(nn::PersonaNet& net, const std::vector<torch::Tensor>& indices,
+                                   int64_t first_token, int64_t chunks, int64_t chunk) {
+  std::vector<torch::Tensor> global;
+  for (int part = 0; part < nn::kNumStyledParts; ++part) {
+    auto style = indices[part].narrow(2, 1, indices[part].size(2) - 1).narrow(1, first_token, chunks * chunk);
+    style = style.reshape({chunks, chunk, style.size(2)});
+    global.push_back(net->srt(part)->GlobalStyle(style).to(torch::kFloat32).sum(0));
+  }
+  return torch::stack(global, 0);
+}
+
 torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features) {
   auto indices = net->rvq()->Tokenize(net->SplitParts(normalized_features));
   const int64_t length = indices[0].size(1);
   const int64_t chunk = std::min(length, StyleChunkTokens(net->config()));
   const int64_t chunks = length / chunk;
-  std::vector<torch::Tensor> global;
-  for (int part = 0; part < nn::kNumStyledParts; ++part) {
-    auto style = indices[part].narrow(2, 1, indices[part].size(2) - 1);
-    style = style.narrow(1, 0, chunks * chunk).reshape({chunks, chunk, style.size(2)});
-    global.push_back(net->srt(part)->GlobalStyle(style).mean(0, /*keepdim=*/true));
-  }
-  return torch::stack(global, 1);  // (1, 3, d)
+  return (SumChunkGlobalStyles(net, indices, 0, chunks, chunk) / static_cast<double>(chunks)).unsqueeze(0);
 }
 
 WindowGenerator::WindowGenerator(nn::PersonaNet net) : net_(std::move(net)) {

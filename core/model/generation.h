@@ -133,6 +133,17 @@ int64_t StyleChunkTokens(const ModelConfig& config);
 // windows.
 torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features);
 
+// The parts of EncodeGlobalStyle, for encoding a long clip a slice at a
+// time (StyleEncoding). A token of the motion encoder sees this many frames
+// either side (a multiple of the downsampling, with a token to spare): a
+// slice tokenised with that much context gives the whole clip's tokens.
+int64_t MotionEncoderContextFrames(const ModelConfig& config);
+// The sum over `chunks` chunks of `chunk` tokens, from token `first_token`
+// of `indices` (Tokenize's, per part), of each styled part's global style
+// token: (3, srt latent), float.
+torch::Tensor SumChunkGlobalStyles(nn::PersonaNet& net, const std::vector<torch::Tensor>& indices,
+                                   int64_t first_token, int64_t chunks, int64_t chunk);
+
 // `features` (B, W, 421) with the body parts (everything before the face)
 // smoothed along time by a Gaussian of `sigma_frames` (edges replicated);
 // unchanged for sigma 0 (DecodingOptions::smoothing_frames).

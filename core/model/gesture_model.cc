@@ -1,8 +1,10 @@
 #include "core/model/gesture_model.h"
 
 #include <cctype>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "core/util/status_macros.h"
 
 namespace persona::model {
 
@@ -22,6 +24,16 @@ int32_t HashWord(const std::string& word, int buckets) {
     hash *= 16777619u;
   }
   return 1 + static_cast<int32_t>(hash % static_cast<uint32_t>(buckets));
+}
+
+absl::StatusOr<std::shared_ptr<const StyleCondition>> GestureModel::EncodeStyles(
+    absl::Span<const StyleReference> references) {
+  PERSONA_ASSIGN_OR_RETURN(std::unique_ptr<StyleEncoding> encoding, BeginStyles(references));
+  bool done = false;
+  while (!done) {
+    PERSONA_ASSIGN_OR_RETURN(done, encoding->Advance(std::numeric_limits<int>::max()));
+  }
+  return encoding->Finish();
 }
 
 absl::Status ValidateOneDecodingSetup(absl::Span<const WindowRequest> requests) {

@@ -100,6 +100,22 @@ struct WindowResult {
   std::array<std::vector<int32_t>, motion::kNumBodyParts> style_tokens;
 };
 
+// A style encoding in progress (GestureModel::BeginStyles). A long
+// reference is encoded a slice at a time so that the one inference worker
+// of a device can serve other sessions' windows between slices: a two-
+// minute clip on the paper preset is 0.6 s of compute here, every
+// session's stall if encoded at once. Refers to its model (must not outlive
+// it); not thread-safe.
+class StyleEncoding {
+ public:
+  virtual ~StyleEncoding() = default;
+  // Encodes about `max_frames` more reference frames (at least one style
+  // chunk); true once every reference is encoded.
+  virtual absl::StatusOr<bool> Advance(int max_frames) = 0;
+  // The encoded style; once, after Advance returned true.
+  virtual absl::StatusOr<std::shared_ptr<const StyleCondition>> Finish() = 0;
+};
+
 // Where a batch's time went, for metrics and persona-bench.
 struct BatchTimings {
   double total_seconds = 0;
@@ -123,13 +139,17 @@ class GestureModel {
   // features), where the avatar settles in long silences.
   virtual std::vector<float> RestPose(int index) const = 0;
 
-  // Encodes a session's style references once: each styled part (upper,
+  // Starts encoding a session's style references: each styled part (upper,
   // hands, lower) takes its style from the first reference that drives it;
   // parts none drives keep the speaker's own style. INVALID_ARGUMENT for no
   // references, a reference that drives no styled part, or a clip too short
-  // (< 4 frames) or too long (> kMaxStyleReferenceFrames).
-  virtual absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyles(
+  // (< 4 frames) or too long (> kMaxStyleReferenceFrames). The result does
+  // not depend on the slices Advance is given.
+  virtual absl::StatusOr<std::unique_ptr<StyleEncoding>> BeginStyles(
       absl::Span<const StyleReference> references) = 0;
+
+  // All of it at once.
+  absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyles(absl::Span<const StyleReference> references);
 
   // One clip driving every styled part.
   absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyle(const motion::MotionClip& clip) {

@@ -79,6 +79,127 @@ class SingleThreadedScope {
   int previous_;
 };
 
+// Style references encoded slice by slice: each slice's tokens come from
+// the motion encoder with MotionEncoderContextFrames of context either side,
+// so they are the whole clip's, and the global style tokens of its chunks
+// are summed; Finish takes their mean (EncodeGlobalStyle over the whole
+// clip) and judges which speakers each reference resembles.
+class TorchStyleEncoding : public StyleEncoding {
+ public:
+  struct Reference {
+    StyledParts parts{};
+    motion::FeatureSequence features;  // Un-normalised.
+  };
+
+  TorchStyleEncoding(nn::PersonaNet net, torch::Device device, std::vector<Reference> references)
+      : net_(std::move(net)), device_(device), references_(std::move(references)), sums_(references_.size()),
+        chunks_done_(references_.size(), 0) {}
+
+  absl::StatusOr<bool> Advance(int max_frames) override {
+    try {
+      torch::InferenceMode guard;
+      const ModelConfig& config = net_->config();
+      const int64_t step = config.downsample_factor();
+      int64_t budget = max_frames;
+      bool progressed = false;
+      while (current_ < references_.size()) {
+        const int64_t tokens = references_[current_].features.num_frames / step;
+        const int64_t chunk = std::min(tokens, StyleChunkTokens(config));
+        const int64_t chunks = tokens / chunk;
+        int64_t affordable = budget / (chunk * step);
+        if (affordable == 0) {
+          if (progressed) return false;
+          affordable = 1;
+        }
+        const int64_t take = std::min(chunks - chunks_done_[current_], affordable);
+        EncodeChunks(current_, take, chunk);
+        budget -= take * chunk * step;
+        progressed = true;
+        if (chunks_done_[current_] == chunks) ++current_;
+      }
+      return true;
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("style encoding failed: ", e.what()));
+    }
+  }
+
+  absl::StatusOr<std::shared_ptr<const StyleCondition>> Finish() override {
+    if (current_ < references_.size()) return absl::FailedPreconditionError("style encoding not finished");
+    try {
+      torch::InferenceMode guard;
+      const ModelConfig& config = net_->config();
+      std::vector<torch::Tensor> parts(nn::kNumStyledParts), part_weights(nn::kNumStyledParts);
+      StyledParts driven{};
+      std::vector<bool> known;
+      for (const SpeakerEntry& speaker : config.speakers) known.push_back(speaker.has_default_style);
+      const bool any_known = std::find(known.begin(), known.end(), true) != known.end();
+      for (size_t i = 0; i < references_.size(); ++i) {
+        auto global = (sums_[i] / static_cast<double>(chunks_done_[i])).to(torch::kCPU, torch::kFloat32);
+        std::vector<bool> drives(nn::kNumStyledParts, false);
+        for (int part = 0; part < nn::kNumStyledParts; ++part) {
+          if (driven[part] || !references_[i].parts[part]) continue;
+          parts[part] = global[part].clone();
+          driven[part] = drives[part] = true;
+        }
+        if (!any_known || std::find(drives.begin(), drives.end(), true) == drives.end()) continue;
+        // The parts this reference drives follow the speakers its posture
+        // there resembles, judged over those parts together.
+        auto weights = ResembledSpeakers(net_, Normalized(i, 0, Usable(i)), drives, known);
+        for (int part = 0; part < nn::kNumStyledParts; ++part) {
+          if (drives[part]) part_weights[part] = weights;
+        }
+      }
+      // Undriven rows are placeholders; generation uses the speaker's style.
+      const int first_driven = static_cast<int>(std::find(driven.begin(), driven.end(), true) - driven.begin());
+      for (int part = 0; part < nn::kNumStyledParts; ++part) {
+        if (!driven[part]) parts[part] = torch::zeros_like(parts[first_driven]);
+      }
+      torch::Tensor weights;  // (3, speakers); rows of undriven parts unused
+      if (any_known) {
+        for (int part = 0; part < nn::kNumStyledParts; ++part) {
+          if (!part_weights[part].defined()) part_weights[part] = torch::zeros({config.num_speakers()});
+        }
+        weights = torch::stack(part_weights);
+      }
+      return std::make_shared<TorchStyleCondition>(torch::stack(parts), driven, std::move(weights));
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("style encoding failed: ", e.what()));
+    }
+  }
+
+ private:
+  // The frames of reference i the model reads: whole tokens.
+  int64_t Usable(size_t i) const {
+    const int64_t step = net_->config().downsample_factor();
+    return references_[i].features.num_frames / step * step;
+  }
+  // Frames [from, to) of reference i, normalised, on the device (1, T, 421).
+  torch::Tensor Normalized(size_t i, int64_t from, int64_t to) {
+    auto& values = references_[i].features.values;
+    auto slice = torch::from_blob(values.data() + from * motion::kFrameFeatureDims,
+                                  {1, to - from, motion::kFrameFeatureDims}, torch::kFloat32);
+    return net_->Normalize(slice.to(device_));
+  }
+  // The next `take` chunks of `chunk` tokens of reference i.
+  void EncodeChunks(size_t i, int64_t take, int64_t chunk) {
+    const int64_t step = net_->config().downsample_factor();
+    const int64_t context = MotionEncoderContextFrames(net_->config());
+    const int64_t begin = chunks_done_[i] * chunk * step, end = begin + take * chunk * step;
+    const int64_t from = std::max<int64_t>(0, begin - context), to = std::min(Usable(i), end + context);
+    auto indices = net_->rvq()->Tokenize(net_->SplitParts(Normalized(i, from, to)));
+    auto sum = SumChunkGlobalStyles(net_, indices, (begin - from) / step, take, chunk);
+    sums_[i] = sums_[i].defined() ? sums_[i] + sum : sum;
+    chunks_done_[i] += take;
+  }
+
+  nn::PersonaNet net_;
+  torch::Device device_;
+  std::vector<Reference> references_;
+  std::vector<torch::Tensor> sums_;    // Per reference: (3, d) sum over its chunks so far.
+  std::vector<int64_t> chunks_done_;
+  size_t current_ = 0;                 // The reference being encoded.
+};
+
 class TorchGestureModel : public GestureModel {
  public:
   TorchGestureModel(nn::PersonaNet net, torch::Device device, std::string device_name,
@@ -127,10 +248,9 @@ class TorchGestureModel : public GestureModel {
     return index >= 0 && index < static_cast<int>(rest_poses_.size()) ? rest_poses_[index] : std::vector<float>();
   }
 
-  absl::StatusOr<std::shared_ptr<const StyleCondition>> EncodeStyles(
-      absl::Span<const StyleReference> references) override {
+  absl::StatusOr<std::unique_ptr<StyleEncoding>> BeginStyles(absl::Span<const StyleReference> references) override {
     if (references.empty()) return absl::InvalidArgumentError("no style reference");
-    std::vector<motion::FeatureSequence> features(references.size());
+    std::vector<TorchStyleEncoding::Reference> encoded(references.size());
     for (size_t i = 0; i < references.size(); ++i) {
       const std::string name = references.size() == 1 ? "style reference" : absl::StrCat("style reference ", i);
       const motion::MotionClip& clip = references[i].clip;
@@ -138,52 +258,10 @@ class TorchGestureModel : public GestureModel {
       bool drives_any = false;
       for (int part = 0; part < nn::kNumStyledParts; ++part) drives_any = drives_any || references[i].parts[part];
       if (!drives_any) return absl::InvalidArgumentError(absl::StrCat(name, " drives no styled part"));
-      features[i] = motion::ClipToFeatures(clip);
+      encoded[i].parts = references[i].parts;
+      encoded[i].features = motion::ClipToFeatures(clip);
     }
-    try {
-      torch::InferenceMode guard;
-      std::vector<torch::Tensor> parts(nn::kNumStyledParts), part_weights(nn::kNumStyledParts);
-      StyledParts driven{};
-      std::vector<bool> known;
-      for (const SpeakerEntry& speaker : config().speakers) known.push_back(speaker.has_default_style);
-      const bool any_known = std::find(known.begin(), known.end(), true) != known.end();
-      for (size_t i = 0; i < references.size(); ++i) {
-        const int usable = references[i].clip.num_frames / 4 * 4;
-        auto tensor = torch::from_blob(features[i].values.data(), {1, usable, motion::kFrameFeatureDims},
-                                       torch::kFloat32)
-                          .to(device_);
-        auto normalized = net_->Normalize(tensor);
-        auto global = EncodeGlobalStyle(net_, normalized).squeeze(0).to(torch::kCPU, torch::kFloat32);
-        std::vector<bool> drives(nn::kNumStyledParts, false);
-        for (int part = 0; part < nn::kNumStyledParts; ++part) {
-          if (driven[part] || !references[i].parts[part]) continue;
-          parts[part] = global[part].clone();
-          driven[part] = drives[part] = true;
-        }
-        if (!any_known || std::find(drives.begin(), drives.end(), true) == drives.end()) continue;
-        // The parts this reference drives follow the speakers its posture
-        // there resembles, judged over those parts together.
-        auto weights = ResembledSpeakers(net_, normalized, drives, known);
-        for (int part = 0; part < nn::kNumStyledParts; ++part) {
-          if (drives[part]) part_weights[part] = weights;
-        }
-      }
-      // Undriven rows are placeholders; generation uses the speaker's style.
-      const int first_driven = static_cast<int>(std::find(driven.begin(), driven.end(), true) - driven.begin());
-      for (int part = 0; part < nn::kNumStyledParts; ++part) {
-        if (!driven[part]) parts[part] = torch::zeros_like(parts[first_driven]);
-      }
-      torch::Tensor weights;  // (3, speakers); rows of undriven parts unused
-      if (any_known) {
-        for (int part = 0; part < nn::kNumStyledParts; ++part) {
-          if (!part_weights[part].defined()) part_weights[part] = torch::zeros({config().num_speakers()});
-        }
-        weights = torch::stack(part_weights);
-      }
-      return std::make_shared<TorchStyleCondition>(torch::stack(parts), driven, std::move(weights));
-    } catch (const std::exception& e) {
-      return absl::InternalError(absl::StrCat("style encoding failed: ", e.what()));
-    }
+    return std::make_unique<TorchStyleEncoding>(net_, device_, std::move(encoded));
   }
 
   absl::StatusOr<std::vector<WindowResult>> GenerateWindows(absl::Span<const WindowRequest> requests,

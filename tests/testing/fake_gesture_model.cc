@@ -46,15 +46,49 @@ std::vector<float> FakeGestureModel::RestPose(int index) const {
   return features;
 }
 
-absl::StatusOr<std::shared_ptr<const model::StyleCondition>> FakeGestureModel::EncodeStyles(
+namespace {
+
+// Counts its slices in the log; Finish waits for the style gate.
+class FakeStyleEncoding : public model::StyleEncoding {
+ public:
+  FakeStyleEncoding(int frames, std::vector<float> resembles, absl::Notification* gate,
+                    std::shared_ptr<FakeGestureModel::Log> log)
+      : frames_left_(frames), resembles_(std::move(resembles)), gate_(gate), log_(std::move(log)) {}
+
+  absl::StatusOr<bool> Advance(int max_frames) override {
+    {
+      absl::MutexLock lock(&log_->mu);
+      ++log_->style_slices;
+    }
+    frames_left_ -= std::max(max_frames, 1);
+    return frames_left_ <= 0;
+  }
+  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> Finish() override {
+    if (gate_ != nullptr) gate_->WaitForNotification();
+    return std::make_shared<FakeStyle>(resembles_);
+  }
+
+ private:
+  int64_t frames_left_;
+  std::vector<float> resembles_;
+  absl::Notification* gate_;
+  std::shared_ptr<FakeGestureModel::Log> log_;
+};
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<model::StyleEncoding>> FakeGestureModel::BeginStyles(
     absl::Span<const model::StyleReference> references) {
-  if (options_.style_gate != nullptr) options_.style_gate->WaitForNotification();
-  absl::MutexLock lock(&log_->mu);
-  ++log_->style_encodings;
+  {
+    absl::MutexLock lock(&log_->mu);
+    ++log_->style_encodings;
+  }
+  int frames = 0;
   for (const model::StyleReference& reference : references) {
     PERSONA_RETURN_IF_ERROR(model::ValidateStyleClip(reference.clip, "style reference"));
+    frames += reference.clip.num_frames;
   }
-  return std::make_shared<FakeStyle>(options_.style_resembles);
+  return std::make_unique<FakeStyleEncoding>(frames, options_.style_resembles, options_.style_gate, log_);
 }
 
 void FakeGestureModel::FrameFor(const float* audio_features, float jitter, std::vector<float>* out) {

@@ -34,8 +34,9 @@ class FakeGestureModel : public model::GestureModel {
     float jitter = 0.0f;  // Amplitude of per-frame noise on the body rotations.
     int num_speakers = 2;
     bool record_calls = true;  // Keep every request in log() (off for long streams).
-    // EncodeStyles waits until this is notified (when set): tests decide
-    // when a style reference finishes encoding. Must outlive the model.
+    // A style encoding's Finish waits until this is notified (when set):
+    // tests decide when a style reference finishes encoding. Must outlive
+    // the model.
     absl::Notification* style_gate = nullptr;
     // Requests with this speaker index fail the call (INVALID_ARGUMENT), as
     // a request the real model rejects would; -1 = none.
@@ -62,7 +63,8 @@ class FakeGestureModel : public model::GestureModel {
   }
   // The identity rotation everywhere, a closed jaw and no expression.
   std::vector<float> RestPose(int index) const override;
-  absl::StatusOr<std::shared_ptr<const model::StyleCondition>> EncodeStyles(
+  // Encodes in slices of Advance's max_frames (each counted in the log).
+  absl::StatusOr<std::unique_ptr<model::StyleEncoding>> BeginStyles(
       absl::Span<const model::StyleReference> references) override;
   absl::StatusOr<std::vector<model::WindowResult>> GenerateWindows(
       absl::Span<const model::WindowRequest> requests, model::BatchTimings* timings) override;
@@ -72,6 +74,7 @@ class FakeGestureModel : public model::GestureModel {
     absl::Mutex mu;
     std::vector<Call> calls ABSL_GUARDED_BY(mu);
     int style_encodings ABSL_GUARDED_BY(mu) = 0;
+    int style_slices ABSL_GUARDED_BY(mu) = 0;
   };
   std::shared_ptr<Log> log() const { return log_; }
 

@@ -568,6 +568,60 @@ TEST(InferenceWorkerTest, AFullQueueRefusesWorkWithResourceExhausted) {
   EXPECT_EQ(done, 2);
 }
 
+// A long style reference is encoded a slice per turn: the windows of a
+// session queued behind it are served after its first slice, not after the
+// whole clip.
+TEST(InferenceWorkerTest, ALongStyleReferenceIsEncodedBetweenOtherSessionsWindows) {
+  WorkerOptions options;
+  options.style_slice_frames = 100;
+  options.max_queue_delay = absl::ZeroDuration();
+  absl::Notification style_gate;
+  FakeGestureModel::Options fake;
+  fake.style_gate = &style_gate;
+  auto model = std::make_unique<FakeGestureModel>(fake);
+  const std::shared_ptr<FakeGestureModel::Log> log = model->log();
+  InferenceWorker worker(std::move(model), options, nullptr);
+  absl::Cleanup open_gate = [&] { OpenGate(style_gate); };
+  // A short reference holds the worker at the gate while the rest queues.
+  ASSERT_TRUE(worker.SubmitStyle(99, TrafficClass::kLive, {{motion::ZeroMotionClip(60)}}, [](auto) {}).ok());
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (worker.queue_depth() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
+  absl::Mutex mu;
+  std::vector<int> slices_before_window;
+  int slices_before_style_done = -1;
+  ASSERT_TRUE(worker
+                  .SubmitStyle(1, TrafficClass::kLive, {{motion::ZeroMotionClip(450)}},
+                               [&](absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style) {
+                                 EXPECT_TRUE(style.ok()) << style.status();
+                                 absl::MutexLock lock(&mu), log_lock(&log->mu);
+                                 slices_before_style_done = log->style_slices;
+                               })
+                  .ok());
+  const model::ModelConfig config = FakeGestureModel().config();
+  model::WindowRequest request;
+  request.audio_features.assign(static_cast<size_t>(config.window_frames) * audio::kFrameFeatureDims, 0.0f);
+  ASSERT_TRUE(worker
+                  .SubmitWindow(2, {TrafficClass::kLive, 3.2}, request,
+                                [&](absl::StatusOr<model::WindowResult> result, const JobStats&) {
+                                  EXPECT_TRUE(result.ok());
+                                  absl::MutexLock lock(&mu), log_lock(&log->mu);
+                                  slices_before_window.push_back(log->style_slices);
+                                })
+                  .ok());
+  OpenGate(style_gate);
+  while (absl::Now() < deadline) {
+    {
+      absl::MutexLock lock(&mu);
+      if (slices_before_style_done >= 0 && !slices_before_window.empty()) break;
+    }
+    absl::SleepFor(absl::Milliseconds(1));
+  }
+  absl::MutexLock lock(&mu);
+  // One slice for the short clip, then the long one's first of 5.
+  EXPECT_THAT(slices_before_window, ElementsAre(2));
+  EXPECT_EQ(slices_before_style_done, 1 + 5);
+}
+
 // Windows queued behind a busy worker, submitted in the order given: which
 // calls serve them (owners per call, in call order).
 std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options,

@@ -438,6 +438,43 @@ TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("allowed 4..3600")));
 }
 
+// A long reference encoded a slice at a time, as the inference worker does
+// so that other sessions' windows run between slices, conditions generation
+// as the reference encoded at once does.
+TEST(GestureModelTest, AStyleEncodedInSlicesEqualsOneEncodedAtOnce) {
+  for (const ModelConfig& config : {testing::TinyConfig(), SmallConfig()}) {
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, {}));
+    // A chirp, so that no stretch of the clip repeats another.
+    motion::MotionClip clip = motion::ZeroMotionClip(701);
+    for (int t = 0; t < clip.num_frames; ++t) {
+      for (int d = 3; d < motion::kPoseDims; ++d) {
+        clip.poses[t * motion::kPoseDims + d] = 0.4f * std::sin(0.05f * t * (1 + t / 300.0f) + 0.3f * d);
+      }
+      clip.trans[t * 3 + 1] = 1.3;
+    }
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto whole, model->EncodeStyle(clip));
+    const StyleReference reference{clip, kAllStyledParts};
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto encoding, model->BeginStyles(absl::MakeConstSpan(&reference, 1)));
+    int slices = 0;
+    for (bool done = false; !done; ++slices) {
+      PERSONA_ASSERT_OK_AND_ASSIGN(done, encoding->Advance(48));
+    }
+    EXPECT_GE(slices, 10) << "700 frames in slices of about 48";
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto sliced, encoding->Finish());
+    EXPECT_EQ(sliced->resembled_speakers(), whole->resembled_speakers());
+    std::vector<WindowRequest> requests = Requests(config, 1);
+    requests[0].style = whole;
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto a, model->GenerateWindows(requests, nullptr));
+    requests[0].style = sliced;
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto b, model->GenerateWindows(requests, nullptr));
+    EXPECT_EQ(a[0].style_tokens, b[0].style_tokens) << config.name;
+    ASSERT_EQ(a[0].motion_features.size(), b[0].motion_features.size());
+    for (size_t i = 0; i < a[0].motion_features.size(); ++i) {
+      ASSERT_NEAR(a[0].motion_features[i], b[0].motion_features[i], 1e-4) << config.name << " value " << i;
+    }
+  }
+}
+
 // Part-wise mixing: each styled part follows the reference that drives it,
 // the others are untouched by it.
 TEST(GestureModelTest, PartWiseStylesTakeEachPartFromItsOwnReference) {
