@@ -150,6 +150,15 @@ def quantile(buckets, q):
     return lower
 
 
+CHILDREN = []  # Every client process started, for cleanup.
+
+
+def refused_at_open(error):
+    """Admission refused the stream as it opened: not a failure, it never ran.
+    Any other error is one (a mid-stream RESOURCE_EXHAUSTED too)."""
+    return bool(re.search(r"RESOURCE_EXHAUSTED: (no capacity for another|session limit)", error or ""))
+
+
 class ClientRun:
     """One persona-client stream process and what it reported."""
 
@@ -160,6 +169,7 @@ class ClientRun:
             [os.path.join(bin_dir, "persona-client"), "stream", f"--server={target}", f"--audio={wav}",
              "--chunk_ms=20", "--json", f"--out={self.out}", *extra],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        CHILDREN.append(self.process)
         self.result = None
 
     def finish(self, timeout=None):
@@ -167,8 +177,7 @@ class ClientRun:
         lines = [l for l in stdout.splitlines() if l.startswith("{")]
         self.result = json.loads(lines[-1]) if lines else {"error": stderr.strip()[-300:]}
         self.result["exit_code"] = self.process.returncode
-        # Admission refusing a stream as it opens is not a failure: it never ran.
-        self.result["refused"] = "RESOURCE_EXHAUSTED" in self.result.get("error", "")
+        self.result["refused"] = refused_at_open(self.result.get("error"))
         if os.path.exists(self.out):
             os.remove(self.out)
         return self.result
@@ -224,90 +233,102 @@ def main():
 
     metrics_port = free_port()
     server = Server(args.bin_dir, [f"--metrics_port={metrics_port}", *args.server_flag])
-    start = time.monotonic()
-    samples = [{"t": 0.0, "rss_mb": process_status(server.process.pid)[0],
-                "threads": process_status(server.process.pid)[1]}]
-    print(f"soak: server on {server.target}; {args.sessions} healthy sessions for {args.minutes} min", flush=True)
+    try:
+        start = time.monotonic()
+        samples = [{"t": 0.0, "rss_mb": process_status(server.process.pid)[0],
+                    "threads": process_status(server.process.pid)[1]}]
+        print(f"soak: server on {server.target}; {args.sessions} healthy sessions for {args.minutes} min", flush=True)
 
-    healthy = []
-    for i in range(args.sessions):
-        healthy.append(ClientRun("healthy", args.bin_dir, server.target, long_wav, long_samples, work, i))
-        time.sleep(min(0.3, 10.0 / max(args.sessions, 1)))  # Staggered, as real meetings start.
+        healthy = []
+        for i in range(args.sessions):
+            healthy.append(ClientRun("healthy", args.bin_dir, server.target, long_wav, long_samples, work, i))
+            time.sleep(min(0.3, 10.0 / max(args.sessions, 1)))  # Staggered, as real meetings start.
 
-    faulty, one_byte, stop = [], [], threading.Event()
+        faulty, one_byte, stop = [], [], threading.Event()
 
-    def faults():
-        index = 0
-        while not stop.wait(args.fault_period if index else 5):
-            if time.monotonic() - start > duration - 30:
-                return
-            runs = {kind: ClientRun(kind, args.bin_dir, server.target, short_wav, short_samples, work, index, extra)
-                    for kind, extra in (("vanish", ()), ("stopped", ()), ("fast", ("--as_fast_as_possible",)))}
-            threading.Thread(target=one_byte_client, args=(build_dir, server.target, source, one_byte),
-                             daemon=True).start()
-            faulty.extend(runs.values())
+        def faults():
+            index = 0
+            while not stop.wait(args.fault_period if index else 5):
+                if time.monotonic() - start > duration - 30:
+                    return
+                runs = {kind: ClientRun(kind, args.bin_dir, server.target, short_wav, short_samples, work, index, extra)
+                        for kind, extra in (("vanish", ()), ("stopped", ()), ("fast", ("--as_fast_as_possible",)))}
+                threading.Thread(target=one_byte_client, args=(build_dir, server.target, source, one_byte),
+                                 daemon=True).start()
+                faulty.extend(runs.values())
 
-            def misbehave(runs=runs):
-                time.sleep(3)
-                runs["stopped"].process.send_signal(signal.SIGSTOP)
-                time.sleep(2)
-                runs["vanish"].process.kill()
-                time.sleep(68)
-                runs["stopped"].process.kill()
-                runs["stopped"].process.send_signal(signal.SIGCONT)
+                def misbehave(runs=runs):
+                    time.sleep(3)
+                    runs["stopped"].process.send_signal(signal.SIGSTOP)
+                    time.sleep(2)
+                    runs["vanish"].process.kill()
+                    time.sleep(68)
+                    runs["stopped"].process.kill()
+                    runs["stopped"].process.send_signal(signal.SIGCONT)
 
-            threading.Thread(target=misbehave, daemon=True).start()
-            index += 1
+                threading.Thread(target=misbehave, daemon=True).start()
+                index += 1
 
-    fault_thread = threading.Thread(target=faults, daemon=True)
-    fault_thread.start()
+        fault_thread = threading.Thread(target=faults, daemon=True)
+        fault_thread.start()
 
-    lags, previous = [], lag_buckets(metrics_port)
-    next_sample, next_lag = 10.0, 60.0
-    while any(run.process.poll() is None for run in healthy):
-        time.sleep(1)
-        now = time.monotonic() - start
-        if now >= next_sample:
-            rss, threads = process_status(server.process.pid)
-            samples.append({"t": round(now, 1), "rss_mb": rss, "threads": threads})
-            next_sample += 10
-        if now >= next_lag:
-            current = lag_buckets(metrics_port)
-            delta = [(b, c - p) for (b, c), (_, p) in zip(current, previous)] if previous else current
-            lags.append({"minute": round(now / 60, 1), "frames": delta[-1][1] if delta else 0,
-                         **{f"p{int(q * 100)}": quantile(delta, q) for q in (0.5, 0.95, 0.99)}})
-            previous = current
-            print(f"soak: {lags[-1]} rss {samples[-1]['rss_mb']:.0f} MB threads {samples[-1]['threads']}", flush=True)
-            next_lag += 60
-    under_load = samples[-1]  # The last sample with the healthy sessions running.
-    stop.set()
-    fault_thread.join()
-    results = {"healthy": [run.finish() for run in healthy]}
-    for run in faulty:
-        try:
-            results.setdefault(run.kind, []).append(run.finish(timeout=180))
-        except subprocess.TimeoutExpired:
-            run.process.kill()
-            results.setdefault(run.kind, []).append({"error": "no end after 180 s", "exit_code": None})
-    deadline = time.monotonic() + 300
-    while len(one_byte) < len([run for run in faulty if run.kind == "fast"]) and time.monotonic() < deadline:
-        time.sleep(1)
-    rss, threads = process_status(server.process.pid)
-    samples.append({"t": round(time.monotonic() - start, 1), "rss_mb": rss, "threads": threads})
-    page = urllib.request.urlopen(f"http://127.0.0.1:{metrics_port}/metrics", timeout=10).read().decode()
-    counters = {f"{name}{{{labels}}}": float(value) for name, labels, value in re.findall(
-        r"^(persona_sessions_total|persona_rpc_errors_total)\{([^}]*)\} (\S+)$", page, re.MULTILINE)
-        if float(value) > 0}
-    server.stop()
+        lags, previous = [], lag_buckets(metrics_port)
+        next_sample, next_lag = 10.0, 60.0
+        while any(run.process.poll() is None for run in healthy):
+            time.sleep(1)
+            now = time.monotonic() - start
+            if now >= next_sample:
+                rss, threads = process_status(server.process.pid)
+                samples.append({"t": round(now, 1), "rss_mb": rss, "threads": threads})
+                next_sample += 10
+            if now >= next_lag:
+                current = lag_buckets(metrics_port)
+                delta = [(b, c - p) for (b, c), (_, p) in zip(current, previous)] if previous else current
+                lags.append({"minute": round(now / 60, 1), "frames": delta[-1][1] if delta else 0,
+                             **{f"p{int(q * 100)}": quantile(delta, q) for q in (0.5, 0.95, 0.99)}})
+                previous = current
+                print(f"soak: {lags[-1]} rss {samples[-1]['rss_mb']:.0f} MB threads {samples[-1]['threads']}", flush=True)
+                next_lag += 60
+        under_load = samples[-1]  # The last sample with the healthy sessions running.
+        stop.set()
+        fault_thread.join()
+        results = {"healthy": [run.finish() for run in healthy]}
+        for run in faulty:
+            try:
+                results.setdefault(run.kind, []).append(run.finish(timeout=180))
+            except subprocess.TimeoutExpired:
+                run.process.kill()
+                results.setdefault(run.kind, []).append({"error": "no end after 180 s", "exit_code": None})
+        deadline = time.monotonic() + 300
+        while len(one_byte) < len([run for run in faulty if run.kind == "fast"]) and time.monotonic() < deadline:
+            time.sleep(1)
+        rss, threads = process_status(server.process.pid)
+        samples.append({"t": round(time.monotonic() - start, 1), "rss_mb": rss, "threads": threads})
+        page = urllib.request.urlopen(f"http://127.0.0.1:{metrics_port}/metrics", timeout=10).read().decode()
+        counters = {f"{name}{{{labels}}}": float(value) for name, labels, value in re.findall(
+            r"^(persona_sessions_total|persona_rpc_errors_total)\{([^}]*)\} (\S+)$", page, re.MULTILINE)
+            if float(value) > 0}
+    finally:
+        for process in CHILDREN:  # Whatever an error left running, frozen ones too.
+            if process.poll() is None:
+                process.send_signal(signal.SIGCONT)
+                process.kill()
+                process.wait()
+        if server.process.poll() is None:
+            server.stop()
 
     admitted = {kind: [r for r in runs if not r.get("refused")] for kind, runs in results.items()}
     lost = sum(max(0, expected_frames(long_samples) - r.get("frames", 0)) for r in admitted["healthy"])
     lost += sum(max(0, expected_frames(short_samples) - r.get("frames", 0)) for r in admitted.get("fast", []))
-    one_byte_admitted = [r for r in one_byte if "RESOURCE_EXHAUSTED" not in (r["error"] or "")]
+    one_byte_admitted = [r for r in one_byte if not refused_at_open(r["error"])]
     lost += sum(max(0, r["expected"] - r["frames"]) for r in one_byte_admitted)
     after_minute = next(s for s in samples if s["t"] >= 60) if any(s["t"] >= 60 for s in samples) else samples[-1]
     rss_change = under_load["rss_mb"] / after_minute["rss_mb"] - 1
     failed = [r for kind in ("healthy", "fast") for r in admitted.get(kind, []) if r.get("exit_code") != 0]
+
+    def lags_of(q):
+        return [r[f"lag_{q}_seconds"] for r in admitted["healthy"] if f"lag_{q}_seconds" in r]
+
     failed += [r for r in one_byte_admitted if r["error"]]
     report = {
         "sessions": args.sessions, "minutes": args.minutes, "server_flags": args.server_flag, "frames_lost": lost,
@@ -319,8 +340,8 @@ def main():
         "threads": {"start": samples[0]["threads"], "max": max(s["threads"] for s in samples),
                     "end": samples[-1]["threads"]},
         "lag_by_minute": lags,
-        "healthy_client_lag_median": {q: float(np.median([r[f"lag_{q}_seconds"] for r in admitted["healthy"]]))
-                                      if admitted["healthy"] else None for q in ("p50", "p95", "p99")},
+        "healthy_client_lag_median": {q: float(np.median(lags_of(q))) if lags_of(q) else None
+                                      for q in ("p50", "p95", "p99")},
         "faulty": {kind: {"runs": len(runs), "exit_codes": sorted({str(r.get("exit_code")) for r in runs}),
                           "errors": sorted({r.get("error", "")[:120] for r in runs if r.get("error")})[:5]}
                    for kind, runs in results.items() if kind != "healthy"},

@@ -2,8 +2,8 @@
 # Stages the runtime image's files: the shipped executables (stripped) in
 # STAGE/bin and every shared library they load in STAGE/lib, except glibc's,
 # which the slim base image has. The Dockerfile's build stage runs this and
-# its runtime stage copies STAGE to /opt/persona; tests/deploy runs it and
-# then scripts/check_runtime_closure.sh on the result.
+# its runtime stage copies STAGE to /opt/persona; tests/deploy's
+# runtime_closure_test.py runs it and then the result alone with glibc.
 #
 #   scripts/stage_runtime.sh BIN_DIR STAGE_DIR
 #
@@ -12,9 +12,13 @@
 # are not part of it) but takes no symbol from most of those libraries; the
 # staged copy has those DT_NEEDED entries removed (patchelf), which keeps
 # OpenCV's Qt, GDAL and codec libraries out of the image: 1.45 GB with the
-# packages, about 330 MB staged (docs/operations.md, "Container image").
-# Only entries that provide none of libtorch_cpu's undefined symbols go, and
-# check_runtime_closure.sh loads every executable with LD_BIND_NOW=1.
+# packages, 265 MB staged (docs/operations.md, "Container image"). Only
+# entries that provide none of libtorch_cpu's undefined symbols go, and
+# runtime_closure_test.py loads every executable with LD_BIND_NOW=1.
+#
+# A libtorch outside the system's library directories (the official CUDA
+# build in /opt/libtorch/lib) is staged whole: it loads cuDNN's sub-libraries,
+# NVRTC and others with dlopen, which ldd cannot see.
 set -euo pipefail
 
 [[ $# -eq 2 ]] || { echo "usage: $0 BIN_DIR STAGE_DIR" >&2; exit 2; }
@@ -63,9 +67,12 @@ while read -r soname path; do
   unused=()
   while read -r needed; do
     is_glibc "$needed" && continue
-    provider="$(awk -v n="$needed" '$1 == n { print $2 }' <<<"$unpatched")"
+    provider="$(awk -v n="$needed" '$1 == n { print $2; exit }' <<<"$unpatched")"
     [[ -n "$provider" && "$provider" != "not" ]] || continue
-    if [[ -z "$(defined_symbols "$provider" | comm -12 - "$undefined" | head -n 1)" ]]; then
+    # Fail closed: an entry goes only when its symbols could be read.
+    defined="$(defined_symbols "$provider")" || { echo "stage_runtime: cannot read $provider" >&2; exit 1; }
+    [[ -n "$defined" ]] || continue
+    if [[ -z "$(comm -12 <(printf '%s\n' "$defined") "$undefined" | head -n 1)" ]]; then
       unused+=(--remove-needed "$needed")
     fi
   done < <(readelf -d "$path" | sed -n 's/.*(NEEDED).*\[\(.*\)\]/\1/p')
@@ -75,6 +82,17 @@ while read -r soname path; do
     echo "stage_runtime: $soname: removed $((${#unused[@]} / 2)) unused DT_NEEDED entries" >&2
   fi
 done <<<"$unpatched"
+
+torch_dir="$(awk '$1 ~ /^libtorch_cpu\.so/ { print $2; exit }' <<<"$unpatched")"
+torch_dir="$(dirname "$(realpath "${torch_dir:-/}")")"
+case "$torch_dir" in
+  /lib | /lib/* | /usr/lib | /usr/lib/*) ;;
+  *)
+    for file in "$torch_dir"/*.so*; do
+      [[ -f "$file" && ! -e "$stage/lib/$(basename "$file")" ]] && cp -L "$file" "$stage/lib/"
+    done
+    ;;
+esac
 
 missing=()
 while read -r soname path; do

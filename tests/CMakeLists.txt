@@ -189,6 +189,15 @@ set_tests_properties(raw_http2_stalled_reader PROPERTIES
   LABELS integration TIMEOUT 300 SKIP_RETURN_CODE 77
   ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
 
+# scripts/soak.py in small: 2 real-time streams for 70 s beside vanishing,
+# frozen, fast and 1-byte clients lose no frame and fail no client (its
+# 10-minute run is a benchmark: docs/performance.md, "Soak").
+add_test(NAME soak_smoke
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/soak.py --bin-dir ${PROJECT_BINARY_DIR}/bin
+    --sessions 2 --minutes 1.2 --fault_period 20 --out ${PROJECT_BINARY_DIR}/test_tmp/soak_smoke)
+set_tests_properties(soak_smoke PROPERTIES
+  LABELS integration TIMEOUT 400 ENVIRONMENT "PYTHONDONTWRITEBYTECODE=1")
+
 # The browser preview in Debian's headless Chromium, driven by playwright-core
 # (web/node_modules): from files and live (tests/client/preview_browser_test.mjs).
 # Exit 77 skips where chromium or the npm packages are missing; CI has both.

@@ -12,6 +12,10 @@ void LoadMeter::AddCall(TrafficClass traffic, absl::Time end, double seconds, do
   while (!calls_.empty() && calls_.front().end < end - window_) calls_.pop_front();
 }
 
+void LoadMeter::AddOtherWork(TrafficClass traffic, absl::Time end, double seconds) {
+  AddCall(traffic, end, seconds, -1.0);
+}
+
 double LoadMeter::BusyShare(TrafficClass traffic, absl::Time now) const {
   absl::MutexLock lock(&mu_);
   while (!calls_.empty() && calls_.front().end < now - window_) calls_.pop_front();
@@ -25,7 +29,7 @@ double LoadMeter::RealtimeFactor(TrafficClass traffic, absl::Time now) const {
   while (!calls_.empty() && calls_.front().end < now - window_) calls_.pop_front();
   double seconds = 0, audio = 0;
   for (const Call& call : calls_) {
-    if (call.traffic != traffic) continue;
+    if (call.traffic != traffic || call.audio_seconds < 0) continue;
     seconds += call.seconds;
     audio += call.audio_seconds;
   }

@@ -45,11 +45,14 @@ class LoadMeter {
   // A model call of `traffic` windows covering `audio_seconds` of their
   // streams ended at `end`, taking `seconds`.
   void AddCall(TrafficClass traffic, absl::Time end, double seconds, double audio_seconds);
+  // Other work for `traffic` (a style-encoding slice): busy time, but no
+  // part of the real-time factor, which prices a stream's windows.
+  void AddOtherWork(TrafficClass traffic, absl::Time end, double seconds);
   // Share of [now - window, now] spent in `traffic`'s calls (0..1). Calls
   // straddling the window's start count in full: a slight overestimate.
   double BusyShare(TrafficClass traffic, absl::Time now) const;
-  // Model seconds per audio second of `traffic`'s calls in the window; 0
-  // when none ran.
+  // Model seconds per audio second of `traffic`'s window calls in the
+  // window; 0 when none ran.
   double RealtimeFactor(TrafficClass traffic, absl::Time now) const;
   absl::Duration window() const { return window_; }
 
@@ -57,7 +60,7 @@ class LoadMeter {
   struct Call {
     absl::Time end;
     double seconds;
-    double audio_seconds;
+    double audio_seconds;  // Negative: not a window call.
     TrafficClass traffic;
   };
   const absl::Duration window_;

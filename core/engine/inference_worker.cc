@@ -196,16 +196,19 @@ void InferenceWorker::Run() {
 }
 
 std::shared_ptr<const model::StyleCondition> InferenceWorker::CachedStyle(Job* job) {
-  // absl::Hash is seeded per process, so nobody can craft a collision with
-  // another session's reference in advance.
-  size_t hash = 0;
-  for (const model::StyleReference& reference : job->style_references) {
-    const motion::MotionClip& clip = reference.clip;
-    hash = absl::HashOf(hash, clip.num_frames, clip.frame_rate_hz, clip.poses, clip.trans, clip.expressions, clip.betas,
-                        reference.parts);
-    job->style_frames.push_back(clip.num_frames);
+  if (job->style_frames.empty()) {  // The key, on the job's first turn.
+    // absl::Hash is seeded per process, so nobody can craft a collision
+    // with another session's reference in advance.
+    size_t hash = 0;
+    for (const model::StyleReference& reference : job->style_references) {
+      const motion::MotionClip& clip = reference.clip;
+      hash = absl::HashOf(hash, clip.num_frames, clip.frame_rate_hz, clip.poses, clip.trans, clip.expressions,
+                          clip.betas, reference.parts);
+      job->style_frames.push_back(clip.num_frames);
+    }
+    job->style_hash = hash;
   }
-  job->style_hash = hash;
+  const size_t hash = job->style_hash;
   for (auto it = style_cache_.begin(); it != style_cache_.end(); ++it) {
     if (it->hash != hash || it->frames != job->style_frames) continue;
     CacheEntry hit = std::move(*it);
@@ -224,10 +227,11 @@ void InferenceWorker::ServeStyle(Job job) {
     }
     job.style_done(std::move(style));
   };
+  // Every turn: another session with the same clip may have finished it.
+  if (options_.style_cache_entries > 0) {
+    if (std::shared_ptr<const model::StyleCondition> cached = CachedStyle(&job)) return finish(std::move(cached));
+  }
   if (job.style_encoding == nullptr) {
-    if (options_.style_cache_entries > 0) {
-      if (std::shared_ptr<const model::StyleCondition> cached = CachedStyle(&job)) return finish(std::move(cached));
-    }
     absl::StatusOr<std::unique_ptr<model::StyleEncoding>> encoding = model_->BeginStyles(job.style_references);
     if (!encoding.ok()) return finish(encoding.status());
     job.style_encoding = *std::move(encoding);
@@ -237,10 +241,11 @@ void InferenceWorker::ServeStyle(Job job) {
   absl::StatusOr<bool> done = job.style_encoding->Advance(options_.style_slice_frames);
   absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style;
   if (done.ok() && *done) style = job.style_encoding->Finish();
-  load_.AddCall(job.traffic, absl::Now(), absl::ToDoubleSeconds(absl::Now() - start), 0.0);
+  const absl::Time end = absl::Now();
+  load_.AddOtherWork(job.traffic, end, absl::ToDoubleSeconds(end - start));
   if (!done.ok()) return finish(done.status());
   if (*done) {
-    if (style.ok() && options_.style_cache_entries > 0) {
+    if (style.ok() && options_.style_cache_entries > 0 && CachedStyle(&job) == nullptr) {
       if (static_cast<int>(style_cache_.size()) >= options_.style_cache_entries) style_cache_.pop_front();
       style_cache_.push_back({job.style_hash, job.style_frames, *style});
     }
@@ -251,8 +256,8 @@ void InferenceWorker::ServeStyle(Job job) {
     absl::MutexLock lock(&mu_);
     running_style_owner_ = 0;
     if (running_style_cancelled_ && !stopping_) return;  // Its session is gone.
-    // While stopping, Stop() fails what is queued, this job too.
-    job.enqueued = absl::Now();
+    // While stopping, Stop() fails what is queued, this job too. It keeps
+    // its first arrival time, so a batch job ages once, not per slice.
     queue_.push_back(std::move(job));
     depth = static_cast<int>(queue_.size());
   }

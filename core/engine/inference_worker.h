@@ -138,11 +138,13 @@ class InferenceWorker {
 
   absl::Status Enqueue(Job job);
   void Run();
-  // One turn of a style job: the cached encoding, or the next slice of its
-  // encoding, after which it goes back to the end of the queue unless done
-  // (or its owner was cancelled meanwhile).
+  // One turn of a style job: the cached encoding (looked up every turn: a
+  // session sharing the clip may have finished it meanwhile), or the next
+  // slice of its encoding, after which it goes back to the end of the queue
+  // unless done (or its owner was cancelled meanwhile).
   void ServeStyle(Job job);
-  // The cached encoding of `job`'s references (computing its key), or null.
+  // The cached encoding of `job`'s references (its key computed on the
+  // first call), or null.
   std::shared_ptr<const model::StyleCondition> CachedStyle(Job* job);
   // The job the next call serves: the oldest live job (window or style
   // encoding) or batch job past max_batch_wait, else the oldest batch job;

@@ -128,6 +128,10 @@ def check_dockerfile():
         destination = next((args[-1].rstrip("/") for args in copied
                             if staged and any(a.rstrip("/").endswith(staged.group(1).rstrip("/")) for a in args[:-1])),
                            None)
+        for args in copied:
+            c.check(staged and all(a.rstrip("/").endswith(staged.group(1).rstrip("/")) for a in args[:-1]
+                                   if not a.startswith("--")),
+                    f"{v}: COPY {' '.join(args)}: the runtime stage takes only the stage from the build stage")
         if c.check(destination, f"{v}: the runtime stage does not copy the build stage's {staged and staged.group(1)}"):
             env = " ".join(steps("runtime", variant, "ENV"))
             c.check(re.search(rf"\bLD_LIBRARY_PATH={re.escape(destination)}/lib\b", env),

@@ -30,6 +30,17 @@ TEST(LoadMeterTest, BusyShareAndRealtimeFactorPerClassOverTheWindow) {
   EXPECT_EQ(meter.RealtimeFactor(TrafficClass::kLive, kStart + absl::Seconds(30)), 0.0);
 }
 
+// Encoding a style reference keeps the device busy but covers no audio: it
+// must not make a live stream look dearer to admission.
+TEST(LoadMeterTest, OtherWorkIsBusyTimeButNotPartOfTheRealtimeFactor) {
+  LoadMeter meter(absl::Seconds(10));
+  meter.AddCall(TrafficClass::kLive, kStart + absl::Seconds(1), 0.3, /*audio_seconds=*/3.0);
+  meter.AddOtherWork(TrafficClass::kLive, kStart + absl::Seconds(2), 0.6);
+  const absl::Time now = kStart + absl::Seconds(5);
+  EXPECT_NEAR(meter.BusyShare(TrafficClass::kLive, now), 0.09, 1e-9);
+  EXPECT_NEAR(meter.RealtimeFactor(TrafficClass::kLive, now), 0.1, 1e-9);
+}
+
 TEST(LiveAdmissionTest, ChargesRunningSessionsTheirMeasuredLoadAndNewOnesTheirPrice) {
   LiveAdmission admission({/*max_live_busy_share=*/0.8}, absl::Seconds(10));
   // Nothing measured yet: admitted (only --max_sessions bounds this).

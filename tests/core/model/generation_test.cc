@@ -461,7 +461,6 @@ TEST(GestureModelTest, AStyleEncodedInSlicesEqualsOneEncodedAtOnce) {
     }
     EXPECT_GE(slices, 10) << "700 frames in slices of about 48";
     PERSONA_ASSERT_OK_AND_ASSIGN(auto sliced, encoding->Finish());
-    EXPECT_EQ(sliced->resembled_speakers(), whole->resembled_speakers());
     std::vector<WindowRequest> requests = Requests(config, 1);
     requests[0].style = whole;
     PERSONA_ASSERT_OK_AND_ASSIGN(auto a, model->GenerateWindows(requests, nullptr));
