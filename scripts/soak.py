@@ -287,7 +287,8 @@ def main():
                 lags.append({"minute": round(now / 60, 1), "frames": delta[-1][1] if delta else 0,
                              **{f"p{int(q * 100)}": quantile(delta, q) for q in (0.5, 0.95, 0.99)}})
                 previous = current
-                print(f"soak: {lags[-1]} rss {samples[-1]['rss_mb']:.0f} MB threads {samples[-1]['threads']}", flush=True)
+                print(f"soak: {lags[-1]} rss {samples[-1]['rss_mb']:.0f} MB threads {samples[-1]['threads']}",
+                      flush=True)
                 next_lag += 60
         under_load = samples[-1]  # The last sample with the healthy sessions running.
         stop.set()
@@ -330,6 +331,9 @@ def main():
         return [r[f"lag_{q}_seconds"] for r in admitted["healthy"] if f"lag_{q}_seconds" in r]
 
     failed += [r for r in one_byte_admitted if r["error"]]
+    # One 1-byte client per round; one that never finished is a failure too.
+    one_byte_started = len([run for run in faulty if run.kind == "fast"])
+    failed += [{"error": "1-byte client did not finish"}] * max(0, one_byte_started - len(one_byte))
     report = {
         "sessions": args.sessions, "minutes": args.minutes, "server_flags": args.server_flag, "frames_lost": lost,
         "refused_at_open": {kind: len(runs) - len(admitted[kind]) for kind, runs in results.items()},
@@ -345,7 +349,8 @@ def main():
         "faulty": {kind: {"runs": len(runs), "exit_codes": sorted({str(r.get("exit_code")) for r in runs}),
                           "errors": sorted({r.get("error", "")[:120] for r in runs if r.get("error")})[:5]}
                    for kind, runs in results.items() if kind != "healthy"},
-        "one_byte": {"runs": len(one_byte), "refused_at_open": len(one_byte) - len(one_byte_admitted),
+        "one_byte": {"runs": one_byte_started, "finished": len(one_byte),
+                     "refused_at_open": len(one_byte) - len(one_byte_admitted),
                      "frames": [r["frames"] for r in one_byte][:10],
                      "errors": sorted({r["error"] for r in one_byte if r["error"]})[:5]},
         "failed_clients": len(failed),

@@ -26,7 +26,8 @@ bin_dir="$1"
 stage="$2"
 executables=(persona-server persona-client persona-bench persona-train)
 for tool in readelf nm ldd patchelf strip; do
-  command -v "$tool" >/dev/null || { echo "stage_runtime: $tool not found (scripts/install_deps.sh build)" >&2; exit 1; }
+  command -v "$tool" >/dev/null ||
+    { echo "stage_runtime: $tool not found (scripts/install_deps.sh build)" >&2; exit 1; }
 done
 
 rm -rf "$stage"

@@ -13,7 +13,8 @@ generates motion for three seconds of synthetic speech.
 
     runtime_closure_test.py --bin-dir build/bin
 
-Skipped (77) without built executables or where user namespaces are off.
+Skipped (77) without built executables; where user namespaces are off only
+the size check runs.
 """
 
 import math
@@ -36,7 +37,11 @@ EXECUTABLES = ["persona-server", "persona-client", "persona-bench", "persona-tra
 IMAGE_BUDGET_MB = 600
 SLIM_BASE_MB = 75  # debian:bookworm-slim, uncompressed.
 BIN_DIR = None
-ROOT = None
+STAGE = None
+ROOT = None  # None where user namespaces are off: the chroot cases skip.
+NO_ROOT = "user namespaces are off here (unshare -r fails); the image build runs the same check"
+
+
 
 
 def glibc_files():
@@ -87,6 +92,10 @@ def write_speech_like_wav(path, seconds=3.0, rate=16000):
 
 
 class RuntimeClosureTest(unittest.TestCase):
+    def setUp(self):
+        if ROOT is None and self._testMethodName != "test_stage_fits_the_image_budget":
+            self.skipTest(NO_ROOT)
+
     def test_every_executable_loads_with_all_symbols_bound(self):
         for name in EXECUTABLES:
             with self.subTest(executable=name):
@@ -97,7 +106,8 @@ class RuntimeClosureTest(unittest.TestCase):
                 self.assertIn(name, output)
 
     def test_stage_fits_the_image_budget(self):
-        stage_mb = sum(os.path.getsize(os.path.join(d, f)) for d, _, files in os.walk(os.path.join(ROOT, "opt"))
+        shipped = [STAGE, os.path.join(REPO, "models", "default")]
+        stage_mb = sum(os.path.getsize(os.path.join(d, f)) for top in shipped for d, _, files in os.walk(top)
                        for f in files) / 1e6
         self.assertLessEqual(stage_mb + SLIM_BASE_MB, IMAGE_BUDGET_MB,
                              f"stage {stage_mb:.0f} MB + base {SLIM_BASE_MB} MB is over {IMAGE_BUDGET_MB} MB")
@@ -148,7 +158,7 @@ class RuntimeClosureTest(unittest.TestCase):
 
 
 def main():
-    global BIN_DIR, ROOT
+    global BIN_DIR, STAGE, ROOT
     args = sys.argv[1:]
     if len(args) < 2 or args[0] != "--bin-dir":
         print(__doc__, file=sys.stderr)
@@ -157,18 +167,18 @@ def main():
     if not all(os.path.exists(os.path.join(BIN_DIR, name)) for name in EXECUTABLES):
         print(f"skipped: the executables are not all built in {BIN_DIR}", file=sys.stderr)
         return 77
-    if subprocess.run(["unshare", "--user", "--map-root-user", "--mount", "true"],
-                      capture_output=True).returncode != 0:
-        print("skipped: user namespaces are off here (unshare -r fails); the image build runs the same check",
-              file=sys.stderr)
-        return 77
-    stage = tempfile.mkdtemp(prefix="persona-runtime-stage-", dir=os.environ.get("TEST_TMPDIR"))
+    namespaces = subprocess.run(["unshare", "--user", "--map-root-user", "--mount", "true"],
+                                capture_output=True).returncode == 0
+    STAGE = tempfile.mkdtemp(prefix="persona-runtime-stage-", dir=os.environ.get("TEST_TMPDIR"))
     try:
-        subprocess.run([os.path.join(REPO, "scripts", "stage_runtime.sh"), BIN_DIR, stage], check=True)
-        ROOT = make_root(stage)
+        subprocess.run([os.path.join(REPO, "scripts", "stage_runtime.sh"), BIN_DIR, STAGE], check=True)
+        if namespaces:
+            ROOT = make_root(STAGE)
+        else:
+            print(f"the chroot cases skip: {NO_ROOT}", file=sys.stderr)
         result = unittest.main(module="__main__", argv=[sys.argv[0]] + rest, exit=False, verbosity=2).result
     finally:
-        shutil.rmtree(stage, ignore_errors=True)
+        shutil.rmtree(STAGE, ignore_errors=True)
         if ROOT:
             shutil.rmtree(ROOT, ignore_errors=True)
     return 0 if result.wasSuccessful() else 1
