@@ -310,14 +310,6 @@ torch::Tensor SumChunkGlobalStyles(nn::PersonaNet& net, const std::vector<torch:
   return torch::stack(global, 0);
 }
 
-torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features) {
-  auto indices = net->rvq()->Tokenize(net->SplitParts(normalized_features));
-  const int64_t length = indices[0].size(1);
-  const int64_t chunk = std::min(length, StyleChunkTokens(net->config()));
-  const int64_t chunks = length / chunk;
-  return (SumChunkGlobalStyles(net, indices, 0, chunks, chunk) / static_cast<double>(chunks)).unsqueeze(0);
-}
-
 WindowGenerator::WindowGenerator(nn::PersonaNet net) : net_(std::move(net)) {
   std::vector<nn::ContentMaskedTransformer> cmts;
   for (int part = 0; part < nn::kNumParts; ++part) cmts.push_back(net_->cmt(part));

@@ -125,18 +125,14 @@ torch::Tensor SemanticScore(const torch::Tensor& semantic_logits);
 // is trained with, so the token sees familiar lengths and positions.
 int64_t StyleChunkTokens(const ModelConfig& config);
 
-// The global style tokens (1, 3, srt latent), per styled part, of a
-// reference clip given as normalised features (1, T, 421), T a multiple of
-// 4: the mean of the global style token of each StyleChunkTokens-long chunk
-// of the clip's style tokens (one shorter chunk for a clip shorter than
-// that), as each speaker's default style is the mean over its training
-// windows.
-torch::Tensor EncodeGlobalStyle(nn::PersonaNet& net, const torch::Tensor& normalized_features);
-
-// The parts of EncodeGlobalStyle, for encoding a long clip a slice at a
-// time (StyleEncoding). A token of the motion encoder sees this many frames
-// either side (a multiple of the downsampling, with a token to spare): a
-// slice tokenised with that much context gives the whole clip's tokens.
+// How a style reference is encoded (TorchStyleEncoding, a slice at a time):
+// its global style tokens, per styled part, are the mean of the global
+// style token of each StyleChunkTokens-long chunk of the clip's style tokens
+// (one shorter chunk for a clip shorter than that), as each speaker's
+// default style is the mean over its training windows. A token of the
+// motion encoder sees MotionEncoderContextFrames either side (a multiple of
+// the downsampling, with a token to spare): a slice tokenised with that much
+// context gives the whole clip's tokens.
 int64_t MotionEncoderContextFrames(const ModelConfig& config);
 // The sum over `chunks` chunks of `chunk` tokens, from token `first_token`
 // of `indices` (Tokenize's, per part), of each styled part's global style

@@ -82,8 +82,8 @@ class SingleThreadedScope {
 // Style references encoded slice by slice: each slice's tokens come from
 // the motion encoder with MotionEncoderContextFrames of context either side,
 // so they are the whole clip's, and the global style tokens of its chunks
-// are summed; Finish takes their mean (EncodeGlobalStyle over the whole
-// clip) and judges which speakers each reference resembles.
+// are summed; Finish takes their mean and judges which speakers each
+// reference resembles.
 class TorchStyleEncoding : public StyleEncoding {
  public:
   struct Reference {

@@ -543,8 +543,14 @@ TEST_F(GenerationTest, ReferenceStyleConditionsTheStyleTransformer) {
     motion::FeatureSequence f = motion::ClipToFeatures(clip);
     return net_->Normalize(torch::from_blob(f.values.data(), {1, 96, motion::kFrameFeatureDims}).clone());
   };
-  auto calm = EncodeGlobalStyle(net_, features(0.05f, 0.1f));
-  auto lively = EncodeGlobalStyle(net_, features(0.8f, 0.9f));
+  // The global style tokens of each clip's first style chunk.
+  auto global_style = [&](const torch::Tensor& normalized) {
+    auto indices = net_->rvq()->Tokenize(net_->SplitParts(normalized));
+    const int64_t chunk = std::min<int64_t>(indices[0].size(1), StyleChunkTokens(net_->config()));
+    return SumChunkGlobalStyles(net_, indices, 0, 1, chunk).unsqueeze(0);
+  };
+  auto calm = global_style(features(0.05f, 0.1f));
+  auto lively = global_style(features(0.8f, 0.9f));
   ASSERT_EQ(calm.sizes(), (std::vector<int64_t>{1, nn::kNumStyledParts, net_->config().srt.latent_dim}));
   EXPECT_FALSE(torch::allclose(calm, lively));
   auto& srt = net_->srt(0);
