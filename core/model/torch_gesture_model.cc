@@ -3,7 +3,6 @@
 #include "core/model/torch_gesture_model.h"
 
 #include <ATen/Parallel.h>
-#include <omp.h>
 #include <torch/cuda.h>
 #include <torch/torch.h>
 
@@ -57,26 +56,6 @@ class TorchStyleCondition : public StyleCondition {
   torch::Tensor global_style_;
   StyledParts driven_;
   torch::Tensor speaker_weights_;
-};
-
-// Runs libtorch's operators on the calling thread alone while in scope (when
-// `enabled`): the OpenMP team size is a per-thread setting, so this touches
-// no other thread.
-class SingleThreadedScope {
- public:
-  // at::get_num_threads() first applies libtorch's thread count to a thread
-  // that has not run an operator yet, which would otherwise undo this later.
-  explicit SingleThreadedScope(bool enabled) : previous_(enabled ? at::get_num_threads() : 0) {
-    if (previous_ > 1) omp_set_num_threads(1);
-  }
-  ~SingleThreadedScope() {
-    if (previous_ > 1) omp_set_num_threads(previous_);
-  }
-  SingleThreadedScope(const SingleThreadedScope&) = delete;
-  SingleThreadedScope& operator=(const SingleThreadedScope&) = delete;
-
- private:
-  int previous_;
 };
 
 // Style references encoded slice by slice: each slice's tokens come from
@@ -347,15 +326,9 @@ class TorchGestureModel : public GestureModel {
                                 std::vector<WindowResult>* results, BatchTimings* timings) {
     const int64_t chunks =
         device_.is_cpu() ? std::min<int64_t>(at::get_num_threads(), static_cast<int64_t>(group.size())) : 1;
-    if (chunks <= 1) {
-      // In fp32 a lone window runs faster on one thread: its products go to
-      // the single-threaded BLAS anyway, and ATen's intra-op parallelism over
-      // the decoding loop's small operators costs more than it saves; the
-      // other cores serve the sessions' audio. bf16 products run in oneDNN,
-      // which does use the threads (docs/performance.md).
-      SingleThreadedScope single_threaded(device_.is_cpu() && precision_ == "fp32");
-      return RunGroup(requests, group, results, timings);
-    }
+    // A lone window runs on all the threads: the grouped transformers split
+    // its guided rows across them (nn::GroupedContentTransformer).
+    if (chunks <= 1) return RunGroup(requests, group, results, timings);
     std::vector<absl::Status> statuses(chunks);
     std::vector<BatchTimings> chunk_timings(chunks);
     at::parallel_for(0, chunks, 1, [&](int64_t begin, int64_t end) {

@@ -1,5 +1,10 @@
 #include "core/model/nn/grouped.h"
 
+#include <ATen/Parallel.h>
+#include <ATen/ThreadLocalState.h>
+
+#include <functional>
+
 #include "absl/strings/str_cat.h"
 #include "core/model/nn/layers.h"
 
@@ -8,16 +13,25 @@ namespace {
 
 namespace F = torch::nn::functional;
 
-// x (P, N, in) @ W (P, out, in)^T + b (P, out) -> (P, N, out).
+// x (P, N, in) @ W (P, out, in)^T + b (P, out) -> (P, N, out). In bf16 the
+// bias is added inside the product (baddbmm), one pass over the output
+// fewer; fp32 products go to BatchedMatmul's direct BLAS calls.
 torch::Tensor Linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
+  if (bias.defined() && x.scalar_type() == torch::kBFloat16 && x.dim() == 3) {
+    return torch::baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2));
+  }
   auto y = BatchedMatmul(x, weight, /*transpose_b=*/true);
   return bias.defined() ? y + bias.unsqueeze(1) : y;
 }
 
-// Per-part LayerNorm of x (P, N, d) with weights (P, d).
+// Per-part LayerNorm of x (P, N, d) with fp32 weights (P, d), computed in
+// fp32 and returned in x's dtype. The statistics need fp32 anyway (autocast
+// runs layer_norm in fp32 for the same reason), and libtorch 1.13's CPU
+// layer_norm has no vectorised bf16 kernel: 0.69 ms against 0.06 ms in fp32
+// for one paper-size CMT call (docs/performance.md), a fifth of a bf16 window.
 torch::Tensor LayerNorm(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias, double eps) {
-  auto normed = F::layer_norm(x, F::LayerNormFuncOptions({x.size(-1)}).eps(eps));
-  return normed * weight.unsqueeze(1) + bias.unsqueeze(1);
+  auto normed = F::layer_norm(x.to(torch::kFloat32), F::LayerNormFuncOptions({x.size(-1)}).eps(eps));
+  return torch::addcmul(bias.unsqueeze(1), normed, weight.unsqueeze(1)).to(x.scalar_type());
 }
 
 // Rows of per-part tables (P, rows, d) for ids (P, B, T) -> (P, B, T, d).
@@ -57,16 +71,42 @@ torch::Tensor HeadHidden(const GroupedHeadWeights& w, const torch::Tensor& x) {
   return LayerNorm(h, w.norm_weight, w.norm_bias, 1e-12);
 }
 
+// Runs rows(begin, end) over [0, samples) in chunks side by side on the
+// intra-op threads (on CPU, outside any parallel region) and concatenates
+// the chunks along dimension 1, the batch dimension of (P, B, ...) outputs.
+// Each chunk's operators then run single-threaded (nested parallel regions
+// are serial). Rows of a batch never interact, so the result does not
+// depend on the split. A lone guided window is two rows (conditional and
+// unconditional): run side by side they take 0.6x the time of both on two
+// threads inside each operator, whose small products and elementwise steps
+// do not divide well (docs/performance.md).
+torch::Tensor SplitRowsAcrossThreads(int64_t samples, const torch::Device& device,
+                                     const std::function<torch::Tensor(int64_t, int64_t)>& rows) {
+  const int64_t chunks =
+      device.is_cpu() && !at::in_parallel_region() ? std::min<int64_t>(at::get_num_threads(), samples) : 1;
+  if (chunks <= 1) return rows(0, samples);
+  std::vector<torch::Tensor> outputs(chunks);
+  const at::ThreadLocalState caller;  // Inference mode and dispatch state, per thread.
+  at::parallel_for(0, chunks, 1, [&](int64_t begin, int64_t end) {
+    const at::ThreadLocalStateGuard same_state(caller);
+    for (int64_t c = begin; c < end; ++c) outputs[c] = rows(samples * c / chunks, samples * (c + 1) / chunks);
+  });
+  return torch::cat(outputs, 1);
+}
+
 GroupedTransformerWeights ResolveTransformer(const StackedParameters& w, const TransformerConfig& config) {
   GroupedTransformerWeights resolved;
+  // Norm parameters in fp32: LayerNorm computes in fp32.
+  auto fp32 = [&](const std::string& name) { return w[name].to(torch::kFloat32); };
   for (int layer = 0; layer < config.num_layers; ++layer) {
     const std::string p = absl::StrCat("transformer.layers.", layer, ".");
-    resolved.layers.push_back({w[p + "norm1.weight"], w[p + "norm1.bias"], w[p + "qkv.weight"], w[p + "qkv.bias"],
-                               w[p + "out.weight"], w[p + "out.bias"], w[p + "norm2.weight"], w[p + "norm2.bias"],
-                               w[p + "ff1.weight"], w[p + "ff1.bias"], w[p + "ff2.weight"], w[p + "ff2.bias"]});
+    resolved.layers.push_back({fp32(p + "norm1.weight"), fp32(p + "norm1.bias"), w[p + "qkv.weight"],
+                               w[p + "qkv.bias"], w[p + "out.weight"], w[p + "out.bias"], fp32(p + "norm2.weight"),
+                               fp32(p + "norm2.bias"), w[p + "ff1.weight"], w[p + "ff1.bias"], w[p + "ff2.weight"],
+                               w[p + "ff2.bias"]});
   }
-  resolved.final_norm_weight = w["transformer.final_norm.weight"];
-  resolved.final_norm_bias = w["transformer.final_norm.bias"];
+  resolved.final_norm_weight = fp32("transformer.final_norm.weight");
+  resolved.final_norm_bias = fp32("transformer.final_norm.bias");
   return resolved;
 }
 
@@ -135,6 +175,15 @@ GroupedContentTransformer::GroupedContentTransformer(const std::vector<ContentMa
 torch::Tensor GroupedContentTransformer::forward(const torch::Tensor& tokens, const torch::Tensor& speech,
                                                  const torch::Tensor& speaker_weights,
                                                  const torch::Tensor& use_condition) const {
+  return SplitRowsAcrossThreads(tokens.size(1), tokens.device(), [&](int64_t begin, int64_t end) {
+    return ForwardRows(tokens.narrow(1, begin, end - begin), speech.narrow(0, begin, end - begin),
+                       speaker_weights.narrow(1, begin, end - begin), use_condition.narrow(0, begin, end - begin));
+  });
+}
+
+torch::Tensor GroupedContentTransformer::ForwardRows(const torch::Tensor& tokens, const torch::Tensor& speech,
+                                                     const torch::Tensor& speaker_weights,
+                                                     const torch::Tensor& use_condition) const {
   const int64_t groups = tokens.size(0), batch = tokens.size(1), length = tokens.size(2);
   const int64_t dim = config_.latent_dim;
   auto positions = positions_.narrow(0, 0, length);
@@ -186,6 +235,15 @@ torch::Tensor GroupedStyleTransformer::AddLayer(const torch::Tensor& history, co
 torch::Tensor GroupedStyleTransformer::forward(const torch::Tensor& history, int64_t layer,
                                                const torch::Tensor& global_style,
                                                const torch::Tensor& use_condition) const {
+  return SplitRowsAcrossThreads(history.size(1), history.device(), [&](int64_t begin, int64_t end) {
+    return ForwardRows(history.narrow(1, begin, end - begin), layer, global_style.narrow(0, begin, end - begin),
+                       use_condition.narrow(0, begin, end - begin));
+  });
+}
+
+torch::Tensor GroupedStyleTransformer::ForwardRows(const torch::Tensor& history, int64_t layer,
+                                                   const torch::Tensor& global_style,
+                                                   const torch::Tensor& use_condition) const {
   const int64_t groups = history.size(0), batch = history.size(1), length = history.size(2);
   const int64_t dim = config_.latent_dim;
   auto style = global_style.to(history.dtype()).transpose(0, 1);  // (P, B, d)

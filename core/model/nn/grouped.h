@@ -43,7 +43,9 @@ class StackedParameters {
   std::map<std::string, torch::Tensor> fp32_;
 };
 
-// One pre-norm Transformer layer's stacked weights, resolved by name once.
+// One pre-norm Transformer layer's stacked weights, resolved by name once;
+// the norms' in fp32 (LayerNorm computes in fp32), the rest in the body's
+// precision.
 struct GroupedLayerWeights {
   torch::Tensor norm1_weight, norm1_bias, qkv_weight, qkv_bias, out_weight, out_bias;
   torch::Tensor norm2_weight, norm2_bias, ff1_weight, ff1_bias, ff2_weight, ff2_bias;
@@ -74,6 +76,11 @@ class GroupedContentTransformer {
   int64_t num_speakers() const { return num_speakers_; }
 
  private:
+  // forward over one chunk of the batch (forward splits the rows across
+  // the intra-op threads).
+  torch::Tensor ForwardRows(const torch::Tensor& tokens, const torch::Tensor& speech,
+                            const torch::Tensor& speaker_weights, const torch::Tensor& use_condition) const;
+
   TransformerConfig config_;
   GroupedTransformerWeights transformer_;
   GroupedHeadWeights head_;
@@ -99,6 +106,9 @@ class GroupedStyleTransformer {
   int64_t num_style_layers() const { return num_style_layers_; }
 
  private:
+  torch::Tensor ForwardRows(const torch::Tensor& history, int64_t layer, const torch::Tensor& global_style,
+                            const torch::Tensor& use_condition) const;
+
   TransformerConfig config_;
   GroupedTransformerWeights transformer_;
   GroupedHeadWeights head_;

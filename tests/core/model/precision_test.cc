@@ -119,10 +119,11 @@ TEST_F(PrecisionTest, Bf16StaysCloseToFp32) {
   // smoothing): 0.81 and 0.058, another seed 0.64 and 0.074; the motion
   // error is what the defect moved most. The six-speaker default model on an
   // AMD EPYC machine (its own bf16 kernels): 0.744 and 0.084, another seed
-  // 0.557 and 0.057; agreement depends on the CPU's bf16 kernels, so its
-  // bound sits between that and another seed's.
-  EXPECT_GE(precision.token_agreement, 0.70);
-  EXPECT_LT(precision.motion_relative_error, 0.25);
+  // 0.557 and 0.057; agreement depends on the CPU's bf16 kernels. Since the
+  // grouped transformers' LayerNorms compute in fp32: 0.891 and 0.039 there,
+  // so the bounds now sit between that and the bf16 LayerNorm's figures.
+  EXPECT_GE(precision.token_agreement, 0.80);
+  EXPECT_LT(precision.motion_relative_error, 0.07);
 }
 
 }  // namespace
