@@ -38,6 +38,7 @@ add_library(persona::model_api ALIAS persona_model_api)
 # core/train only.
 add_library(persona_model STATIC
   model/checkpoint.cc
+  model/counter_noise.cc
   model/generation.cc
   model/nn/generators.cc
   model/nn/grouped.cc

@@ -80,7 +80,8 @@ persona_add_tests(model_api_tests
   LIBS persona::model_api)
 
 persona_add_tests(model_tests
-  SOURCES core/model/generation_test.cc core/model/precision_test.cc core/model/default_model_test.cc
+  SOURCES core/model/counter_noise_test.cc core/model/generation_test.cc core/model/precision_test.cc
+    core/model/default_model_test.cc
   LIBS persona::model persona::audio)
 
 persona_add_tests(engine_tests

@@ -15,18 +15,6 @@ double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-// Per-sample uniform noise (B, shape...) from each sample's own generator,
-// so a sample's random stream does not depend on its batch neighbours.
-torch::Tensor PerSampleUniform(const std::vector<at::Generator>& generators,
-                               at::IntArrayRef shape, const torch::Device& device) {
-  std::vector<torch::Tensor> rows;
-  rows.reserve(generators.size());
-  for (const at::Generator& generator : generators) {
-    rows.push_back(at::rand(shape, generator, torch::kFloat32));
-  }
-  return torch::stack(rows).to(device);
-}
-
 torch::Tensor GumbelFromUniform(const torch::Tensor& uniform) {
   return -torch::log(-torch::log(uniform.clamp(1e-20, 1.0 - 1e-7)));
 }
@@ -48,15 +36,6 @@ torch::Tensor ChooseMask(const torch::Tensor& scores, const torch::Tensor& count
   }
   auto rank = priority.argsort(int64_t{1}).argsort(int64_t{1});
   return rank.lt(counts.unsqueeze(1)).logical_and(candidates);
-}
-
-// Per-sample noise for every part: (P, B, shape...), each sample's values
-// from its own generator so batching does not change them.
-torch::Tensor PerSampleUniformParts(const std::vector<at::Generator>& generators, int64_t parts,
-                                    at::IntArrayRef shape, const torch::Device& device) {
-  std::vector<int64_t> full = {parts};
-  full.insert(full.end(), shape.begin(), shape.end());
-  return PerSampleUniform(generators, full, device).transpose(0, 1);
 }
 
 }  // namespace
@@ -147,13 +126,11 @@ torch::Tensor AllowedContentCodes(nn::RvqVaeImpl& rvq, const torch::Tensor& sema
   return torch::cat({body, face});
 }
 
-torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
-                              const std::vector<at::Generator>& generators) {
+torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature, CounterNoise& noise_source) {
   const int64_t vocabulary = logits.size(-1);
   const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
   auto [values, indices] = logits.topk(k, -1);
-  auto noise = GumbelFromUniform(
-      PerSampleUniformParts(generators, logits.size(0), {logits.size(2), k}, logits.device()));
+  auto noise = GumbelFromUniform(noise_source.NextUniformParts(logits.size(0), {logits.size(2), k}));
   auto choice = (values / std::max(temperature, 1e-10) + noise).argmax(-1, /*keepdim=*/true);
   return indices.gather(-1, choice).squeeze(-1);
 }
@@ -165,7 +142,7 @@ namespace {
 // 3.2.1; MoMask's generate() with locked tokens as in its edit()).
 torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const GenerationBatch& batch,
                             const torch::Tensor& speech, const torch::Tensor& semantic,
-                            const torch::Tensor& allowed_codes,
+                            const torch::Tensor& allowed_codes, CounterNoise& noise,
                             const std::function<void(int, int, const torch::Tensor&, const torch::Tensor&)>& observer) {
   const DecodingOptions& params = batch.params;
   auto locked_ids = torch::stack(batch.locked_tokens);  // (P, B, T)
@@ -183,14 +160,21 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
   std::vector<int64_t> free_counts(free_tensor.data_ptr<int64_t>(), free_tensor.data_ptr<int64_t>() + samples);
   auto semantic_rows = semantic.unsqueeze(0);  // (1, B, T), shared by the parts
 
+  // Every step's re-masked counts per (part, sample) row, moved to the
+  // device once: the loop copies nothing from the host.
+  std::vector<int64_t> counts;
+  for (int step = 0; step < params.steps; ++step) {
+    for (int64_t part = 0; part < parts; ++part) {
+      for (int64_t b = 0; b < samples; ++b) counts.push_back(MaskedCount(step, params.steps, free_counts[b]));
+    }
+  }
+  const auto step_counts = torch::tensor(counts, torch::kLong).view({params.steps, parts * samples}).to(device);
+
   for (int step = 0; step < params.steps; ++step) {
     const double t = params.steps <= 1 ? 1.0 : static_cast<double>(step) / (params.steps - 1);
-    std::vector<int64_t> counts(samples);
-    for (int64_t b = 0; b < samples; ++b) counts[b] = MaskedCount(step, params.steps, free_counts[b]);
-    auto row_counts = torch::tensor(counts, torch::kLong).to(device).repeat({parts});
+    const auto row_counts = step_counts[step];
     auto is_mask = ChooseMask(scores.view({parts * samples, tokens}), row_counts, params.remask_random,
-                              PerSampleUniformParts(batch.generators, parts, {tokens}, device)
-                                  .reshape({parts * samples, tokens}))
+                              noise.NextUniformParts(parts, {tokens}).reshape({parts * samples, tokens}))
                        .view({parts, samples, tokens});
     ids = ids.masked_fill(is_mask, cmt.mask_id());
     if (observer) {
@@ -198,7 +182,7 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
     }
     auto logits = GuidedContentLogits(cmt, ids, speech, speaker_weights, params.cmt_cfg_scale);
     if (allowed_codes.defined()) logits = logits.masked_fill(allowed_codes.logical_not(), -INFINITY);
-    auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, batch.generators);
+    auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, noise);
     ids = torch::where(is_mask, predicted, ids);
     // Confidence from the unfiltered guided distribution (as MoMask):
     // exp(logit - logsumexp) without materialising the softmax.
@@ -213,7 +197,7 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
 // The style layers of every styled part, one Style Residual Transformer
 // step per layer. content (P, B, T) -> (P, B, T, layers).
 torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const GenerationBatch& batch,
-                          const torch::Tensor& content) {
+                          const torch::Tensor& content, CounterNoise& noise) {
   const DecodingOptions& params = batch.params;
   const int64_t samples = content.size(1);
   auto history = srt.InputEmbedding(content);
@@ -224,7 +208,7 @@ torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const Generati
     auto both_logits = srt.forward(torch::cat({history, history}, 1), layer, global2, both).to(torch::kFloat32);
     auto logits = GuidanceMix(both_logits.narrow(1, 0, samples), both_logits.narrow(1, samples, samples),
                               params.srt_cfg_scale);
-    auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, batch.generators);
+    auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, noise);
     if (!batch.locked_style_tokens.empty()) {
       // (P, B, T) of this layer: the locked prefix keeps its tokens.
       std::vector<torch::Tensor> locked;
@@ -328,6 +312,8 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   auto& rvq = net_->rvq();
   const int64_t samples = batch.frame_features.size(0);
   const int64_t tokens = batch.frame_features.size(1) / net_->config().downsample_factor();
+  TORCH_CHECK(static_cast<int64_t>(batch.seeds.size()) == samples, "generation batch: ", batch.seeds.size(),
+              " seeds for ", samples, " samples");
 
   auto start = Clock::now();
   auto speech = rvq->EncodeSpeech(batch.frame_features, batch.mel);
@@ -340,12 +326,15 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   result.timings.speech_seconds = SecondsSince(start);
 
   start = Clock::now();
-  auto content = DecodeContent(*cmt_, batch, cmt_speech, result.semantic_scores, allowed, observer);
+  // Draws: each step's re-masking and sampling, then one per style layer.
+  CounterNoise noise(batch.seeds, 2 * int64_t{batch.params.steps} + srt_->num_style_layers(),
+                     batch.frame_features.device());
+  auto content = DecodeContent(*cmt_, batch, cmt_speech, result.semantic_scores, allowed, noise, observer);
   for (int part = 0; part < nn::kNumParts; ++part) result.content_tokens.push_back(content[part]);
   result.timings.cmt_seconds = SecondsSince(start);
 
   start = Clock::now();
-  auto style = DecodeStyle(*srt_, batch, content.narrow(0, 0, nn::kNumStyledParts));
+  auto style = DecodeStyle(*srt_, batch, content.narrow(0, 0, nn::kNumStyledParts), noise);
   for (int part = 0; part < nn::kNumStyledParts; ++part) result.style_tokens.push_back(style[part]);
   result.timings.srt_seconds = SecondsSince(start);
 

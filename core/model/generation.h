@@ -2,7 +2,8 @@
 // iterative masked decoding of content tokens with semantic-aware remasking
 // and classifier-free guidance, the Style Residual Transformer cascade, and
 // decoding tokens back to motion features. Every sample of a batch carries
-// its own random generator, so a batched call equals per-sample calls.
+// its own seed and its noise is drawn on the device by CounterNoise, so a
+// batched call equals per-sample calls.
 //
 // Include only from core/model and core/train sources. Not thread-safe: the
 // caller owns the PersonaNet and runs under torch::InferenceMode.
@@ -15,6 +16,7 @@
 #include <memory>
 #include <vector>
 
+#include "core/model/counter_noise.h"
 #include "core/model/model_config.h"
 #include "core/model/nn/persona_net.h"
 
@@ -35,7 +37,9 @@ struct GenerationBatch {
   std::vector<torch::Tensor> locked_tokens;  // per part (B, T') long, -1 = free
   // Per styled part (B, T', style layers) long, -1 = free; empty = none.
   std::vector<torch::Tensor> locked_style_tokens;
-  std::vector<at::Generator> generators;     // per sample, CPU
+  // Each sample's seed; its noise is CounterNoise's, keyed by (seed, draw),
+  // so a batched call equals per-sample calls.
+  std::vector<uint64_t> seeds;
   DecodingOptions params;
 };
 
@@ -106,10 +110,9 @@ torch::Tensor OneHotSpeakerWeights(const torch::Tensor& speaker, int64_t num_spe
 int64_t MaskedCount(int step, int steps, int64_t free_tokens);
 
 // Draws one token per row of logits (P, B, T, V) from the top
-// ceil((1 - filter) V) logits at `temperature` (Gumbel-max), each sample's
-// noise from its own generator (B generators).
-torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
-                             const std::vector<at::Generator>& generators);
+// ceil((1 - filter) V) logits at `temperature` (Gumbel-max), with the next
+// draw of `noise` (its B samples are the logits' B).
+torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature, CounterNoise& noise);
 
 // With DecodingOptions::smoc_sampling, the codes each part's CMT may draw
 // (P, B, T', codes) bool: for the body parts the union of the SMoC regions

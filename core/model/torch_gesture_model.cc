@@ -437,7 +437,7 @@ class TorchGestureModel : public GestureModel {
             locked_style_rows[part].push_back(style_row);
           }
         }
-        input.generators.push_back(at::make_generator<at::CPUGeneratorImpl>(r.seed));
+        input.seeds.push_back(r.seed);
       }
       input.frame_features = torch::stack(features).to(device_);
       if (any_words) input.word_ids = torch::stack(words).to(device_);

@@ -44,9 +44,7 @@ GenerationBatch RandomBatch(nn::PersonaNet& net, int samples, int locked, uint64
     ids.narrow(1, 0, locked).copy_(torch::randint(0, c.rvq.num_codes, {samples, locked}, torch::kLong));
     batch.locked_tokens.push_back(ids);
   }
-  for (int s = 0; s < samples; ++s) {
-    batch.generators.push_back(at::make_generator<at::CPUGeneratorImpl>(seed * 100 + s));
-  }
+  for (int s = 0; s < samples; ++s) batch.seeds.push_back(seed * 100 + s);
   batch.params = c.generation;
   return batch;
 }
@@ -329,24 +327,18 @@ TEST_F(GenerationTest, GroupedTransformersMatchThePerPartModules) {
 TEST(SampleFromTopKTest, DrawsOnlyFromTheTopTenthAndFollowsTheSeed) {
   torch::manual_seed(4);
   auto logits = torch::randn({2, 3, 5, 40});
-  std::vector<at::Generator> generators = {at::make_generator<at::CPUGeneratorImpl>(1),
-                                           at::make_generator<at::CPUGeneratorImpl>(2),
-                                           at::make_generator<at::CPUGeneratorImpl>(3)};
+  const std::vector<uint64_t> seeds = {1, 2, 3};
+  CounterNoise noise(seeds, 201, torch::kCPU);
   auto kth = std::get<0>(logits.topk(4, -1)).narrow(-1, 3, 1).squeeze(-1);  // ceil(0.1 x 40) = 4
   std::set<int64_t> seen;
   for (int draw = 0; draw < 200; ++draw) {
-    auto tokens = SampleFromTopK(logits, 0.9, 1.0, generators);
+    auto tokens = SampleFromTopK(logits, 0.9, 1.0, noise);
     auto chosen = logits.gather(-1, tokens.unsqueeze(-1)).squeeze(-1);
     ASSERT_TRUE(chosen.ge(kth).all().item<bool>()) << "a token outside the top 4";
     seen.insert(tokens[0][0][0].item<int64_t>());
   }
   EXPECT_GT(seen.size(), 1u) << "it samples, not argmax";
-  std::vector<at::Generator> again = {at::make_generator<at::CPUGeneratorImpl>(1),
-                                      at::make_generator<at::CPUGeneratorImpl>(2),
-                                      at::make_generator<at::CPUGeneratorImpl>(3)};
-  std::vector<at::Generator> fresh = {at::make_generator<at::CPUGeneratorImpl>(1),
-                                      at::make_generator<at::CPUGeneratorImpl>(2),
-                                      at::make_generator<at::CPUGeneratorImpl>(3)};
+  CounterNoise again(seeds, 1, torch::kCPU), fresh(seeds, 1, torch::kCPU);
   EXPECT_TRUE(SampleFromTopK(logits, 0.9, 1.0, again).equal(SampleFromTopK(logits, 0.9, 1.0, fresh)));
 }
 
