@@ -2,6 +2,7 @@
 # Configures and builds PersonaGest Serve with CMake + Ninja (Release) into
 # $PERSONA_BUILD_DIR (default build/). Extra arguments go to cmake, e.g.
 #   scripts/build.sh -DPERSONA_SANITIZE=address
+# PERSONA_BUILD_TARGETS (space-separated) builds only those targets.
 # Uses ccache when installed; incremental and idempotent.
 set -euo pipefail
 
@@ -16,4 +17,6 @@ export CCACHE_MAXSIZE="${CCACHE_MAXSIZE:-5G}"
 export CCACHE_SLOPPINESS="${CCACHE_SLOPPINESS:-include_file_mtime,include_file_ctime,time_macros}"
 
 cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="${PERSONA_BUILD_TYPE:-Release}" "$@"
-cmake --build "$build_dir" --parallel "$jobs"
+targets=()
+for target in ${PERSONA_BUILD_TARGETS:-}; do targets+=(--target "$target"); done
+cmake --build "$build_dir" --parallel "$jobs" "${targets[@]}"

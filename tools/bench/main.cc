@@ -55,6 +55,7 @@ int main(int argc, char** argv) {
     sessions.threads = absl::GetFlag(FLAGS_threads);
     sessions.blas_threads = absl::GetFlag(FLAGS_blas_threads) < 0 ? 1 : absl::GetFlag(FLAGS_blas_threads);
     sessions.precision = absl::GetFlag(FLAGS_precision);
+    sessions.device = absl::GetFlag(FLAGS_device);
     sessions.max_batch_size = absl::GetFlag(FLAGS_max_batch_size);
     sessions.max_queue_delay_ms = absl::GetFlag(FLAGS_max_queue_delay_ms);
     sessions.json = absl::GetFlag(FLAGS_json);

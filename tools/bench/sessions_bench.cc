@@ -197,6 +197,7 @@ absl::Status RunSessionsBench(const SessionsBenchOptions& options) {
   PERSONA_RETURN_IF_ERROR(model::ConfigureTorchRuntime(options.threads, options.blas_threads));
   model::ModelLoadOptions load;
   load.precision = options.precision;
+  load.device = options.device;
   std::unique_ptr<model::GestureModel> gesture_model;
   if (!options.model_dir.empty()) {
     PERSONA_ASSIGN_OR_RETURN(gesture_model, model::LoadGestureModel(options.model_dir, load));

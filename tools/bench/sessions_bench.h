@@ -23,6 +23,7 @@ struct SessionsBenchOptions {
   int threads = 0;
   int blas_threads = 1;
   std::string precision = "fp32";
+  std::string device = "cpu";  // cpu or cuda:N
   int max_batch_size = 16;
   double max_queue_delay_ms = 5;
   bool json = false;

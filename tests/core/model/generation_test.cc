@@ -370,7 +370,7 @@ std::vector<WindowRequest> Requests(const ModelConfig& c, int count) {
 
 TEST(GestureModelTest, BatchedGenerationEqualsPerSampleGeneration) {
   const ModelConfig config = testing::TinyConfig();
-  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 5, {}));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 5, testing::TestLoadOptions()));
   std::vector<WindowRequest> requests = Requests(config, 3);
   PERSONA_ASSERT_OK_AND_ASSIGN(auto batched, model->GenerateWindows(requests, nullptr));
   ASSERT_EQ(batched.size(), 3u);
@@ -392,7 +392,7 @@ TEST(GestureModelTest, BatchedGenerationEqualsPerSampleGeneration) {
 
 TEST(GestureModelTest, RejectsMalformedRequestsNamingTheField) {
   const ModelConfig config = testing::TinyConfig();
-  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 5, {}));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 5, testing::TestLoadOptions()));
   std::vector<WindowRequest> requests = Requests(config, 2);
   requests[1].audio_features.pop_back();
   EXPECT_THAT(model->GenerateWindows(requests, nullptr),
@@ -414,7 +414,7 @@ TEST(GestureModelTest, RejectsMalformedRequestsNamingTheField) {
 
 TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
   const ModelConfig config = testing::TinyConfig();
-  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, {}));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, testing::TestLoadOptions()));
   PERSONA_ASSERT_OK_AND_ASSIGN(auto calm, model->EncodeStyle(SyntheticClip(90, 0.05f, 0.1f)));
   PERSONA_ASSERT_OK_AND_ASSIGN(auto calm_again, model->EncodeStyle(SyntheticClip(90, 0.05f, 0.1f)));
   std::vector<WindowRequest> requests = Requests(config, 1);
@@ -435,7 +435,7 @@ TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
 // as the reference encoded at once does.
 TEST(GestureModelTest, AStyleEncodedInSlicesEqualsOneEncodedAtOnce) {
   for (const ModelConfig& config : {testing::TinyConfig(), SmallConfig()}) {
-    PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, {}));
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, testing::TestLoadOptions()));
     // A chirp, so that no stretch of the clip repeats another.
     motion::MotionClip clip = motion::ZeroMotionClip(701);
     for (int t = 0; t < clip.num_frames; ++t) {
@@ -470,7 +470,7 @@ TEST(GestureModelTest, AStyleEncodedInSlicesEqualsOneEncodedAtOnce) {
 // the others are untouched by it.
 TEST(GestureModelTest, PartWiseStylesTakeEachPartFromItsOwnReference) {
   const ModelConfig config = testing::TinyConfig();
-  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, {}));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 9, testing::TestLoadOptions()));
   const motion::MotionClip calm = SyntheticClip(90, 0.05f, 0.1f), lively = SyntheticClip(90, 0.6f, 2.5f);
   constexpr int kUpper = static_cast<int>(motion::BodyPart::kUpper);
   constexpr int kHands = static_cast<int>(motion::BodyPart::kHands);
@@ -619,7 +619,7 @@ TEST(GestureModelTest, AReferenceConditionsTheDrivenPartsContentOnItsNearestSpea
   }
   const std::string dir = persona::testing::MakeTempDir("reference_speaker_model");
   PERSONA_ASSERT_OK(SaveModelDirectory(net, dir, "# card\n"));
-  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, LoadGestureModel(dir, {}));
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, LoadGestureModel(dir, testing::TestLoadOptions()));
   PERSONA_ASSERT_OK_AND_ASSIGN(auto style, model->EncodeStyle(reference));
   ASSERT_EQ(style->resembled_speakers().size(), 2u);
   EXPECT_GT(style->resembled_speakers()[1], 0.95f) << "the reference is speaker 1's posture exactly";

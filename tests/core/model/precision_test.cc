@@ -11,6 +11,7 @@
 #include "core/audio/features.h"
 #include "core/audio/resampler.h"
 #include "core/model/torch_gesture_model.h"
+#include "tests/core/model/test_configs.h"
 #include "tests/testing/fixtures.h"
 #include "tests/testing/status_matchers.h"
 
@@ -22,9 +23,10 @@ using ::persona::testing::IsOk;
 class PrecisionTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    const std::string model_dir = testing::SourcePath("models/default");
+    const std::string model_dir = persona::testing::SourcePath("models/default");
     if (!std::filesystem::exists(model_dir + "/model.safetensors")) GTEST_SKIP() << "no models/default";
-    absl::StatusOr<audio::AudioBuffer> audio = audio::ReadAudioFile(testing::SourcePath("models/samples/sample_utterance.flac"));
+    absl::StatusOr<audio::AudioBuffer> audio =
+        audio::ReadAudioFile(persona::testing::SourcePath("models/samples/sample_utterance.flac"));
     ASSERT_THAT(audio, IsOk());
     absl::StatusOr<std::vector<float>> samples =
         audio::Resample(audio::Downmix(*audio), audio->sample_rate_hz, 16000);
@@ -33,9 +35,8 @@ class PrecisionTest : public ::testing::Test {
     ASSERT_THAT(features, IsOk());
     features_ = *std::move(features);
     for (const char* precision : {"fp32", "bf16"}) {
-      ModelLoadOptions options;
-      options.precision = precision;
-      absl::StatusOr<std::unique_ptr<GestureModel>> model = LoadGestureModel(model_dir, options);
+      absl::StatusOr<std::unique_ptr<GestureModel>> model =
+          LoadGestureModel(model_dir, testing::TestLoadOptions(precision));
       ASSERT_THAT(model, IsOk());
       models_.push_back(*std::move(model));
     }

@@ -2,9 +2,27 @@
 #ifndef PERSONA_TESTS_CORE_MODEL_TEST_CONFIGS_H_
 #define PERSONA_TESTS_CORE_MODEL_TEST_CONFIGS_H_
 
+#include <cstdlib>
+#include <string>
+
 #include "core/model/model_config.h"
+#include "core/model/torch_gesture_model.h"
 
 namespace persona::model::testing {
+
+// The device the model tests run their models on: PERSONA_TEST_DEVICE
+// (cpu, cuda:N; scripts/gpu_check.sh sets it), cpu when unset.
+inline std::string TestDevice() {
+  const char* device = std::getenv("PERSONA_TEST_DEVICE");
+  return device != nullptr && *device != '\0' ? device : "cpu";
+}
+
+inline ModelLoadOptions TestLoadOptions(const std::string& precision = "fp32") {
+  ModelLoadOptions options;
+  options.device = TestDevice();
+  options.precision = precision;
+  return options;
+}
 
 // Every component present, every size tiny; two speakers.
 inline ModelConfig TinyConfig() {
