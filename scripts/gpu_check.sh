@@ -13,11 +13,12 @@
 #     --windows=1 --batch=2                     # the same steps on CPU, small
 #                                               # (checks the script itself)
 #
-# libtorch: $LIBTORCH_DIR (an unpacked official CUDA libtorch), else the one
-# /usr/bin/python3's torch ships (torch.utils.cmake_prefix_path) when it
-# sees a GPU, else find_package's default (Debian's CPU-only one, which
-# the model tests then reject for cuda devices with a clear error). The
-# build packages of scripts/packages/build.txt must be installed.
+# libtorch: $LIBTORCH_DIR, an unpacked official CUDA libtorch of the cxx11
+# ABI ("cxx11-abi-shared-with-deps", the CUDA image's; pip wheels before
+# 2.7 use the old ABI and do not link with Debian's abseil and gRPC), else
+# find_package's default (Debian's CPU-only one, which the model tests then
+# reject for cuda devices with a clear error). The build packages of
+# scripts/packages/build.txt must be installed.
 set -uo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -107,13 +108,17 @@ step() {
 
 # The machine.
 gpu_json='null'
+have_device=1
 if [[ "$device" == cuda* ]]; then
-  if ! command -v nvidia-smi >/dev/null; then
+  if command -v nvidia-smi >/dev/null; then
+    gpu_json="$(nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader |
+      /usr/bin/python3 -c 'import json,sys; print(json.dumps([l.strip() for l in sys.stdin if l.strip()]))')"
+  else
     echo "gpu_check: --device=$device but nvidia-smi is missing: no NVIDIA driver here" >&2
-    exit 1
+    record nvidia_smi missing 0
+    have_device=0
+    failed=1
   fi
-  gpu_json="$(nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader |
-    /usr/bin/python3 -c 'import json,sys; print(json.dumps([l.strip() for l in sys.stdin if l.strip()]))')"
 fi
 
 # The libtorch to build against.
@@ -122,20 +127,25 @@ torch_source="find_package default"
 if [[ -n "${LIBTORCH_DIR:-}" ]]; then
   cmake_args+=("-DCMAKE_PREFIX_PATH=$LIBTORCH_DIR")
   torch_source="LIBTORCH_DIR=$LIBTORCH_DIR"
-elif [[ "$device" == cuda* ]] &&
-     prefix="$(/usr/bin/python3 -c 'import torch; assert torch.cuda.is_available(); print(torch.utils.cmake_prefix_path)' 2>/dev/null)"; then
-  cmake_args+=("-DCMAKE_PREFIX_PATH=$prefix")
-  torch_source="python3 torch at $prefix"
+elif [[ "$device" == cuda* ]]; then
+  echo "gpu_check: LIBTORCH_DIR is not set: building against find_package's libtorch (Debian's is CPU-only)" >&2
 fi
 
-# 1. Build what the check runs (ccache makes a rerun quick).
-PERSONA_BUILD_DIR="$build_dir" PERSONA_BUILD_TARGETS="model_tests persona-bench" \
-  step build 420 "$root/scripts/build.sh" "${cmake_args[@]}" || {
-  echo "gpu_check: the build failed; nothing else can run" >&2
-}
-bin="$build_dir/bin"
+# 1. Build what the check runs (ccache makes a rerun quick). The old
+#    binaries go first, so a failed build never leaves them to be measured.
+built=0
+if (( have_device )); then
+  bin="$build_dir/bin"
+  rm -f "$bin/persona-bench" "$bin/model_tests"
+  if PERSONA_BUILD_DIR="$build_dir" PERSONA_BUILD_TARGETS="model_tests persona-bench" \
+       step build 420 "$root/scripts/build.sh" "${cmake_args[@]}"; then
+    built=1
+  else
+    echo "gpu_check: the build failed; nothing else can run" >&2
+  fi
+fi
 
-if [[ -x "$bin/persona-bench" && -x "$bin/model_tests" ]]; then
+if (( built )); then
   export OMP_WAIT_POLICY=PASSIVE
   # 2. The model tests whose models follow PERSONA_TEST_DEVICE (the model
   #    API, batching, style encoding, bf16 against fp32 on the shipped model).
@@ -149,9 +159,11 @@ if [[ -x "$bin/persona-bench" && -x "$bin/model_tests" ]]; then
         --windows="$windows" --json
     done
   done
-  # 4. Concurrent real-time quality streams of the paper preset in bf16.
-  step sessions_sweep 240 "$bin/persona-bench" --sessions="$sessions" --sweep --config=paper \
-    --device="$device" --blas_threads=1 --precision=bf16 --profile=quality --seconds=20 --json
+  # 4. Concurrent real-time quality streams of the paper preset in bf16:
+  #    1, 2, 4, ... up to --sessions, 10 s of paced audio each (the sweep
+  #    prints its JSON at the end: the limit leaves room for 7 counts).
+  step sessions_sweep 300 "$bin/persona-bench" --sessions="$sessions" --sweep --config=paper \
+    --device="$device" --blas_threads=1 --precision=bf16 --profile=quality --seconds=10 --json
 fi
 
 mkdir -p "$(dirname "$out")"

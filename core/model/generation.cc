@@ -3,6 +3,8 @@
 #include "core/model/nn/grouped.h"
 #include "core/motion/smplx_layout.h"
 
+#include <torch/cuda.h>
+
 #include <chrono>
 #include <cmath>
 
@@ -13,6 +15,13 @@ using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// On CUDA, waits for the device's queued work, so a phase's host clock
+// covers its kernels and not only their launches (costs the overlap of one
+// phase with the next: a few microseconds a phase). Nothing on CPU.
+void SyncDevice(const torch::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize(device.index());
 }
 
 torch::Tensor GumbelFromUniform(const torch::Tensor& uniform) {
@@ -314,6 +323,7 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   const int64_t tokens = batch.frame_features.size(1) / net_->config().downsample_factor();
   TORCH_CHECK(static_cast<int64_t>(batch.seeds.size()) == samples, "generation batch: ", batch.seeds.size(),
               " seeds for ", samples, " samples");
+  const torch::Device device = batch.frame_features.device();
 
   auto start = Clock::now();
   auto speech = rvq->EncodeSpeech(batch.frame_features, batch.mel);
@@ -323,25 +333,28 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   auto cmt_speech = net_->CmtSpeech(batch.frame_features, speech);
   torch::Tensor allowed;
   if (batch.params.smoc_sampling) allowed = AllowedContentCodes(*rvq, semantic_logits);
+  SyncDevice(device);
   result.timings.speech_seconds = SecondsSince(start);
 
   start = Clock::now();
   // Draws: each step's re-masking and sampling, then one per style layer.
-  CounterNoise noise(batch.seeds, 2 * int64_t{batch.params.steps} + srt_->num_style_layers(),
-                     batch.frame_features.device());
+  CounterNoise noise(batch.seeds, 2 * int64_t{batch.params.steps} + srt_->num_style_layers(), device);
   auto content = DecodeContent(*cmt_, batch, cmt_speech, result.semantic_scores, allowed, noise, observer);
   for (int part = 0; part < nn::kNumParts; ++part) result.content_tokens.push_back(content[part]);
+  SyncDevice(device);
   result.timings.cmt_seconds = SecondsSince(start);
 
   start = Clock::now();
   auto style = DecodeStyle(*srt_, batch, content.narrow(0, 0, nn::kNumStyledParts), noise);
   for (int part = 0; part < nn::kNumStyledParts; ++part) result.style_tokens.push_back(style[part]);
+  SyncDevice(device);
   result.timings.srt_seconds = SecondsSince(start);
 
   start = Clock::now();
   result.features = net_->WithSpeechFace(
       SmoothBody(DecodeTokens(net_, result.content_tokens, result.style_tokens, speech), batch.params.smoothing_frames),
       batch.frame_features, batch.speaker);
+  SyncDevice(device);
   result.timings.decode_seconds = SecondsSince(start);
   return result;
 }

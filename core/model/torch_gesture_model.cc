@@ -321,7 +321,7 @@ class TorchGestureModel : public GestureModel {
   // its share of the batch with single-threaded operators. The decoding
   // loop's small operators do not parallelise well inside, but independent
   // windows do (docs/performance.md). Results do not depend on the split:
-  // every sample has its own generator.
+  // every sample's noise is keyed by its own seed (CounterNoise).
   absl::Status RunGroupParallel(absl::Span<const WindowRequest> requests, const std::vector<size_t>& group,
                                 std::vector<WindowResult>* results, BatchTimings* timings) {
     const int64_t chunks =

@@ -14,7 +14,7 @@ on the summed codebook vectors. Weights are random: the cost is the same.
 
 Prints one JSON object: the median seconds per window over --windows
 measured windows (after one warm-up) and per second of a quality stream
-(96 new frames per window). scripts/bench_vs_eager.sh runs it beside
+(96 new frames per window). scripts/bench_vs_eager.py runs it beside
 persona-bench and reports the ratios.
 """
 
@@ -156,7 +156,9 @@ class Window(nn.Module):
             count = max(1, min(TOKENS, round(math.cos(math.pi / 2 * t) * TOKENS)))
             random_count = round(count * REMASK_RANDOM)
             priority = scores.clone()
-            priority[0, torch.rand(TOKENS, generator=generator).argsort()[:random_count]] = -math.inf
+            # The random share: candidates (not yet fixed) with the smallest draws.
+            draw = torch.rand(TOKENS, generator=generator).masked_fill(scores[0].isinf(), 2.0)
+            priority[0, draw.argsort()[:random_count]] = -math.inf
             mask = torch.zeros(1, TOKENS, dtype=torch.bool)
             mask[0, priority[0].argsort()[:count]] = True
             ids = ids.masked_fill(mask, CODES)

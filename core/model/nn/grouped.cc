@@ -71,19 +71,21 @@ torch::Tensor HeadHidden(const GroupedHeadWeights& w, const torch::Tensor& x) {
   return LayerNorm(h, w.norm_weight, w.norm_bias, 1e-12);
 }
 
-// Runs rows(begin, end) over [0, samples) in chunks side by side on the
-// intra-op threads (on CPU, outside any parallel region) and concatenates
-// the chunks along dimension 1, the batch dimension of (P, B, ...) outputs.
-// Each chunk's operators then run single-threaded (nested parallel regions
-// are serial). Rows of a batch never interact, so the result does not
-// depend on the split. A lone guided window is two rows (conditional and
-// unconditional): run side by side they take 0.6x the time of both on two
-// threads inside each operator, whose small products and elementwise steps
-// do not divide well (docs/performance.md).
+// Runs rows(begin, end) over [0, samples) in one chunk per intra-op thread,
+// side by side (on CPU, outside any parallel region, when there are at
+// least as many rows as threads), and concatenates the chunks along
+// dimension 1, the batch dimension of (P, B, ...) outputs. Each chunk's
+// operators then run single-threaded (nested parallel regions are serial).
+// Rows of a batch never interact, so the result does not depend on the
+// split. A lone guided window is two rows (conditional and unconditional):
+// on two threads, run side by side they take 0.6x the time of both inside
+// each operator, whose small products and elementwise steps do not divide
+// well (docs/performance.md). With more threads than rows the operators
+// keep the threads: the chunks alone would leave some idle.
 torch::Tensor SplitRowsAcrossThreads(int64_t samples, const torch::Device& device,
                                      const std::function<torch::Tensor(int64_t, int64_t)>& rows) {
-  const int64_t chunks =
-      device.is_cpu() && !at::in_parallel_region() ? std::min<int64_t>(at::get_num_threads(), samples) : 1;
+  const int64_t threads = at::get_num_threads();
+  const int64_t chunks = device.is_cpu() && !at::in_parallel_region() && samples >= threads ? threads : 1;
   if (chunks <= 1) return rows(0, samples);
   std::vector<torch::Tensor> outputs(chunks);
   const at::ThreadLocalState caller;  // Inference mode and dispatch state, per thread.

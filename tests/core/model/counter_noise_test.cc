@@ -23,6 +23,26 @@ TEST(CounterNoiseTest, SplitMix64MatchesTheReferenceSequence) {
   }
 }
 
+TEST(CounterNoiseTest, EveryValueIsTheDocumentedFunctionOfSeedDrawAndElement) {
+  // Computed on the host, one value at a time: key = SplitMix64(seed ^
+  // SplitMix64((draw + 1) gamma)), value i = (top 23 bits of SplitMix64(key +
+  // (i + 1) gamma) + 1/2) / 2^23. 100 elements take the vectorised loops.
+  constexpr uint64_t kGamma = 0x9E3779B97F4A7C15ULL;
+  const std::vector<uint64_t> seeds = {3, 1ULL << 63, 12345678901234567ULL};
+  CounterNoise noise(seeds, 2, torch::kCPU);
+  for (uint64_t draw = 0; draw < 2; ++draw) {
+    auto values = noise.NextUniform({100});
+    for (size_t b = 0; b < seeds.size(); ++b) {
+      const uint64_t key = SplitMix64(seeds[b] ^ SplitMix64((draw + 1) * kGamma));
+      for (uint64_t i = 0; i < 100; ++i) {
+        const uint64_t bits = SplitMix64(key + (i + 1) * kGamma);
+        const float expected = (static_cast<float>(bits >> 41) + 0.5f) / static_cast<float>(1 << 23);
+        ASSERT_EQ(values[b][i].item<float>(), expected) << "draw " << draw << ", sample " << b << ", element " << i;
+      }
+    }
+  }
+}
+
 TEST(CounterNoiseTest, ASamplesNoiseDependsOnItsSeedAloneNotOnItsBatch) {
   CounterNoise batched({7, 11, 13}, 3, torch::kCPU);
   CounterNoise alone({11}, 3, torch::kCPU);

@@ -230,21 +230,25 @@ TEST_F(GenerationTest, TheSpeechFacePathSetsTheFaceFromTheAudioAndLeavesTheBody)
 
 TEST_F(GenerationTest, RemaskedTokenCountFollowsTheCosineSchedule) {
   torch::InferenceMode guard;
-  const int locked = 5;
+  const int locked = 5, more_locked = 9;
   GenerationBatch batch = RandomBatch(net_, 2, locked, 3);
+  // The second window locks more tokens: each sample follows its own count.
+  for (auto& ids : batch.locked_tokens) {
+    ids[1].narrow(0, 0, more_locked).copy_(torch::randint(0, net_->config().rvq.num_codes, {more_locked}));
+  }
   batch.params.steps = 10;
-  const int64_t free = net_->config().tokens_per_window() - locked;
+  const int64_t tokens = net_->config().tokens_per_window();
+  const int64_t free[] = {tokens - locked, tokens - more_locked};
   std::vector<int64_t> counts;
   WindowGeneratorTestPeer::Generate(net_, batch, [&](int part, int step, const torch::Tensor&, const torch::Tensor& is_mask) {
-    if (part != 0) return;
     for (int64_t b = 0; b < is_mask.size(0); ++b) {
-      EXPECT_EQ(is_mask[b].sum().item<int64_t>(), MaskedCount(step, batch.params.steps, free))
-          << "step " << step;
+      EXPECT_EQ(is_mask[b].sum().item<int64_t>(), MaskedCount(step, batch.params.steps, free[b]))
+          << "part " << part << ", sample " << b << ", step " << step;
     }
-    counts.push_back(is_mask[0].sum().item<int64_t>());
+    if (part == 0) counts.push_back(is_mask[0].sum().item<int64_t>());
   });
   ASSERT_EQ(counts.size(), 10u);
-  EXPECT_EQ(counts.front(), free) << "the first step masks every free token";
+  EXPECT_EQ(counts.front(), free[0]) << "the first step masks every free token";
   EXPECT_EQ(counts.back(), 1) << "the last step re-masks exactly one token";
   for (size_t i = 1; i < counts.size(); ++i) EXPECT_LE(counts[i], counts[i - 1]);
   // round(cos(pi t / 2) * N) for the paper's 18 steps and 32 free tokens.
@@ -296,7 +300,15 @@ TEST_F(GenerationTest, GroupedTransformersMatchThePerPartModules) {
   // speaker 1, a one-hot row of the weights.
   auto weights = OneHotSpeakerWeights(speaker, c.num_speakers(), nn::kNumParts);
   weights[0][0] = torch::tensor({0.0f, 1.0f});
+  // Three intra-op threads split the 3 rows one per thread
+  // (SplitRowsAcrossThreads); one thread runs them together.
+  const int threads = at::get_num_threads();
+  at::set_num_threads(3);
   auto grouped = grouped_cmt.forward(ids, speech, weights, condition);
+  at::set_num_threads(1);
+  auto unsplit = grouped_cmt.forward(ids, speech, weights, condition);
+  at::set_num_threads(threads);
+  EXPECT_TRUE(torch::allclose(grouped, unsplit, 1e-5, 1e-6)) << "splitting the rows changed the cmt logits";
   for (int part = 0; part < nn::kNumParts; ++part) {
     auto part_speaker = part == 0 ? torch::tensor({1, 1, 1}, torch::kLong) : speaker;
     auto single = net_->cmt(part)(ids[part], speech, part_speaker, condition);
@@ -314,7 +326,12 @@ TEST_F(GenerationTest, GroupedTransformersMatchThePerPartModules) {
   auto style_ids = torch::randint(0, c.rvq.num_codes, {nn::kNumStyledParts, batch, tokens}, torch::kLong);
   auto global = torch::randn({batch, nn::kNumStyledParts, c.srt.latent_dim});
   auto history = grouped_srt.AddLayer(grouped_srt.InputEmbedding(content), style_ids, 0);
+  at::set_num_threads(3);
   auto grouped_logits = grouped_srt.forward(history, 1, global, condition);
+  at::set_num_threads(1);
+  auto unsplit_logits = grouped_srt.forward(history, 1, global, condition);
+  at::set_num_threads(threads);
+  EXPECT_TRUE(torch::allclose(grouped_logits, unsplit_logits, 1e-5, 1e-6)) << "splitting changed the srt logits";
   for (int part = 0; part < nn::kNumStyledParts; ++part) {
     auto& srt = net_->srt(part);
     auto single_history = srt->AddLayer(srt->InputEmbedding(content[part], {}, 0), style_ids[part], 0);
@@ -338,8 +355,10 @@ TEST(SampleFromTopKTest, DrawsOnlyFromTheTopTenthAndFollowsTheSeed) {
     seen.insert(tokens[0][0][0].item<int64_t>());
   }
   EXPECT_GT(seen.size(), 1u) << "it samples, not argmax";
-  CounterNoise again(seeds, 1, torch::kCPU), fresh(seeds, 1, torch::kCPU);
-  EXPECT_TRUE(SampleFromTopK(logits, 0.9, 1.0, again).equal(SampleFromTopK(logits, 0.9, 1.0, fresh)));
+  CounterNoise again(seeds, 1, torch::kCPU), fresh(seeds, 1, torch::kCPU), other({4, 5, 6}, 1, torch::kCPU);
+  const auto drawn = SampleFromTopK(logits, 0.9, 1.0, again);
+  EXPECT_TRUE(drawn.equal(SampleFromTopK(logits, 0.9, 1.0, fresh))) << "the same seeds drew other tokens";
+  EXPECT_FALSE(drawn.equal(SampleFromTopK(logits, 0.9, 1.0, other))) << "other seeds drew the same 30 tokens";
 }
 
 TEST(SemanticScoreTest, IsZeroForUniformAndOneForCertain) {

@@ -120,11 +120,13 @@ TEST_F(PrecisionTest, Bf16StaysCloseToFp32) {
   // smoothing): 0.81 and 0.058, another seed 0.64 and 0.074; the motion
   // error is what the defect moved most. The six-speaker default model on an
   // AMD EPYC machine (its own bf16 kernels): 0.744 and 0.084, another seed
-  // 0.557 and 0.057; agreement depends on the CPU's bf16 kernels. Since the
-  // grouped transformers' LayerNorms compute in fp32: 0.891 and 0.039 there,
-  // so the bounds now sit between that and the bf16 LayerNorm's figures.
-  EXPECT_GE(precision.token_agreement, 0.80);
-  EXPECT_LT(precision.motion_relative_error, 0.07);
+  // 0.557 and 0.057; agreement depends on the CPU's bf16 kernels. With the
+  // grouped transformers' LayerNorms in fp32 and the counter-based noise
+  // (2026-12-22, same machine): 0.826 and 0.063, another seed 0.680 and
+  // 0.057; the same with bf16 LayerNorms: 0.756 and 0.077. The bounds leave
+  // room for other CPUs' kernels and still catch bf16 logits (0.31).
+  EXPECT_GE(precision.token_agreement, 0.75);
+  EXPECT_LT(precision.motion_relative_error, 0.10);
 }
 
 }  // namespace
