@@ -150,7 +150,8 @@ if (( built )); then
   # 2. The model tests whose models follow PERSONA_TEST_DEVICE (the model
   #    API, batching, style encoding, bf16 against fp32 on the shipped model).
   PERSONA_TEST_DEVICE="$device" STEP_RESULT="$work/model_tests.json" step model_tests 120 \
-    "$bin/model_tests" --gtest_filter='GestureModelTest.*:PrecisionTest.*' --gtest_output="json:$work/model_tests.json"
+    "$bin/model_tests" --gtest_filter='GestureModelTest.*:*BatchedGenerationTest.*:PrecisionTest.*' \
+    --gtest_output="json:$work/model_tests.json"
   # 3. The paper preset's window, fp32 and bf16, alone and in a batch.
   for precision in fp32 bf16; do
     for windows_per_call in 1 "$batch"; do

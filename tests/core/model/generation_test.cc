@@ -387,7 +387,25 @@ std::vector<WindowRequest> Requests(const ModelConfig& c, int count) {
   return requests;
 }
 
-TEST(GestureModelTest, BatchedGenerationEqualsPerSampleGeneration) {
+// Sets libtorch's intra-op thread count while in scope.
+class IntraOpThreads {
+ public:
+  explicit IntraOpThreads(int threads) : previous_(at::get_num_threads()) { at::set_num_threads(threads); }
+  ~IntraOpThreads() { at::set_num_threads(previous_); }
+  IntraOpThreads(const IntraOpThreads&) = delete;
+  IntraOpThreads& operator=(const IntraOpThreads&) = delete;
+
+ private:
+  int previous_;
+};
+
+class BatchedGenerationTest : public ::testing::TestWithParam<int> {};
+
+// One thread: the three windows share every forward pass. Two: the model
+// splits them across the threads (RunGroupParallel), and a lone window's
+// rows (SplitRowsAcrossThreads).
+TEST_P(BatchedGenerationTest, BatchedGenerationEqualsPerSampleGeneration) {
+  const IntraOpThreads threads(GetParam());
   const ModelConfig config = testing::TinyConfig();
   PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 5, testing::TestLoadOptions()));
   std::vector<WindowRequest> requests = Requests(config, 3);
@@ -408,6 +426,8 @@ TEST(GestureModelTest, BatchedGenerationEqualsPerSampleGeneration) {
   EXPECT_EQ(again[1].content_tokens[2], batched[1].content_tokens[2]);
   EXPECT_EQ(again[2].motion_features, batched[2].motion_features);
 }
+
+INSTANTIATE_TEST_SUITE_P(IntraOpThreads, BatchedGenerationTest, ::testing::Values(1, 2));
 
 TEST(GestureModelTest, RejectsMalformedRequestsNamingTheField) {
   const ModelConfig config = testing::TinyConfig();
