@@ -135,7 +135,8 @@ torch::Tensor AllowedContentCodes(nn::RvqVaeImpl& rvq, const torch::Tensor& sema
   return torch::cat({body, face});
 }
 
-torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature, CounterNoise& noise_source) {
+torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
+                             CounterNoise& noise_source) {
   const int64_t vocabulary = logits.size(-1);
   const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
   auto [values, indices] = logits.topk(k, -1);
@@ -169,15 +170,15 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
   std::vector<int64_t> free_counts(free_tensor.data_ptr<int64_t>(), free_tensor.data_ptr<int64_t>() + samples);
   auto semantic_rows = semantic.unsqueeze(0);  // (1, B, T), shared by the parts
 
-  // Every step's re-masked counts per (part, sample) row, moved to the
-  // device once: the loop copies nothing from the host.
+  // Every step's re-masked count per sample, repeated for each part's rows
+  // (P x B, part-major) and moved to the device once: the loop copies
+  // nothing from the host.
   std::vector<int64_t> counts;
   for (int step = 0; step < params.steps; ++step) {
-    for (int64_t part = 0; part < parts; ++part) {
-      for (int64_t b = 0; b < samples; ++b) counts.push_back(MaskedCount(step, params.steps, free_counts[b]));
-    }
+    for (int64_t b = 0; b < samples; ++b) counts.push_back(MaskedCount(step, params.steps, free_counts[b]));
   }
-  const auto step_counts = torch::tensor(counts, torch::kLong).view({params.steps, parts * samples}).to(device);
+  const auto step_counts =
+      torch::tensor(counts, torch::kLong).view({params.steps, samples}).repeat({1, parts}).to(device);
 
   for (int step = 0; step < params.steps; ++step) {
     const double t = params.steps <= 1 ? 1.0 : static_cast<double>(step) / (params.steps - 1);

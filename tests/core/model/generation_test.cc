@@ -240,13 +240,14 @@ TEST_F(GenerationTest, RemaskedTokenCountFollowsTheCosineSchedule) {
   const int64_t tokens = net_->config().tokens_per_window();
   const int64_t free[] = {tokens - locked, tokens - more_locked};
   std::vector<int64_t> counts;
-  WindowGeneratorTestPeer::Generate(net_, batch, [&](int part, int step, const torch::Tensor&, const torch::Tensor& is_mask) {
+  auto observe = [&](int part, int step, const torch::Tensor&, const torch::Tensor& is_mask) {
     for (int64_t b = 0; b < is_mask.size(0); ++b) {
       EXPECT_EQ(is_mask[b].sum().item<int64_t>(), MaskedCount(step, batch.params.steps, free[b]))
           << "part " << part << ", sample " << b << ", step " << step;
     }
     if (part == 0) counts.push_back(is_mask[0].sum().item<int64_t>());
-  });
+  };
+  WindowGeneratorTestPeer::Generate(net_, batch, observe);
   ASSERT_EQ(counts.size(), 10u);
   EXPECT_EQ(counts.front(), free[0]) << "the first step masks every free token";
   EXPECT_EQ(counts.back(), 1) << "the last step re-masks exactly one token";
