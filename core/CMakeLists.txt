@@ -136,6 +136,7 @@ add_library(persona_engine STATIC
   engine/overlap_add.cc
   engine/profile.cc
   engine/session.cc
+  engine/session_checkpoint.cc
   engine/session_options.cc
   engine/speech_timeline.cc
   engine/transcript_window.cc

@@ -1,8 +1,9 @@
-# persona_proto: generated Protobuf and gRPC code for the public API and for
-# the grpc.health.v1 client stub. Only server/, client/ and their tests link it;
-# core/ never does.
+# persona_proto: generated Protobuf and gRPC code for the public API, the
+# server's internal resume-token state, and the grpc.health.v1 client stub.
+# Only server/, client/ and their tests link it; core/ never does.
 set(PERSONA_PROTOS
   persona/v1/gesture_service.proto
+  persona/internal/resume_state.proto
   grpc/health/v1/health.proto)
 
 set(generated_sources "")

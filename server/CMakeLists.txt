@@ -1,5 +1,7 @@
-# persona_server_lib: the gRPC service (reactors, conversions, metrics, the
-# server composition); persona-server: its executable.
+# persona_server_lib: the gRPC service (reactors, conversions, metrics,
+# resume tokens, the server composition); persona-server: its executable.
+# OpenSSL's HMAC-SHA256 signs the resume tokens.
+find_package(OpenSSL REQUIRED)
 set(PERSONA_DEFAULT_MODEL_DIR "${PROJECT_SOURCE_DIR}/models/default")
 set(embedded_sources embedded_model.cc)
 if(EXISTS "${PERSONA_DEFAULT_MODEL_DIR}/model.safetensors" AND EXISTS "${PERSONA_DEFAULT_MODEL_DIR}/config.json")
@@ -21,6 +23,7 @@ add_library(persona_server_lib STATIC
   metrics.cc
   metrics_http_server.cc
   proto_convert.cc
+  resume_token.cc
   server_app.cc
   server_flags.cc
   status_conversion.cc
@@ -32,7 +35,7 @@ endif()
 target_link_libraries(persona_server_lib PUBLIC
   persona::proto persona::engine persona::model persona::data persona::util
   gRPC::grpc++ gRPC::grpc++_reflection
-  prometheus-cpp::core
+  prometheus-cpp::core OpenSSL::Crypto
   absl::flags absl::random_random absl::str_format absl::status absl::statusor)
 add_library(persona::server ALIAS persona_server_lib)
 

@@ -367,6 +367,7 @@ persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerO
   limits->set_max_stream_audio_seconds(options.max_stream_audio_seconds);
   limits->set_max_upload_bytes(static_cast<uint64_t>(options.max_upload_bytes));
   limits->set_max_style_frames(options.max_style_frames);
+  limits->set_resume_window_seconds(options.resume_window_seconds);
   info.set_device(engine.device());
   info.set_precision(engine.precision());
   info.set_speech_encoder(config.speech.kind);

@@ -22,6 +22,7 @@
 #include "proto/grpc/health/v1/health.pb.h"
 #include "server/embedded_model.h"
 #include "server/gesture_service.h"
+#include "server/resume_token.h"
 
 namespace persona::server {
 namespace {
@@ -106,6 +107,19 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   app->context_.upload_budget = &app->upload_budget_;
   app->style_imports_ = std::make_unique<BoundedWorkQueue>(1, static_cast<size_t>(options.max_queued_style_imports));
   app->context_.slow_requests = app->style_imports_.get();
+  if (options.resume_window_seconds > 0) {
+    std::string key;
+    if (!options.resume_key_file.empty()) {
+      PERSONA_ASSIGN_OR_RETURN(key, ReadResumeKeyFile(options.resume_key_file));
+    } else {
+      // Tokens resume on this process only (--resume_key_file shares a key).
+      PERSONA_ASSIGN_OR_RETURN(key, RandomResumeKey());
+    }
+    PERSONA_ASSIGN_OR_RETURN(ResumeTokens tokens, ResumeTokens::Create(std::move(key), app->engine_->model_fingerprint(),
+                                                                       options.resume_window_seconds));
+    app->resume_tokens_ = std::make_unique<ResumeTokens>(std::move(tokens));
+    app->context_.resume_tokens = app->resume_tokens_.get();
+  }
   app->service_ = std::make_unique<GestureService>(&app->context_);
 
   PERSONA_ASSIGN_OR_RETURN(auto credentials, Credentials(options));
@@ -143,7 +157,10 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
                     << LogField("cpu_capability", torch.cpu_capability) << LogField("device", app->engine_->device())
                     << LogField("precision", app->engine_->precision())
                     << LogField("model", app->engine_->model_config().name)
-                    << LogField("tls", !options.tls_cert_path.empty());
+                    << LogField("tls", !options.tls_cert_path.empty())
+                    << LogField("resume", options.resume_window_seconds == 0  ? "off"
+                                          : options.resume_key_file.empty() ? "this process"
+                                                                              : "shared key");
   if (torch.intra_op_threads > 1 && !torch.omp_wait_policy_passive) {
     PERSONA_LOG(Warning) << "OMP_WAIT_POLICY is not PASSIVE: idle OpenMP threads will spin and slow "
                             "multi-threaded inference 2-3x; start the server with OMP_WAIT_POLICY=PASSIVE"

@@ -31,6 +31,7 @@ class Registry;
 namespace persona::server {
 
 class GestureService;
+class ResumeTokens;
 
 // The health-check service name that reports readiness (liveness is "").
 inline constexpr char kReadinessService[] = "persona.v1.GestureService";
@@ -78,6 +79,7 @@ class ServerApp {
   // One thread imports style references (parse, retarget, check) off the
   // callback threads; stopped after the RPCs, before the engine.
   std::unique_ptr<BoundedWorkQueue> style_imports_;
+  std::unique_ptr<ResumeTokens> resume_tokens_;  // Null with resume_window_seconds 0.
   ServiceContext context_;
   std::unique_ptr<GestureService> service_;
   std::unique_ptr<grpc::Server> server_;

@@ -41,6 +41,11 @@ ABSL_FLAG(int, max_style_frames, 30 * 120, "Longest style reference clip in fram
 ABSL_FLAG(int, max_queued_style_imports, 16,
           "Session configs with a style reference waiting to be parsed (one thread parses them); beyond it "
           "RESOURCE_EXHAUSTED");
+ABSL_FLAG(double, resume_window_seconds, 30,
+          "How long a stream's resume token lets it continue after its connection drops (0: no tokens)");
+ABSL_FLAG(std::string, resume_key_file, "",
+          "File holding the resume-token signing key (at least 32 bytes), shared by replicas that resume each "
+          "other's streams; empty: a random key, tokens resume only on this process");
 ABSL_FLAG(double, drain_deadline_seconds, 30.0,
           "On SIGTERM, how long in-flight streams may take to finish");
 ABSL_FLAG(double, metrics_linger_seconds, 0.0,
@@ -77,6 +82,8 @@ absl::StatusOr<ServerOptions> ServerOptionsFromFlags() {
   options.max_total_upload_bytes = absl::GetFlag(FLAGS_max_total_upload_bytes);
   options.max_style_frames = absl::GetFlag(FLAGS_max_style_frames);
   options.max_queued_style_imports = absl::GetFlag(FLAGS_max_queued_style_imports);
+  options.resume_window_seconds = absl::GetFlag(FLAGS_resume_window_seconds);
+  options.resume_key_file = absl::GetFlag(FLAGS_resume_key_file);
   options.drain_deadline_seconds = absl::GetFlag(FLAGS_drain_deadline_seconds);
   options.metrics_linger_seconds = absl::GetFlag(FLAGS_metrics_linger_seconds);
   return ValidateServerOptions(options);
@@ -126,6 +133,12 @@ absl::StatusOr<ServerOptions> ValidateServerOptions(const ServerOptions& options
                                                  "]: the model encodes at most two minutes"));
   }
   if (options.max_queued_style_imports < 1) return fail("max_queued_style_imports", "must be >= 1");
+  if (!(options.resume_window_seconds >= 0 && options.resume_window_seconds <= 3600)) {
+    return fail("resume_window_seconds", "must be in [0, 3600]");
+  }
+  if (!options.resume_key_file.empty() && options.resume_window_seconds == 0) {
+    return fail("resume_key_file", "has no use with --resume_window_seconds=0");
+  }
   if (options.drain_deadline_seconds < 0) return fail("drain_deadline_seconds", "must be >= 0");
   if (!(options.metrics_linger_seconds >= 0 && options.metrics_linger_seconds <= 600)) {
     return fail("metrics_linger_seconds", "must be in [0, 600]");

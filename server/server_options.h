@@ -50,6 +50,12 @@ struct ServerOptions {
   int max_queued_style_imports = 16;        // Configs with a style reference waiting for the import thread.
   int max_pending_responses = 64;           // Unsent messages before reads pause.
 
+  // Resuming streams after a dropped connection: tokens last this long (0:
+  // none are issued); replicas that resume each other's streams share the
+  // key in this file (empty: a random key, tokens resume on this process).
+  double resume_window_seconds = 30;
+  std::string resume_key_file;
+
   // Drain on SIGTERM: in-flight streams get this long to finish.
   double drain_deadline_seconds = 30.0;
   // After the drain, /metrics answers this long more (the final counters).

@@ -31,6 +31,7 @@
 #include "server/byte_budget.h"
 #include "server/metrics.h"
 #include "server/proto_convert.h"
+#include "server/resume_token.h"
 #include "server/server_options.h"
 #include "server/status_conversion.h"
 #include "server/work_queue.h"
@@ -129,6 +130,7 @@ struct ServiceContext {
   JobThreads* jobs = nullptr;
   ByteBudget* upload_budget = nullptr;  // Generate's buffered uploads, server-wide.
   BoundedWorkQueue* slow_requests = nullptr;  // Messages too slow for a callback thread.
+  const ResumeTokens* resume_tokens = nullptr;  // Null: no stream resumes.
 };
 
 // A random session id ("s-" + 16 hex digits); unguessable, unique in practice.
@@ -293,11 +295,15 @@ class SessionStream : public engine::FrameSink,
   // True while the stream expects client messages (idle timeout applies).
   virtual bool WaitingForClientLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) = 0;
 
-  // Opens the engine session with this stream as its sink.
-  absl::Status OpenSession(engine::SessionOptions options, const persona::v1::OutputOptions& output) {
+  // Opens the engine session with this stream as its sink. `first_frame_index`:
+  // the first frame it sends (a resumed stream's).
+  absl::Status OpenSession(engine::SessionOptions options, const persona::v1::OutputOptions& output,
+                           int64_t first_frame_index = 0) {
     auto self = std::static_pointer_cast<engine::FrameSink>(this->shared_from_this());
     const std::string id = NewSessionId();
     persona::v1::SessionStarted started = MakeSessionStarted(id, *context_->engine, options, output);
+    started.set_first_frame_index(static_cast<uint64_t>(first_frame_index));
+    const bool resumed = options.resume.has_value();
     const std::string profile(options.profile.name());
     const int speaker = options.speaker_index;
     const bool has_style = !options.style_references.empty();
@@ -313,7 +319,7 @@ class SessionStream : public engine::FrameSink,
     PERSONA_LOG(Info) << "session started" << LogField("rpc", rpc_name_) << LogField("session", id)
                       << LogField("speaker", context_->engine->model_config().speakers[speaker].id)
                       << LogField("profile", profile) << LogField("style_reference", has_style)
-                      << LogField("sample_rate_hz", rate);
+                      << LogField("sample_rate_hz", rate) << LogField("resumed_at_frame", resumed ? first_frame_index : -1);
     Response response;
     *response.mutable_started() = std::move(started);
     Send(std::move(response));

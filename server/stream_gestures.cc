@@ -1,8 +1,80 @@
 #include "server/stream_gestures.h"
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "core/util/status_macros.h"
 
 namespace persona::server {
+
+absl::Status StreamGesturesStream::Configure(const persona::v1::SessionConfig& config) {
+  PERSONA_ASSIGN_OR_RETURN(engine::SessionOptions options,
+                           SessionOptionsFromProto(config, *context_->engine, context_->options));
+  const ResumeTokens* tokens = context_->resume_tokens;
+  const std::string digest = tokens != nullptr ? SessionConfigDigest(config) : std::string();
+  int64_t first_frame = 0;
+  if (config.has_resume()) {
+    if (tokens == nullptr) {
+      return absl::FailedPreconditionError("this server does not resume streams (resume_window_seconds is 0)");
+    }
+    PERSONA_ASSIGN_OR_RETURN(engine::SessionCheckpoint checkpoint,
+                             tokens->Open(config.resume().token(), digest, absl::Now()));
+    const uint64_t wanted = config.resume().next_frame_index();
+    if (wanted < static_cast<uint64_t>(checkpoint.next_frame)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "resume.next_frame_index ", wanted, " is before the token's frame ", checkpoint.next_frame,
+          ": the frames between were sent before the token; resume with the latest token received"));
+    }
+    first_frame = static_cast<int64_t>(wanted);
+    options.seed = checkpoint.seed;
+    options.resume = std::move(checkpoint);
+  }
+  options.checkpoints = tokens != nullptr;
+  {
+    absl::MutexLock lock(&mu_);
+    configured_ = true;
+    config_digest_ = digest;
+    sample_rate_hz_ = options.audio.sample_rate_hz;
+    first_frame_to_send_ = first_frame;
+  }
+  return OpenSession(std::move(options), config.options().output(), first_frame);
+}
+
+void StreamGesturesStream::OnFrameBatch(const std::vector<engine::OutputFrame>& frames) {
+  int64_t first;
+  {
+    absl::MutexLock lock(&mu_);
+    first = first_frame_to_send_;
+  }
+  if (frames.empty() || frames.front().index >= first) {
+    SessionStream::OnFrameBatch(frames);
+    return;
+  }
+  std::vector<engine::OutputFrame> unsent;
+  for (const engine::OutputFrame& frame : frames) {
+    if (frame.index >= first) unsent.push_back(frame);
+  }
+  if (!unsent.empty()) SessionStream::OnFrameBatch(unsent);
+}
+
+void StreamGesturesStream::OnCheckpoint(const engine::SessionCheckpoint& checkpoint) {
+  std::string digest;
+  int rate;
+  {
+    absl::MutexLock lock(&mu_);
+    digest = config_digest_;
+    rate = sample_rate_hz_;
+  }
+  const ResumeTokens* tokens = context_->resume_tokens;
+  if (tokens == nullptr) return;
+  persona::v1::StreamGesturesResponse response;
+  persona::v1::ResumePoint* point = response.mutable_resume();
+  point->set_token(tokens->Issue(checkpoint, digest, absl::Now()));
+  point->set_next_frame_index(static_cast<uint64_t>(checkpoint.next_frame));
+  point->set_audio_sample(static_cast<uint64_t>(engine::ReplayInputSample(checkpoint, rate)));
+  point->set_words_from_seconds(engine::ReplayStartSeconds(checkpoint));
+  point->set_valid_for_seconds(tokens->valid_for_seconds());
+  Send(std::move(response));
+}
 
 absl::Status StreamGesturesStream::HandleRequest(const persona::v1::StreamGesturesRequest& request) {
   using Request = persona::v1::StreamGesturesRequest;
@@ -21,16 +93,9 @@ absl::Status StreamGesturesStream::HandleRequest(const persona::v1::StreamGestur
   if (ended) return absl::FailedPreconditionError("message after EndOfAudio");
 
   switch (request.message_case()) {
-    case Request::kConfig: {
+    case Request::kConfig:
       if (configured) return absl::FailedPreconditionError("SessionConfig sent twice");
-      auto options = SessionOptionsFromProto(request.config(), *context_->engine, context_->options);
-      if (!options.ok()) return options.status();
-      {
-        absl::MutexLock lock(&mu_);
-        configured_ = true;
-      }
-      return OpenSession(*std::move(options), request.config().options().output());
-    }
+      return Configure(request.config());
     case Request::kAudio: {
       const std::string& data = request.audio().data();
       if (static_cast<int64_t>(data.size()) > context_->options.max_chunk_bytes) {

@@ -23,10 +23,20 @@ class StreamGesturesStream
   }
   void OnHalfClose() override;
   bool WaitingForClientLocked() const override ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !end_of_audio_; }
+  // A resumed stream does not send the frames the client already has.
+  void OnFrameBatch(const std::vector<engine::OutputFrame>& frames) override;
+  // Each checkpoint becomes a ResumePoint with a signed token.
+  void OnCheckpoint(const engine::SessionCheckpoint& checkpoint) override;
 
  private:
+  absl::Status Configure(const persona::v1::SessionConfig& config);
+
   bool configured_ ABSL_GUARDED_BY(mu_) = false;
   bool end_of_audio_ ABSL_GUARDED_BY(mu_) = false;
+  // What resume points need: the config's digest and the audio's rate.
+  std::string config_digest_ ABSL_GUARDED_BY(mu_);
+  int sample_rate_hz_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t first_frame_to_send_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 }  // namespace persona::server

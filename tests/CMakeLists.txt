@@ -37,6 +37,7 @@ persona_add_tests(util_tests
 persona_add_tests(server_tests
   SOURCES server/server_integration_test.cc server/tls_test.cc server/flow_control_test.cc
     server/work_queue_test.cc server/proto_convert_test.cc server/metrics_http_server_test.cc
+    server/resume_token_test.cc server/resume_test.cc
   LIBS persona::server persona_random_model persona_fake_model
   LABELS integration)
 

@@ -133,6 +133,10 @@ int64_t MotionFrameOfMelFrame(int64_t mel_frame) { return 3 * mel_frame / 10; }
 
 int64_t FirstMelFrameOf(int64_t motion_frame) { return (10 * motion_frame + 2) / 3; }
 
+int64_t ResumeSample(int64_t frame) {
+  return std::max<int64_t>(0, std::min(MotionFrameStartSample(frame), FirstMelFrameOf(frame) * kHopSamples - kHalfWindow));
+}
+
 int64_t NumMelFrames(int64_t num_samples_16k) {
   return std::max(FirstMelFrameOf(NumMotionFrames(num_samples_16k)), CompleteMelFrames(num_samples_16k));
 }
@@ -165,6 +169,16 @@ StreamingFeatureExtractor::StreamingFeatureExtractor()
       previous_row_(kNumMels, 0.0f),
       row_sum_(kNumMels, 0.0f) {
   SharedPlan();  // Plan before any stream needs it.
+}
+
+StreamingFeatureExtractor::StreamingFeatureExtractor(const FeatureResumePoint& point)
+    : StreamingFeatureExtractor() {
+  running_max_log10_ = point.running_max_log10;
+  previous_row_ = point.previous_row;
+  previous_row_.resize(kNumMels, 0.0f);
+  next_frame_ = first_retained_frame_ = point.frame;
+  next_mel_ = first_retained_mel_ = FirstMelFrameOf(point.frame);
+  samples_start_ = total_samples_ = ResumeSample(point.frame);
 }
 
 StreamingFeatureExtractor::~StreamingFeatureExtractor() = default;
@@ -225,7 +239,7 @@ void StreamingFeatureExtractor::FinalizeMotionFrame() {
     sum_squares += x * x;
   }
   out[kRmsFeature] = static_cast<float>(std::sqrt(sum_squares / static_cast<double>(end - begin)));
-  frame_floors_.push_back(ScaledLogMel(running_max_log10_ - kLogFloorRange));
+  frame_running_max_.push_back(running_max_log10_);
   std::fill(row_sum_.begin(), row_sum_.end(), 0.0f);
   rows_in_frame_ = 0;
   max_flux_ = 0.0f;
@@ -278,15 +292,17 @@ void StreamingFeatureExtractor::DiscardFramesBefore(int64_t frame) {
   frame = std::min(frame, next_frame_);
   if (frame <= first_retained_frame_) return;
   frames_.erase(frames_.begin(), frames_.begin() + (frame - first_retained_frame_) * kFrameFeatureDims);
-  frame_floors_.erase(frame_floors_.begin(), frame_floors_.begin() + (frame - first_retained_frame_));
+  frame_running_max_.erase(frame_running_max_.begin(),
+                           frame_running_max_.begin() + (frame - first_retained_frame_));
   first_retained_frame_ = frame;
 }
 
 std::vector<float> StreamingFeatureExtractor::SilenceFeaturesAt(int64_t t) const {
   float floor = ScaledLogMel(kSilenceLog10);
-  if (!frame_floors_.empty()) {
-    const int64_t index = std::clamp<int64_t>(t - first_retained_frame_, 0, static_cast<int64_t>(frame_floors_.size()) - 1);
-    floor = frame_floors_[index];
+  if (!frame_running_max_.empty()) {
+    const int64_t index =
+        std::clamp<int64_t>(t - first_retained_frame_, 0, static_cast<int64_t>(frame_running_max_.size()) - 1);
+    floor = ScaledLogMel(frame_running_max_[index] - kLogFloorRange);
   }
   std::vector<float> features(kFrameFeatureDims, 0.0f);
   std::fill_n(features.begin(), kNumMels, floor);
@@ -298,6 +314,21 @@ void StreamingFeatureExtractor::DiscardMelFramesBefore(int64_t mel_frame) {
   if (mel_frame <= first_retained_mel_) return;
   mels_.erase(mels_.begin(), mels_.begin() + (mel_frame - first_retained_mel_) * kNumMels);
   first_retained_mel_ = mel_frame;
+}
+
+absl::StatusOr<FeatureResumePoint> StreamingFeatureExtractor::ResumePointAt(int64_t frame) const {
+  FeatureResumePoint point;
+  point.frame = frame;
+  if (frame == 0) return point;
+  const int64_t last_row = FirstMelFrameOf(frame) - 1;
+  if (frame < 0 || frame > next_frame_ || frame - 1 < first_retained_frame_ || MelFrame(last_row) == nullptr) {
+    return absl::FailedPreconditionError(absl::StrCat("no resume point at frame ", frame, ": frames [",
+                                                      first_retained_frame_, ", ", next_frame_, ") are retained"));
+  }
+  point.running_max_log10 = frame_running_max_[static_cast<size_t>(frame - 1 - first_retained_frame_)];
+  const float* row = MelFrame(last_row);
+  point.previous_row.assign(row, row + kNumMels);
+  return point;
 }
 
 FrameFeatures StreamingFeatureExtractor::RetainedFeatures() const {

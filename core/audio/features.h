@@ -24,6 +24,7 @@
 #define PERSONA_CORE_AUDIO_FEATURES_H_
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -87,6 +88,25 @@ struct FrameFeatures {
 // samples.
 absl::StatusOr<FrameFeatures> ComputeFeatures(absl::Span<const float> samples_16k);
 
+// Where a stream's features can be computed again from: the extractor's
+// state at the start of motion frame `frame`. An extractor resumed there and
+// given the stream's audio from ResumeSample(frame) on computes exactly the
+// features the original did for frame `frame` and after (a session resumed
+// after a reconnect, engine/session_checkpoint.h). A value type.
+struct FeatureResumePoint {
+  int64_t frame = 0;
+  // The running maximum of the log10 mel energies over every row before
+  // the frame's first (-inf at frame 0).
+  float running_max_log10 = -std::numeric_limits<float>::infinity();
+  // The scaled log-mel row before the frame's first (kNumMels; zeros at
+  // frame 0): the spectral flux of that first row is taken against it.
+  std::vector<float> previous_row = std::vector<float>(kNumMels, 0.0f);
+};
+
+// The first 16 kHz sample an extractor resumed at motion frame `frame`
+// reads: the start of the frame or of its first mel row's window.
+int64_t ResumeSample(int64_t frame);
+
 // Incremental feature extraction for one stream. Features become final as
 // soon as the audio they depend on has arrived (motion frame t at most
 // 200 samples, 12.5 ms, after its span ends). Retained frames can be dropped to bound memory for
@@ -95,6 +115,10 @@ absl::StatusOr<FrameFeatures> ComputeFeatures(absl::Span<const float> samples_16
 class StreamingFeatureExtractor {
  public:
   StreamingFeatureExtractor();
+  // Continues a stream from `point`: the next sample pushed is the stream's
+  // sample ResumeSample(point.frame), and frames before point.frame are
+  // never computed.
+  explicit StreamingFeatureExtractor(const FeatureResumePoint& point);
   ~StreamingFeatureExtractor();
   StreamingFeatureExtractor(StreamingFeatureExtractor&&) noexcept;
   StreamingFeatureExtractor& operator=(StreamingFeatureExtractor&&) noexcept;
@@ -126,6 +150,11 @@ class StreamingFeatureExtractor {
   // floor sits 6-8 decades lower). t is clamped to the retained frames;
   // before any frame, digital silence's own floor.
   std::vector<float> SilenceFeaturesAt(int64_t t) const;
+
+  // The state at the start of `frame` (see FeatureResumePoint).
+  // FAILED_PRECONDITION unless frame 0, or frames frame - 1 and frame are
+  // computed and frame - 1 and its last mel row are still retained.
+  absl::StatusOr<FeatureResumePoint> ResumePointAt(int64_t frame) const;
 
   // The same for the 100 Hz log-mel rows (kNumMels values each).
   int64_t num_mel_frames_ready() const { return next_mel_; }
@@ -168,7 +197,9 @@ class StreamingFeatureExtractor {
   std::vector<float> mels_;
   int64_t first_retained_mel_ = 0;
   std::vector<float> frames_;
-  std::vector<float> frame_floors_;  // Per retained frame, its log-mel floor (scaled like the features).
+  // Per retained frame, the running maximum after its last row (its floor
+  // is this - 8).
+  std::vector<float> frame_running_max_;
   int64_t first_retained_frame_ = 0;
 };
 

@@ -25,8 +25,11 @@ namespace persona::engine {
 class AudioIntake {
  public:
   // INVALID_ARGUMENT for a format ValidateAudioFormat refuses.
+  // `first_input_sample`: the stream's sample (per channel) the first one
+  // pushed is (a resumed session's replay), for the audio limit.
   static absl::StatusOr<std::unique_ptr<AudioIntake>> Create(const AudioFormat& format,
-                                                             double max_stream_audio_seconds);
+                                                             double max_stream_audio_seconds,
+                                                             int64_t first_input_sample = 0);
 
   // Decodes raw PCM bytes (any split) and appends the 16 kHz samples that are
   // ready to `samples_16k`.
@@ -38,11 +41,12 @@ class AudioIntake {
   absl::Status Finish(std::vector<float>* samples_16k);
 
  private:
-  AudioIntake(const AudioFormat& format, double max_stream_audio_seconds,
+  AudioIntake(const AudioFormat& format, double max_stream_audio_seconds, int64_t first_input_sample,
               std::unique_ptr<audio::StreamingResampler> resampler);
 
   const int sample_rate_hz_;
   const double max_stream_audio_seconds_;
+  const int64_t first_input_sample_;
   audio::PcmDecoder decoder_;
   std::unique_ptr<audio::StreamingResampler> resampler_;
   std::vector<float> decoded_;  // Reused between pushes.

@@ -17,6 +17,10 @@ absl::Status ValidateSessionOptions(const SessionOptions& options, const model::
   for (const model::StyleReference& reference : options.style_references) {
     PERSONA_RETURN_IF_ERROR(model::ValidateStyleClip(reference.clip, "style reference"));
   }
+  if (options.resume) {
+    PERSONA_RETURN_IF_ERROR(ValidateCheckpoint(*options.resume, options.profile.plan, config));
+    if (options.resume->seed != options.seed) return absl::InvalidArgumentError("the checkpoint's seed is not the session's");
+  }
   return absl::OkStatus();
 }
 

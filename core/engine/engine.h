@@ -63,6 +63,8 @@ class Engine {
   const model::ModelConfig& model_config() const { return worker_->model_config(); }
   std::string device() const { return worker_->device(); }
   std::string precision() const { return worker_->precision(); }
+  // GestureModel::fingerprint(): the weights and precision.
+  std::string model_fingerprint() const { return worker_->model_fingerprint(); }
   const std::vector<float>& speaker_betas(int index) const { return worker_->speaker_betas(index); }
   const std::vector<StreamProfile>& profiles() const { return profiles_; }
   StreamProfile Profile(ProfileKind kind) const;

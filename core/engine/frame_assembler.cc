@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "absl/strings/str_cat.h"
 #include "core/motion/body_parts.h"
 #include "core/motion/smplx_layout.h"
 
@@ -30,6 +31,27 @@ FrameAssembler::FrameAssembler(const PostprocessOptions& options, std::vector<fl
   idle_out_step_ = 1.0 / std::max(1.0, options.idle_out_seconds * kFrameRateHz);
   onset_frames_ = static_cast<int64_t>(std::lround(options.silence_onset_seconds * kFrameRateHz));
   if (rest_pose_.size() != static_cast<size_t>(motion::kFrameFeatureDims)) rest_pose_.clear();
+}
+
+FrameAssemblerState FrameAssembler::state() const {
+  return FrameAssemblerState{first_, position_x_, position_z_, silent_run_, idle_weight_, smoothed_};
+}
+
+absl::Status FrameAssembler::Restore(const FrameAssemblerState& state) {
+  if (state.smoothed.size() != static_cast<size_t>(motion::kFrameFeatureDims) || state.silent_run < 0 ||
+      !(state.idle_weight >= 0 && state.idle_weight <= 1)) {
+    return absl::InvalidArgumentError(absl::StrCat("frame assembler state: ", state.smoothed.size(),
+                                                   " smoothed values (expected ", motion::kFrameFeatureDims,
+                                                   "), silent run ", state.silent_run, ", idle weight ",
+                                                   state.idle_weight));
+  }
+  first_ = state.first;
+  position_x_ = state.position_x;
+  position_z_ = state.position_z;
+  silent_run_ = state.silent_run;
+  idle_weight_ = state.idle_weight;
+  smoothed_ = state.smoothed;
+  return absl::OkStatus();
 }
 
 OutputFrame FrameAssembler::Next(int64_t index, const float* features, float audio_rms) {

@@ -17,7 +17,9 @@
 #include <cstdint>
 #include <vector>
 
+#include "absl/status/status.h"
 #include "core/engine/frame_sink.h"
+#include "core/motion/smplx_layout.h"
 
 namespace persona::engine {
 
@@ -39,6 +41,16 @@ struct PostprocessOptions {
   double silence_lowpass_hz = 1.5;
 };
 
+// The filters' state between two frames: what a resumed session continues
+// from (SessionCheckpoint). A value type.
+struct FrameAssemblerState {
+  bool first = true;  // No frame converted yet.
+  double position_x = 0, position_z = 0;
+  int64_t silent_run = 0;
+  double idle_weight = 0;
+  std::vector<float> smoothed = std::vector<float>(motion::kFrameFeatureDims, 0.0f);
+};
+
 class FrameAssembler {
  public:
   // `rest_pose`: kFrameFeatureDims denormalised features the avatar settles
@@ -48,6 +60,11 @@ class FrameAssembler {
   // Converts the next frame (frames must come in index order). `audio_rms`
   // is the frame's audio RMS, for silence detection.
   OutputFrame Next(int64_t index, const float* features, float audio_rms);
+
+  FrameAssemblerState state() const;
+  // Continues from a state() of an assembler with the same options and rest
+  // pose. INVALID_ARGUMENT for a state of the wrong shape.
+  absl::Status Restore(const FrameAssemblerState& state);
 
  private:
   PostprocessOptions options_;

@@ -4,6 +4,7 @@
 
 #include "core/audio/features.h"
 #include "core/motion/smplx_layout.h"
+#include "core/util/status_macros.h"
 
 namespace persona::engine {
 
@@ -11,6 +12,12 @@ FrameFinaliser::FrameFinaliser(const WindowPlan& plan, std::vector<float> rest_p
     : plan_(plan),
       overlap_add_(plan, motion::kFrameFeatureDims),
       assembler_(PostprocessOptions{}, std::move(rest_pose)) {}
+
+absl::Status FrameFinaliser::Resume(int64_t next_window, int64_t next_frame, const FrameAssemblerState& assembler) {
+  PERSONA_RETURN_IF_ERROR(assembler_.Restore(assembler));
+  overlap_add_ = OverlapAdd(plan_, motion::kFrameFeatureDims, next_window, next_frame);
+  return absl::OkStatus();
+}
 
 void FrameFinaliser::AddWindow(int64_t k, absl::Span<const float> motion_features) {
   overlap_add_.AddWindow(k, motion_features);

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "absl/functional/function_ref.h"
+#include "absl/status/status.h"
 #include "absl/types/span.h"
 
 #include "core/engine/frame_assembler.h"
@@ -25,6 +26,12 @@ class FrameFinaliser {
  public:
   // `rest_pose`: as for FrameAssembler.
   FrameFinaliser(const WindowPlan& plan, std::vector<float> rest_pose);
+
+  // Continues a stream (SessionCheckpoint) on a finaliser nothing was added
+  // to yet: frames below `next_frame` were delivered, the next window added
+  // is `next_window`, and post-processing goes on from `assembler`.
+  absl::Status Resume(int64_t next_window, int64_t next_frame, const FrameAssemblerState& assembler);
+  FrameAssemblerState assembler_state() const { return assembler_.state(); }
 
   // Window k's decoded motion features (window_frames x kFrameFeatureDims);
   // windows in order 0, 1, 2, ...

@@ -11,6 +11,8 @@
 
 namespace persona::engine {
 
+struct SessionCheckpoint;  // core/engine/session_checkpoint.h
+
 // One SMPL-X parameter frame at 30 fps.
 struct OutputFrame {
   int64_t index = 0;              // 0, 1, 2, ... without gaps or repeats.
@@ -43,6 +45,9 @@ class FrameSink {
   virtual void OnError(const absl::Status& status) = 0;
   // The session can take more audio again (see Session::PushAudio).
   virtual void OnAudioCapacity() {}
+  // Where the stream could resume from, once every frame below
+  // checkpoint.next_frame was delivered (SessionOptions::checkpoints).
+  virtual void OnCheckpoint(const SessionCheckpoint& checkpoint) {}
 };
 
 }  // namespace persona::engine

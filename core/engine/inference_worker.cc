@@ -24,6 +24,7 @@ InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, con
       config_(model_->config()),
       device_(model_->device()),
       precision_(model_->precision()),
+      fingerprint_(model_->fingerprint()),
       needs_mel_(model_->needs_mel()) {
   for (int s = 0; s < config_.num_speakers(); ++s) {
     speaker_betas_.push_back(model_->SpeakerBetas(s));

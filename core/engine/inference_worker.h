@@ -115,6 +115,7 @@ class InferenceWorker {
   const model::ModelConfig& model_config() const { return config_; }
   std::string device() const { return device_; }
   std::string precision() const { return precision_; }
+  std::string model_fingerprint() const { return fingerprint_; }
   bool needs_mel() const { return needs_mel_; }
   // `index` must be a valid speaker index (sessions are validated first).
   const std::vector<float>& speaker_betas(int index) const { return speaker_betas_[index]; }
@@ -172,6 +173,7 @@ class InferenceWorker {
   const model::ModelConfig config_;
   const std::string device_;
   const std::string precision_;
+  const std::string fingerprint_;
   const bool needs_mel_;
   std::vector<std::vector<float>> speaker_betas_;
   std::vector<std::vector<float>> rest_poses_;

@@ -6,6 +6,9 @@ namespace persona::engine {
 
 OverlapAdd::OverlapAdd(const WindowPlan& plan, int dims) : plan_(plan), dims_(dims) {}
 
+OverlapAdd::OverlapAdd(const WindowPlan& plan, int dims, int64_t next_window, int64_t next_frame)
+    : plan_(plan), dims_(dims), next_frame_(next_frame), windows_added_(next_window) {}
+
 void OverlapAdd::AddWindow(int64_t k, absl::Span<const float> frames) {
   windows_added_ = k + 1;
   const int64_t start = plan_.WindowStart(k);

@@ -19,6 +19,10 @@ namespace persona::engine {
 class OverlapAdd {
  public:
   OverlapAdd(const WindowPlan& plan, int dims);
+  // Continues a stream whose frames below `next_frame` were popped: the next
+  // window added is `next_window`, and it contributes only from next_frame
+  // on (a resumed session replays the window before the first it missed).
+  OverlapAdd(const WindowPlan& plan, int dims, int64_t next_window, int64_t next_frame);
 
   // Adds window k's decoded frames (window_frames x dims, frame WindowStart(k)
   // first). Windows must arrive in order 0, 1, 2, ...

@@ -19,6 +19,19 @@ constexpr size_t kFeedSliceSamples = audio::kSampleRateHz / 10;
 
 double SamplesToSeconds(int64_t samples) { return static_cast<double>(samples) / audio::kSampleRateHz; }
 
+WindowScheduler MakeScheduler(const SessionOptions& options) {
+  if (!options.resume) return WindowScheduler(options.profile.plan, options.seed);
+  return WindowScheduler(options.profile.plan, options.seed, options.resume->replay_window,
+                         options.resume->content_tokens, options.resume->style_tokens);
+}
+
+SpeechTimeline MakeTimeline(const SessionOptions& options) {
+  if (!options.resume) return SpeechTimeline();
+  const int rate = options.audio.sample_rate_hz;
+  return SpeechTimeline(options.resume->features,
+                        InputSampleTo16k(ReplayInputSample(*options.resume, rate), rate));
+}
+
 }  // namespace
 
 Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limits,
@@ -31,9 +44,14 @@ Session::Session(uint64_t id, SessionOptions options, const SessionLimits& limit
       sink_(std::move(sink)),
       observer_(observer),
       on_closed_(std::move(on_closed)),
+      timeline_(MakeTimeline(options_)),
       transcript_(limits_.max_pending_words, worker_->model_config().text_buckets),
-      scheduler_(options_.profile.plan, options_.seed),
-      finaliser_(options_.profile.plan, worker_->rest_pose(options_.speaker_index)) {}
+      scheduler_(MakeScheduler(options_)),
+      finaliser_(options_.profile.plan, worker_->rest_pose(options_.speaker_index)) {
+  if (options_.checkpoints) {
+    resume_points_.push_back(options_.resume ? options_.resume->features : audio::FeatureResumePoint{});
+  }
+}
 
 Session::~Session() {
   // The last owner let go without ending the stream: free its slot.
@@ -44,10 +62,18 @@ Session::~Session() {
 absl::Status Session::Start(std::weak_ptr<Session> self) {
   {
     absl::MutexLock lock(&input_mu_);
-    PERSONA_ASSIGN_OR_RETURN(intake_, AudioIntake::Create(options_.audio, limits_.max_stream_audio_seconds));
+    const int64_t first_input_sample =
+        options_.resume ? ReplayInputSample(*options_.resume, options_.audio.sample_rate_hz) : 0;
+    PERSONA_ASSIGN_OR_RETURN(intake_, AudioIntake::Create(options_.audio, limits_.max_stream_audio_seconds,
+                                                          first_input_sample));
   }
   absl::MutexLock lock(&mu_);
   self_ = std::move(self);
+  if (options_.resume) {
+    PERSONA_RETURN_IF_ERROR(finaliser_.Resume(options_.resume->replay_window, options_.resume->next_frame,
+                                              options_.resume->assembler));
+    first_frame_latency_ = options_.resume->first_frame_latency_seconds;
+  }
   if (!options_.style_references.empty()) {
     style_ready_ = false;
     std::weak_ptr<Session> weak = self_;
@@ -204,6 +230,22 @@ absl::Status Session::MaybeSubmitLocked() {
     return submitted;
   }
   const int64_t keep_from = scheduler_.OnSubmitted();
+  if (options_.checkpoints) {
+    // The next window's resume point, while its frames are still here; none
+    // for a window starting past the end of the audio (the stream completes
+    // before it could resume).
+    std::optional<audio::FeatureResumePoint> next;
+    if (keep_from <= timeline_.frames_ready()) {
+      absl::StatusOr<audio::FeatureResumePoint> point = timeline_.ResumePointAt(keep_from);
+      if (!point.ok()) {
+        const absl::Status internal = absl::InternalError(point.status().message());
+        FailLocked(internal, /*notify_sink=*/false);
+        return internal;
+      }
+      next = *std::move(point);
+    }
+    resume_points_.push_back(std::move(next));
+  }
   timeline_.DiscardFeaturesBefore(keep_from);
   transcript_.DiscardEndedBefore(static_cast<double>(keep_from) / audio::kMotionFrameRateHz);
   return absl::OkStatus();
@@ -257,10 +299,31 @@ void Session::OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result
       scheduler_.OnDecoded(*result);
       finaliser_.AddWindow(k, result->motion_features);
       EmitFinalLocked();
+      if (options_.checkpoints) QueueCheckpointLocked(k);
       if (!closed_ && SubmitFromCallbackLocked()) MaybeLiftPauseLocked();
     }
   }
   Deliver();
+}
+
+void Session::QueueCheckpointLocked(int64_t k) {
+  if (resume_points_.empty()) return;
+  std::optional<audio::FeatureResumePoint> point = std::move(resume_points_.front());
+  resume_points_.pop_front();
+  // None once the stream is complete, or while its last frames wait for the
+  // end of the audio.
+  if (!point || closed_ || finaliser_.frames_emitted() != options_.profile.plan.FinalAfterWindow(k)) return;
+  Outgoing out(Outgoing::kCheckpoint);
+  SessionCheckpoint& checkpoint = out.checkpoint;
+  checkpoint.seed = options_.seed;
+  checkpoint.replay_window = k;
+  checkpoint.next_frame = finaliser_.frames_emitted();
+  checkpoint.content_tokens = scheduler_.previous_tokens();
+  checkpoint.style_tokens = scheduler_.previous_style_tokens();
+  checkpoint.features = *std::move(point);
+  checkpoint.assembler = finaliser_.assembler_state();
+  checkpoint.first_frame_latency_seconds = first_frame_latency_;
+  outbox_.push_back(std::move(out));
 }
 
 void Session::EmitFinalLocked() {
@@ -359,6 +422,9 @@ void Session::Deliver() {
         break;
       case Outgoing::kCapacity:
         sink_->OnAudioCapacity();
+        break;
+      case Outgoing::kCheckpoint:
+        sink_->OnCheckpoint(item.checkpoint);
         break;
     }
   }

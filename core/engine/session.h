@@ -23,6 +23,7 @@
 #include <deque>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -86,13 +87,14 @@ class Session {
   friend class SessionTestPeer;
 
   struct Outgoing {
-    enum Kind { kFrames, kFinished, kError, kCapacity };
+    enum Kind { kFrames, kFinished, kError, kCapacity, kCheckpoint };
     Outgoing() = default;
     explicit Outgoing(Kind k) : kind(k) {}
     Kind kind = kFrames;
     std::vector<OutputFrame> frames;
     SessionSummary summary;
     absl::Status status;
+    SessionCheckpoint checkpoint;
   };
 
   // Produces 16 kHz samples from the intake (under input_mu_, outside mu_)
@@ -116,6 +118,8 @@ class Session {
   void MaybeLiftPauseLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void OnWindowDone(int64_t k, absl::StatusOr<model::WindowResult> result, const JobStats& stats);
   void OnStyleEncoded(absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style);
+  // After window k's final frames: where the stream could resume from.
+  void QueueCheckpointLocked(int64_t k) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Moves the frames that became final to the outbox (all remaining ones
   // when the stream is complete) and finishes the session when done.
   void EmitFinalLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -149,6 +153,11 @@ class Session {
   TranscriptWindow transcript_ ABSL_GUARDED_BY(mu_);
   WindowScheduler scheduler_ ABSL_GUARDED_BY(mu_);
   FrameFinaliser finaliser_ ABSL_GUARDED_BY(mu_);
+
+  // With options_.checkpoints: the feature resume points of the window in
+  // flight (front) and of the next one, taken before their frames are
+  // discarded (none for a window past the end of the audio).
+  std::deque<std::optional<audio::FeatureResumePoint>> resume_points_ ABSL_GUARDED_BY(mu_);
 
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
   bool ended_ ABSL_GUARDED_BY(mu_) = false;

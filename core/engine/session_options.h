@@ -7,6 +7,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -15,6 +16,7 @@
 #include "core/audio/pcm_decoder.h"
 #include "core/engine/engine_observer.h"
 #include "core/engine/profile.h"
+#include "core/engine/session_checkpoint.h"
 #include "core/model/gesture_model.h"
 
 namespace persona::engine {
@@ -55,6 +57,13 @@ struct SessionOptions {
   uint64_t seed = 0;
   // kBatch for Generate jobs: their windows wait while live ones are queued.
   TrafficClass traffic = TrafficClass::kLive;
+  // Deliver a SessionCheckpoint after each window's frames
+  // (FrameSink::OnCheckpoint), for streams that may resume.
+  bool checkpoints = false;
+  // Continue a stream from this checkpoint instead of starting one: `seed`
+  // is the checkpoint's, and the audio pushed starts at the client's sample
+  // ReplayInputSample(*resume, audio.sample_rate_hz).
+  std::optional<SessionCheckpoint> resume;
 };
 
 struct SessionLimits {

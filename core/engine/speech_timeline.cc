@@ -6,13 +6,20 @@
 
 namespace persona::engine {
 
+SpeechTimeline::SpeechTimeline(const audio::FeatureResumePoint& point, int64_t first_sample)
+    : features_(point),
+      samples_to_skip_(std::max<int64_t>(0, audio::ResumeSample(point.frame) - first_sample)),
+      rms_first_frame_(point.frame) {}
+
 void SpeechTimeline::MarkAudioStarted(absl::Time now) {
   if (first_audio_time_ == absl::InfinitePast()) first_audio_time_ = now;
 }
 
 void SpeechTimeline::Push(absl::Span<const float> samples_16k, absl::Time now) {
   if (finished()) return;
-  features_.Push(samples_16k);
+  const size_t skipped = static_cast<size_t>(std::min<int64_t>(samples_to_skip_, samples_16k.size()));
+  samples_to_skip_ -= static_cast<int64_t>(skipped);
+  features_.Push(samples_16k.subspan(skipped));
   RecordNewFrames();
   arrivals_.emplace_back(features_.total_samples(), now);
 }

@@ -28,6 +28,13 @@ namespace persona::engine {
 
 class SpeechTimeline {
  public:
+  // A stream from its start.
+  SpeechTimeline() = default;
+  // A stream continued from `point` (a resumed session): the first sample
+  // pushed is the stream's 16 kHz sample `first_sample`, at most
+  // audio::ResumeSample(point.frame); samples before that one are dropped.
+  SpeechTimeline(const audio::FeatureResumePoint& point, int64_t first_sample);
+
   // Marks the arrival of the stream's first audio (later calls do nothing).
   // Separate from Push: a resampler may hold a first short chunk back.
   void MarkAudioStarted(absl::Time now);
@@ -57,6 +64,12 @@ class SpeechTimeline {
   // No window will read frames before `frame` again.
   void DiscardFeaturesBefore(int64_t frame);
 
+  // Where the features could be computed again from (SessionCheckpoint):
+  // see StreamingFeatureExtractor::ResumePointAt.
+  absl::StatusOr<audio::FeatureResumePoint> ResumePointAt(int64_t frame) const {
+    return features_.ResumePointAt(frame);
+  }
+
   // Audio RMS of frame t (0 where unknown).
   float FrameRms(int64_t t) const;
   // When the audio completing frame t arrived (the end of audio for frames
@@ -75,6 +88,8 @@ class SpeechTimeline {
   void RecordNewFrames();
 
   audio::StreamingFeatureExtractor features_;
+  // Samples still to drop before the extractor's first (a resumed stream).
+  int64_t samples_to_skip_ = 0;
   // Per-frame audio RMS of frames rms_first_frame_, rms_first_frame_ + 1, ...
   std::deque<float> rms_;
   int64_t rms_first_frame_ = 0;

@@ -17,6 +17,16 @@ uint64_t WindowSeed(uint64_t session_seed, int64_t window) {
 WindowScheduler::WindowScheduler(const WindowPlan& plan, uint64_t session_seed)
     : plan_(plan), session_seed_(session_seed) {}
 
+WindowScheduler::WindowScheduler(const WindowPlan& plan, uint64_t session_seed, int64_t replay_window,
+                                 const std::array<std::vector<int32_t>, motion::kNumBodyParts>& content_tokens,
+                                 const std::array<std::vector<int32_t>, motion::kNumBodyParts>& style_tokens)
+    : plan_(plan),
+      session_seed_(session_seed),
+      next_window_(replay_window),
+      replaying_(true),
+      previous_tokens_(content_tokens),
+      previous_style_tokens_(style_tokens) {}
+
 void WindowScheduler::SetTotalFrames(int64_t total_frames) {
   window_count_ = total_frames == 0 ? 0 : plan_.WindowCount(total_frames);
 }
@@ -35,6 +45,12 @@ double WindowScheduler::NextWindowNewAudioSeconds() const {
 
 void WindowScheduler::FillCarryOver(model::WindowRequest* request) const {
   request->seed = WindowSeed(session_seed_, next_window_);
+  if (replaying_) {
+    // Nothing to draw: the window's motion follows from its tokens.
+    request->locked_tokens = previous_tokens_;
+    request->locked_style_tokens = previous_style_tokens_;
+    return;
+  }
   if (next_window_ == 0) return;
   const int hop_tokens = plan_.hop_tokens(), locked = plan_.locked_prefix_tokens();
   for (int part = 0; part < motion::kNumBodyParts; ++part) {
@@ -58,6 +74,7 @@ int64_t WindowScheduler::OnSubmitted() {
 
 void WindowScheduler::OnDecoded(const model::WindowResult& result) {
   in_flight_ = false;
+  replaying_ = false;
   previous_tokens_ = result.content_tokens;
   previous_style_tokens_ = result.style_tokens;
   ++next_window_;

@@ -22,6 +22,12 @@ namespace persona::engine {
 class WindowScheduler {
  public:
   WindowScheduler(const WindowPlan& plan, uint64_t session_seed);
+  // A resumed stream (SessionCheckpoint): the next window is
+  // `replay_window`, decoded again with every token locked to the given
+  // ones (content per part, style per styled part as in WindowResult).
+  WindowScheduler(const WindowPlan& plan, uint64_t session_seed, int64_t replay_window,
+                  const std::array<std::vector<int32_t>, motion::kNumBodyParts>& content_tokens,
+                  const std::array<std::vector<int32_t>, motion::kNumBodyParts>& style_tokens);
 
   // The window to submit next (the one in the model while in_flight()).
   int64_t next_window() const { return next_window_; }
@@ -39,8 +45,14 @@ class WindowScheduler {
   // Seconds of audio the next window adds to the stream (the first: all it
   // covers), for the real-time accounting.
   double NextWindowNewAudioSeconds() const;
-  // The next window's seed and locked prefix.
+  // The next window's seed and locked prefix (the whole window when it is
+  // a resumed stream's replay).
   void FillCarryOver(model::WindowRequest* request) const;
+  // The last decoded window's tokens (for a SessionCheckpoint).
+  const std::array<std::vector<int32_t>, motion::kNumBodyParts>& previous_tokens() const { return previous_tokens_; }
+  const std::array<std::vector<int32_t>, motion::kNumBodyParts>& previous_style_tokens() const {
+    return previous_style_tokens_;
+  }
 
   // The next window went to the model. Returns the first frame any later
   // window reads: older features are done with.
@@ -54,6 +66,7 @@ class WindowScheduler {
   int64_t next_window_ = 0;
   int64_t window_count_ = -1;  // Known at end of audio.
   bool in_flight_ = false;
+  bool replaying_ = false;  // next_window_ is a resumed stream's replay.
   std::array<std::vector<int32_t>, motion::kNumBodyParts> previous_tokens_;
   std::array<std::vector<int32_t>, motion::kNumBodyParts> previous_style_tokens_;
 };

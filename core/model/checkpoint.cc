@@ -128,12 +128,18 @@ absl::StatusOr<nn::PersonaNet> LoadPersonaNet(const std::string& config_json,
   }
 }
 
-absl::StatusOr<nn::PersonaNet> LoadPersonaNetDirectory(const std::string& dir) {
+absl::StatusOr<ModelFiles> ReadModelDirectory(const std::string& dir) {
   const std::filesystem::path root(dir);
-  PERSONA_ASSIGN_OR_RETURN(std::string config, ReadFileToString((root / kConfigFileName).string()));
-  const std::string weights_path = (root / kWeightsFileName).string();
-  PERSONA_ASSIGN_OR_RETURN(std::string weights, ReadFileToString(weights_path));
-  return LoadPersonaNet(config, weights, weights_path);
+  ModelFiles files;
+  PERSONA_ASSIGN_OR_RETURN(files.config_json, ReadFileToString((root / kConfigFileName).string()));
+  files.weights_path = (root / kWeightsFileName).string();
+  PERSONA_ASSIGN_OR_RETURN(files.safetensors_bytes, ReadFileToString(files.weights_path));
+  return files;
+}
+
+absl::StatusOr<nn::PersonaNet> LoadPersonaNetDirectory(const std::string& dir) {
+  PERSONA_ASSIGN_OR_RETURN(ModelFiles files, ReadModelDirectory(dir));
+  return LoadPersonaNet(files.config_json, files.safetensors_bytes, files.weights_path);
 }
 
 absl::Status ImportWhisperWeights(nn::PersonaNet& net, const SafetensorsFile& whisper,

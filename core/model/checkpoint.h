@@ -52,6 +52,14 @@ absl::StatusOr<nn::PersonaNet> LoadPersonaNet(const std::string& config_json,
                                               const std::string& source);
 absl::StatusOr<nn::PersonaNet> LoadPersonaNetDirectory(const std::string& dir);
 
+// A model directory's two files, read whole.
+struct ModelFiles {
+  std::string config_json;
+  std::string safetensors_bytes;
+  std::string weights_path;  // For error messages.
+};
+absl::StatusOr<ModelFiles> ReadModelDirectory(const std::string& dir);
+
 // Replaces the Whisper encoder's weights by an operator's converted OpenAI
 // Whisper-base file (names "encoder.conv1.weight", "encoder.blocks.0.attn.
 // query.weight", ..., as in OpenAI's state dict; see docs/checkpoint.md).

@@ -132,6 +132,10 @@ class GestureModel {
   virtual const ModelConfig& config() const = 0;
   virtual std::string device() const = 0;     // e.g. "cpu", "cuda:0"
   virtual std::string precision() const = 0;  // "fp32", "bf16"
+  // Names the weights and precision: equal for two loads of the same model
+  // file at the same precision, different otherwise (a resumed stream must
+  // continue on the model that began it).
+  virtual std::string fingerprint() const = 0;
   virtual bool needs_mel() const = 0;
   // SMPL-X shape (300 betas) of speaker `index`; zeros when unknown.
   virtual std::vector<float> SpeakerBetas(int index) const = 0;

@@ -13,6 +13,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "core/audio/features.h"
 #include "core/model/checkpoint.h"
 #include "core/model/generation.h"
@@ -179,12 +180,25 @@ class TorchStyleEncoding : public StyleEncoding {
   size_t current_ = 0;                 // The reference being encoded.
 };
 
+// FNV-1a (64 bit) over a model's config and weights as stored: tells two
+// copies of the same model from different ones (not a defence against
+// forgery; resume tokens are signed, server/resume_token.h). The bytes, not
+// the loaded tensors: modules used only in training (the phoneme predictor)
+// are not exported and start random at every load.
+std::string ModelFingerprint(absl::string_view config_json, absl::string_view weights) {
+  uint64_t hash = 0xcbf29ce484222325ULL;
+  for (absl::string_view bytes : {config_json, absl::string_view("\0", 1), weights}) {
+    for (unsigned char c : bytes) hash = (hash ^ c) * 0x100000001b3ULL;
+  }
+  return absl::StrFormat("%016x", hash);
+}
+
 class TorchGestureModel : public GestureModel {
  public:
-  TorchGestureModel(nn::PersonaNet net, torch::Device device, std::string device_name,
-                    std::string precision)
+  TorchGestureModel(nn::PersonaNet net, torch::Device device, std::string device_name, std::string precision,
+                    const std::string& weights_fingerprint)
       : net_(std::move(net)), device_(device), device_name_(std::move(device_name)),
-        precision_(std::move(precision)) {}
+        precision_(std::move(precision)), fingerprint_(absl::StrCat(weights_fingerprint, "-", precision_)) {}
 
   absl::Status Prepare() {
     try {
@@ -219,6 +233,7 @@ class TorchGestureModel : public GestureModel {
   const ModelConfig& config() const override { return net_->config(); }
   std::string device() const override { return device_name_; }
   std::string precision() const override { return precision_; }
+  std::string fingerprint() const override { return fingerprint_; }
   bool needs_mel() const override { return config().speech.kind == "whisper_base"; }
   std::vector<float> SpeakerBetas(int index) const override {
     return index >= 0 && index < static_cast<int>(betas_.size()) ? betas_[index] : std::vector<float>();
@@ -495,15 +510,18 @@ class TorchGestureModel : public GestureModel {
   torch::Device device_;
   std::string device_name_;
   std::string precision_;
+  std::string fingerprint_;
 };
 
-absl::StatusOr<std::unique_ptr<GestureModel>> Wrap(nn::PersonaNet net, const ModelLoadOptions& options) {
+absl::StatusOr<std::unique_ptr<GestureModel>> Wrap(nn::PersonaNet net, const ModelLoadOptions& options,
+                                                   const std::string& weights_fingerprint) {
   PERSONA_ASSIGN_OR_RETURN(torch::Device device, ParseTorchDevice(options.device));
   if (options.precision != "fp32" && options.precision != "bf16") {
     return absl::InvalidArgumentError(
         absl::StrCat("precision '", options.precision, "' is not supported (fp32 or bf16)"));
   }
-  auto model = std::make_unique<TorchGestureModel>(std::move(net), device, options.device, options.precision);
+  auto model = std::make_unique<TorchGestureModel>(std::move(net), device, options.device, options.precision,
+                                                   weights_fingerprint);
   PERSONA_RETURN_IF_ERROR(model->Prepare());
   return std::unique_ptr<GestureModel>(std::move(model));
 }
@@ -534,15 +552,17 @@ absl::StatusOr<c10::Device> ParseTorchDevice(const std::string& text) {
 
 absl::StatusOr<std::unique_ptr<GestureModel>> LoadGestureModel(const std::string& model_dir,
                                                                 const ModelLoadOptions& options) {
-  PERSONA_ASSIGN_OR_RETURN(nn::PersonaNet net, LoadPersonaNetDirectory(model_dir));
-  return Wrap(std::move(net), options);
+  PERSONA_ASSIGN_OR_RETURN(ModelFiles files, ReadModelDirectory(model_dir));
+  PERSONA_ASSIGN_OR_RETURN(nn::PersonaNet net,
+                           LoadPersonaNet(files.config_json, files.safetensors_bytes, files.weights_path));
+  return Wrap(std::move(net), options, ModelFingerprint(files.config_json, files.safetensors_bytes));
 }
 
 absl::StatusOr<std::unique_ptr<GestureModel>> LoadGestureModelFromMemory(
     const std::string& config_json, const std::string& safetensors_bytes, const std::string& source,
     const ModelLoadOptions& options) {
   PERSONA_ASSIGN_OR_RETURN(nn::PersonaNet net, LoadPersonaNet(config_json, safetensors_bytes, source));
-  return Wrap(std::move(net), options);
+  return Wrap(std::move(net), options, ModelFingerprint(config_json, safetensors_bytes));
 }
 
 absl::StatusOr<std::unique_ptr<GestureModel>> CreateRandomGestureModel(const ModelConfig& config,
@@ -552,7 +572,8 @@ absl::StatusOr<std::unique_ptr<GestureModel>> CreateRandomGestureModel(const Mod
   try {
     torch::manual_seed(seed);
     nn::PersonaNet net(config);
-    return Wrap(std::move(net), options);
+    // Weights drawn from the seed: the config and seed name them.
+    return Wrap(std::move(net), options, ModelFingerprint(ConfigToJson(config), absl::StrCat("random seed ", seed)));
   } catch (const std::exception& e) {
     return absl::InternalError(absl::StrCat("cannot build the model: ", e.what()));
   }

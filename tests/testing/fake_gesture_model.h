@@ -57,6 +57,7 @@ class FakeGestureModel : public model::GestureModel {
   const model::ModelConfig& config() const override { return config_; }
   std::string device() const override { return "fake"; }
   std::string precision() const override { return "fp32"; }
+  std::string fingerprint() const override { return "fake-model"; }
   bool needs_mel() const override { return false; }
   std::vector<float> SpeakerBetas(int index) const override {
     return std::vector<float>(motion::kNumBetas, 0.01f * static_cast<float>(index + 1));

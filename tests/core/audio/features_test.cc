@@ -165,6 +165,55 @@ TEST(FeaturesTest, DiscardingKeepsIndicesAbsolute) {
                          offline.MelFrame(last_mel)));
 }
 
+TEST(FeaturesTest, AnExtractorResumedAtAFrameComputesTheOriginalsFeaturesFromThere) {
+  // Loud first, then quieter: the running maximum (the log-mel floor) and
+  // the spectral flux both carry over the resume point.
+  std::vector<float> x = Speechish(16000 * 3 + 77, 8);
+  for (size_t i = 16000; i < x.size(); ++i) x[i] *= 0.02f;
+  PERSONA_ASSERT_OK_AND_ASSIGN(FrameFeatures offline, ComputeFeatures(x));
+  for (int64_t frame : {int64_t{0}, int64_t{1}, int64_t{29}, int64_t{31}, int64_t{47}, int64_t{80}}) {
+    StreamingFeatureExtractor original;
+    original.Push(absl::MakeConstSpan(x).subspan(0, static_cast<size_t>(MotionFrameStartSample(frame + 3))));
+    PERSONA_ASSERT_OK_AND_ASSIGN(FeatureResumePoint point, original.ResumePointAt(frame));
+    StreamingFeatureExtractor resumed(point);
+    const int64_t first = ResumeSample(frame);
+    EXPECT_EQ(resumed.total_samples(), first);
+    std::mt19937 rng(static_cast<uint32_t>(frame));
+    std::uniform_int_distribution<int64_t> chunk(1, 900);
+    for (int64_t i = first; i < static_cast<int64_t>(x.size());) {
+      const int64_t n = std::min<int64_t>(chunk(rng), static_cast<int64_t>(x.size()) - i);
+      resumed.Push(absl::MakeConstSpan(x).subspan(static_cast<size_t>(i), static_cast<size_t>(n)));
+      i += n;
+    }
+    resumed.Finish();
+    ASSERT_EQ(resumed.num_frames_ready(), offline.num_frames) << frame;
+    EXPECT_EQ(resumed.first_retained_frame(), frame);
+    for (int64_t t = frame; t < offline.num_frames; ++t) {
+      ASSERT_TRUE(std::equal(resumed.Frame(t), resumed.Frame(t) + kFrameFeatureDims, offline.Frame(t)))
+          << "frame " << t << " resumed at " << frame;
+    }
+    EXPECT_EQ(resumed.SilenceFeaturesAt(offline.num_frames - 1), [&] {
+      StreamingFeatureExtractor whole;
+      whole.Push(x);
+      whole.Finish();
+      return whole.SilenceFeaturesAt(offline.num_frames - 1);
+    }());
+  }
+}
+
+TEST(FeaturesTest, AResumePointNeedsTheFrameBeforeIt) {
+  const std::vector<float> x = Speechish(16000, 9);
+  StreamingFeatureExtractor extractor;
+  extractor.Push(x);
+  EXPECT_TRUE(extractor.ResumePointAt(0).ok());
+  EXPECT_TRUE(extractor.ResumePointAt(extractor.num_frames_ready()).ok());
+  EXPECT_THAT(extractor.ResumePointAt(extractor.num_frames_ready() + 1).status(),
+              StatusIs(absl::StatusCode::kFailedPrecondition));
+  extractor.DiscardFramesBefore(10);
+  EXPECT_THAT(extractor.ResumePointAt(10).status(), StatusIs(absl::StatusCode::kFailedPrecondition));
+  EXPECT_TRUE(extractor.ResumePointAt(11).ok());
+}
+
 TEST(FeaturesTest, SilenceFeaturesSitAtTheStreamsOwnFloorNotAtDigitalSilenceFromTheStart) {
   StreamingFeatureExtractor extractor;
   // Before any audio: digital silence's own floor, (-10 + 4) / 4.

@@ -887,5 +887,166 @@ TEST(EngineTest, ResamplesOtherRatesToTheSameFrameCount) {
   }
 }
 
+// Records frames and checkpoints, with how many frames came before each.
+class CheckpointSink : public RecordingSink {
+ public:
+  void OnFrames(std::vector<OutputFrame> frames) override {
+    {
+      absl::MutexLock lock(&checkpoint_mu_);
+      delivered_ += static_cast<int64_t>(frames.size());
+    }
+    RecordingSink::OnFrames(std::move(frames));
+  }
+  void OnCheckpoint(const SessionCheckpoint& checkpoint) override {
+    absl::MutexLock lock(&checkpoint_mu_);
+    checkpoints_.push_back({checkpoint, delivered_});
+  }
+  std::vector<std::pair<SessionCheckpoint, int64_t>> checkpoints() const {
+    absl::MutexLock lock(&checkpoint_mu_);
+    return checkpoints_;
+  }
+
+ private:
+  mutable absl::Mutex checkpoint_mu_;
+  int64_t delivered_ = 0;
+  std::vector<std::pair<SessionCheckpoint, int64_t>> checkpoints_;
+};
+
+// The windows the fake model was asked for since the log was last taken.
+std::vector<model::WindowRequest> TakeRequests(FakeGestureModel::Log& log) {
+  absl::MutexLock lock(&log.mu);
+  std::vector<model::WindowRequest> requests;
+  for (const auto& call : log.calls) requests.insert(requests.end(), call.requests.begin(), call.requests.end());
+  log.calls.clear();
+  return requests;
+}
+
+// Pushes `samples` (mono float32) from sample `first` on, in chunks, and ends.
+void StreamFrom(Session& session, const std::vector<float>& samples, int64_t first, std::mt19937& rng) {
+  const std::vector<float> rest(samples.begin() + first, samples.end());
+  StreamInChunks(session, AsF32Bytes(rest), rng);
+}
+
+TEST(EngineTest, AStreamResumedFromACheckpointContinuesWithTheFramesItWouldHaveHad) {
+  EngineHarness harness;
+  for (const std::string profile : {"quality", "low_latency"}) {
+    for (int rate : {16000, 48000}) {
+      SCOPED_TRACE(profile + " at " + std::to_string(rate) + " Hz");
+      // Pauses long enough for the avatar to settle (the post-processing's
+      // filters then carry state across the checkpoints).
+      std::vector<float> audio = TestAudio(11.0, rate);
+      for (auto [from, to] : {std::pair{2.5, 4.0}, std::pair{6.0, 7.0}}) {
+        std::fill(audio.begin() + static_cast<int64_t>(from * rate), audio.begin() + static_cast<int64_t>(to * rate),
+                  0.0f);
+      }
+      const int64_t total_frames = 330;
+      auto options = harness.Options(profile);
+      options.audio.sample_rate_hz = rate;
+      options.checkpoints = true;
+      auto original_sink = std::make_shared<CheckpointSink>();
+      TakeRequests(*harness.log);
+      auto original = *harness.engine->OpenSession(options, original_sink);
+      std::mt19937 rng(rate);
+      StreamFrom(*original, audio, 0, rng);
+      ASSERT_TRUE(original_sink->WaitDone());
+      const std::vector<model::WindowRequest> original_windows = TakeRequests(*harness.log);
+      ASSERT_TRUE(original_sink->finished()) << original_sink->error();
+      const std::vector<OutputFrame> frames = original_sink->frames();
+      ASSERT_EQ(static_cast<int64_t>(frames.size()), total_frames);
+      const auto checkpoints = original_sink->checkpoints();
+      ASSERT_GE(checkpoints.size(), 2u);
+      for (const auto& [checkpoint, delivered_before] : checkpoints) {
+        // Each comes right after the frames it says were delivered.
+        EXPECT_EQ(checkpoint.next_frame, delivered_before);
+        EXPECT_EQ(checkpoint.seed, options.seed);
+      }
+
+      for (size_t pick : {size_t{0}, checkpoints.size() / 2, checkpoints.size() - 1}) {
+        const SessionCheckpoint& checkpoint = checkpoints[pick].first;
+        SCOPED_TRACE("resumed after window " + std::to_string(checkpoint.replay_window));
+        auto resumed_options = options;
+        resumed_options.resume = checkpoint;
+        auto resumed_sink = std::make_shared<CheckpointSink>();
+        auto resumed = harness.engine->OpenSession(resumed_options, resumed_sink);
+        ASSERT_TRUE(resumed.ok()) << resumed.status();
+        const int64_t replay_from = ReplayInputSample(checkpoint, rate);
+        ASSERT_LE(replay_from, static_cast<int64_t>(audio.size()));
+        StreamFrom(**resumed, audio, replay_from, rng);
+        ASSERT_TRUE(resumed_sink->WaitDone());
+        ASSERT_TRUE(resumed_sink->finished()) << resumed_sink->error();
+        // The model saw the checkpoint's window again with every token
+        // locked, then exactly the windows the original stream went on with.
+        const std::vector<model::WindowRequest> windows = TakeRequests(*harness.log);
+        const size_t j = static_cast<size_t>(checkpoint.replay_window);
+        ASSERT_EQ(windows.size(), original_windows.size() - j);
+        EXPECT_EQ(windows[0].locked_tokens, checkpoint.content_tokens);
+        EXPECT_EQ(windows[0].locked_style_tokens, checkpoint.style_tokens);
+        for (size_t i = 0; i < windows.size(); ++i) {
+          EXPECT_EQ(windows[i].audio_features, original_windows[j + i].audio_features) << "window " << j + i;
+          if (i == 0) continue;
+          EXPECT_EQ(windows[i].seed, original_windows[j + i].seed);
+          EXPECT_EQ(windows[i].locked_tokens, original_windows[j + i].locked_tokens) << "window " << j + i;
+          EXPECT_EQ(windows[i].locked_style_tokens, original_windows[j + i].locked_style_tokens);
+        }
+        const std::vector<OutputFrame> continued = resumed_sink->frames();
+        // Nothing lost, nothing repeated: the frames from the checkpoint on.
+        ASSERT_EQ(static_cast<int64_t>(continued.size()), total_frames - checkpoint.next_frame);
+        EXPECT_EQ(resumed_sink->summary().frames, total_frames);
+        double largest_difference = 0;
+        for (size_t i = 0; i < continued.size(); ++i) {
+          const OutputFrame& expected = frames[checkpoint.next_frame + i];
+          ASSERT_EQ(continued[i].index, expected.index);
+          EXPECT_EQ(continued[i].time_code_seconds, expected.time_code_seconds);
+          for (size_t d = 0; d < expected.poses.size(); ++d) {
+            largest_difference = std::max<double>(largest_difference, std::abs(continued[i].poses[d] - expected.poses[d]));
+          }
+          for (size_t d = 0; d < expected.expressions.size(); ++d) {
+            largest_difference =
+                std::max<double>(largest_difference, std::abs(continued[i].expressions[d] - expected.expressions[d]));
+          }
+          for (size_t d = 0; d < expected.transl.size(); ++d) {
+            largest_difference = std::max<double>(largest_difference, std::abs(continued[i].transl[d] - expected.transl[d]));
+          }
+        }
+        // At 16 kHz the features of the re-sent audio are the original's bit
+        // for bit; at other rates the resampler restarts a little earlier.
+        EXPECT_LE(largest_difference, rate == 16000 ? 0.0 : 1e-3);
+      }
+    }
+  }
+}
+
+TEST(EngineTest, ACheckpointOfAnotherStreamShapeIsRefused) {
+  EngineHarness harness;
+  auto options = harness.Options("quality");
+  options.checkpoints = true;
+  auto sink = std::make_shared<CheckpointSink>();
+  auto session = *harness.engine->OpenSession(options, sink);
+  std::mt19937 rng(3);
+  StreamFrom(*session, TestAudio(8.0), 0, rng);
+  ASSERT_TRUE(sink->WaitDone());
+  ASSERT_FALSE(sink->checkpoints().empty());
+  const SessionCheckpoint good = sink->checkpoints().front().first;
+
+  auto refused = [&](SessionOptions resumed) {
+    return harness.engine->OpenSession(std::move(resumed), std::make_shared<RecordingSink>()).status();
+  };
+  SessionOptions other_profile = harness.Options("low_latency");
+  other_profile.resume = good;
+  EXPECT_THAT(refused(other_profile), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("does not follow window")));
+  SessionOptions other_seed = options;
+  other_seed.seed = 7;
+  other_seed.resume = good;
+  EXPECT_THAT(refused(other_seed), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("seed")));
+  SessionOptions short_tokens = options;
+  short_tokens.resume = good;
+  short_tokens.resume->content_tokens[1].pop_back();
+  EXPECT_THAT(refused(short_tokens), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("part 1")));
+  SessionOptions bad_token = options;
+  bad_token.resume = good;
+  bad_token.resume->style_tokens[0][0] = -3;
+  EXPECT_THAT(refused(bad_token), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("token -3")));
+}
+
 }  // namespace
 }  // namespace persona::engine
