@@ -41,6 +41,11 @@ ABSL_FLAG(int, preview_port, -1,
 ABSL_FLAG(std::string, preview_address, "127.0.0.1",
           "stream: the live preview's listen address (loopback by default; \"::\" for every interface)");
 ABSL_FLAG(double, preview_linger_seconds, 0, "stream: keep the live preview up this long after the stream ends");
+ABSL_FLAG(int, max_reconnects, 3,
+          "stream: when the connection drops, resume the session this many times from its latest resume token "
+          "(0: never)");
+ABSL_FLAG(int64_t, drop_after_frames, 0,
+          "stream: fault injection: cut the first connection once this many frames arrived, then resume (0: off)");
 
 namespace persona::client {
 namespace {
@@ -169,69 +174,110 @@ int RunStream() {
   auto channel = MakeChannelOrReport();
   if (channel == nullptr) return EXIT_FAILURE;
   auto stub = persona::v1::GestureService::NewStub(channel);
-  grpc::ClientContext context;
-  // Generous, but always a deadline: the stream lasts about as long as its audio.
-  context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(120 + 3 * duration)));
-  auto stream = stub->StreamGestures(&context);
 
   const bool fast = absl::GetFlag(FLAGS_as_fast_as_possible);
   const int64_t chunk_frames =
       std::clamp<int64_t>(static_cast<int64_t>(audio.sample_rate_hz) * chunk_ms / 1000, 1,
                           kMaxChunkBytes / (4 * static_cast<int64_t>(audio.num_channels)));
+  const int max_reconnects = std::max(0, absl::GetFlag(FLAGS_max_reconnects));
+  const int64_t drop_after_frames = absl::GetFlag(FLAGS_drop_after_frames);
   SendLog sent;
   const absl::Time start = absl::Now();
-  std::thread writer([&] {
-    if (!stream->Write(config_message)) return;
-    StreamGesturesRequest chunk;
-    for (int64_t first = 0; first < total_frames; first += chunk_frames) {
-      const int64_t count = std::min(chunk_frames, total_frames - first);
-      if (!fast) {
-        // A live microphone delivers a chunk once its audio has happened.
-        absl::SleepFor(start + absl::Seconds(static_cast<double>(first + count) / audio.sample_rate_hz) - absl::Now());
-      }
-      *chunk.mutable_audio()->mutable_data() =
-          ToF32le(audio.samples.data() + first * audio.num_channels, static_cast<size_t>(count * audio.num_channels));
-      {
-        absl::MutexLock lock(&sent.mu);
-        sent.chunks.emplace_back(first + count, absl::Now());
-      }
-      if (!stream->Write(chunk)) return;
-    }
-    StreamGesturesRequest end;
-    end.mutable_end_of_audio();
-    stream->Write(end);
-    stream->WritesDone();
-  });
-
-  StreamGesturesResponse response;
   std::vector<double> lags;
   double first_frame_latency = -1;
   persona::v1::StreamSummary summary;
   std::string session_id;
   std::vector<std::string> style_parts;
   absl::Status data_status;
-  while (stream->Read(&response)) {
-    const absl::Time now = absl::Now();
-    if (response.has_started()) {
-      output.Start(response.started());
-      session_id = response.started().session_id();
-      style_parts = StyledPartNames(response.started());
-    } else if (response.has_frames()) {
-      for (const auto& frame : response.frames().frames()) {
-        if (data_status.ok()) data_status = output.Add(frame);
-        if (preview != nullptr && data_status.ok()) PublishLastFrame(output.clip(), *preview);
-        // The frame is complete once the audio up to its end was sent.
-        const int64_t end_sample = static_cast<int64_t>(
-            std::ceil(static_cast<double>(frame.index() + 1) * audio.sample_rate_hz / 30.0));
-        lags.push_back(absl::ToDoubleSeconds(now - sent.TimeOfSample(std::min(end_sample, total_frames))));
-        if (first_frame_latency < 0) first_frame_latency = absl::ToDoubleSeconds(now - sent.TimeOfSample(1));
-      }
-    } else if (response.has_summary()) {
-      summary = response.summary();
+  persona::v1::ResumePoint resume_point;  // The latest received.
+  int reconnects = 0;
+  grpc::Status status;
+  while (true) {
+    // One connection: the whole audio, or after a drop the rest of it from
+    // the resume point's sample (the client keeps its audio, as a meeting
+    // client keeps its last seconds).
+    const bool resuming = reconnects > 0;
+    StreamGesturesRequest message = config_message;
+    if (resuming) {
+      message.mutable_config()->mutable_resume()->set_token(resume_point.token());
+      message.mutable_config()->mutable_resume()->set_next_frame_index(static_cast<uint64_t>(output.frames()));
     }
+    const int64_t first_sample = resuming ? static_cast<int64_t>(resume_point.audio_sample()) : 0;
+    grpc::ClientContext context;
+    // Generous, but always a deadline: the stream lasts about as long as its audio.
+    context.set_deadline(absl::ToChronoTime(absl::Now() + absl::Seconds(120 + 3 * duration)));
+    auto stream = stub->StreamGestures(&context);
+    std::thread writer([&] {
+      if (!stream->Write(message)) return;
+      StreamGesturesRequest chunk;
+      for (int64_t first = first_sample; first < total_frames; first += chunk_frames) {
+        const int64_t count = std::min(chunk_frames, total_frames - first);
+        if (!fast) {
+          // A live microphone delivers a chunk once its audio has happened
+          // (audio sent again after a drop has: it goes at once).
+          absl::SleepFor(start + absl::Seconds(static_cast<double>(first + count) / audio.sample_rate_hz) -
+                         absl::Now());
+        }
+        *chunk.mutable_audio()->mutable_data() =
+            ToF32le(audio.samples.data() + first * audio.num_channels, static_cast<size_t>(count * audio.num_channels));
+        {
+          absl::MutexLock lock(&sent.mu);
+          // Audio sent again keeps its first sending time (TimeOfSample
+          // finds the earliest chunk): its frames' lag includes the outage.
+          sent.chunks.emplace_back(first + count, absl::Now());
+        }
+        if (!stream->Write(chunk)) return;
+      }
+      StreamGesturesRequest end;
+      end.mutable_end_of_audio();
+      stream->Write(end);
+      stream->WritesDone();
+    });
+
+    StreamGesturesResponse response;
+    bool dropped_on_purpose = false;
+    while (stream->Read(&response)) {
+      const absl::Time now = absl::Now();
+      if (response.has_started()) {
+        if (!resuming) output.Start(response.started());
+        session_id = response.started().session_id();
+        style_parts = StyledPartNames(response.started());
+      } else if (response.has_frames()) {
+        for (const auto& frame : response.frames().frames()) {
+          if (data_status.ok()) data_status = output.Add(frame);
+          if (preview != nullptr && data_status.ok()) PublishLastFrame(output.clip(), *preview);
+          // The frame is complete once the audio up to its end was sent.
+          const int64_t end_sample = static_cast<int64_t>(
+              std::ceil(static_cast<double>(frame.index() + 1) * audio.sample_rate_hz / 30.0));
+          lags.push_back(absl::ToDoubleSeconds(now - sent.TimeOfSample(std::min(end_sample, total_frames))));
+          if (first_frame_latency < 0) first_frame_latency = absl::ToDoubleSeconds(now - sent.TimeOfSample(1));
+        }
+        if (!resuming && drop_after_frames > 0 && output.frames() >= drop_after_frames && !dropped_on_purpose &&
+            !resume_point.token().empty()) {
+          dropped_on_purpose = true;
+          context.TryCancel();
+        }
+      } else if (response.has_resume()) {
+        resume_point = response.resume();
+      } else if (response.has_summary()) {
+        summary = response.summary();
+      }
+    }
+    writer.join();
+    status = stream->Finish();
+    // A lost connection (or the injected cut) resumes the same session if
+    // the server gave a resume point; an error the server chose does not.
+    const bool lost = status.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                      (dropped_on_purpose && status.error_code() == grpc::StatusCode::CANCELLED);
+    if (status.ok() || !lost || !data_status.ok() || resume_point.token().empty() || reconnects >= max_reconnects) {
+      break;
+    }
+    ++reconnects;
+    std::fprintf(stderr, "connection lost (%s); resuming at frame %lld from audio sample %llu (attempt %d of %d)\n",
+                 status.error_message().c_str(), static_cast<long long>(output.frames()),
+                 static_cast<unsigned long long>(resume_point.audio_sample()), reconnects, max_reconnects);
+    absl::SleepFor(absl::Milliseconds(100) * (1 << std::min(reconnects - 1, 4)));
   }
-  writer.join();
-  const grpc::Status status = stream->Finish();
   if (preview != nullptr) preview->Finish();
   // The preview lingers only once the result is on disk: this runs at return.
   absl::Cleanup linger = [&preview] {
@@ -263,10 +309,11 @@ int RunStream() {
   }
   const double rtf = summary.audio_seconds() > 0 ? summary.compute_seconds() / summary.audio_seconds() : 0;
   std::fprintf(stderr,
-               "session %s: %lld frames for %.2f s of audio -> %s\n"
+               "session %s: %lld frames for %.2f s of audio -> %s%s\n"
                "first-frame latency %.3f s, lag p50 %.3f s p95 %.3f s p99 %.3f s, real-time factor %.3f, wall %.2f s\n"
                "style from the reference: %s%s\n",
                session_id.c_str(), static_cast<long long>(output.frames()), duration, out_path.c_str(),
+               reconnects > 0 ? absl::StrCat(" (resumed after ", reconnects, " dropped connection(s))").c_str() : "",
                first_frame_latency, Percentile(lags, 50), Percentile(lags, 95), Percentile(lags, 99), rtf, wall,
                style_parts.empty() ? "none (the speaker's own style)" : absl::StrJoin(style_parts, ", ").c_str(),
                summary.style_speakers().empty() ? ""
@@ -283,6 +330,7 @@ int RunStream() {
                            {"realtime_factor", rtf},
                            {"server_compute_seconds", summary.compute_seconds()},
                            {"wall_seconds", wall},
+                           {"reconnects", reconnects},
                            {"style_parts", style_parts},
                            {"style_speakers", StyleSpeakersJson(summary)},
                            {"out", out_path}};

@@ -145,12 +145,25 @@ spec:
         - name: flags
           mountPath: /etc/persona
           readOnly: true
+        - name: resume-key
+          mountPath: /etc/persona-resume
+          readOnly: true
         - name: tmp
           mountPath: /tmp
       volumes:
       - name: flags
         configMap:
           name: persona-server-flags
+      # The key every replica signs resume tokens with, so that a stream
+      # whose connection drops continues on whichever pod its reconnect
+      # reaches (docs/operations.md, "Resuming streams"). Created once per
+      # cluster, never committed:
+      #   head -c 32 /dev/urandom > key
+      #   kubectl -n persona create secret generic persona-resume-key --from-file=key
+      - name: resume-key
+        secret:
+          secretName: persona-resume-key
+          defaultMode: 0440
       # libtorch and OpenBLAS may write scratch files; the root is read-only.
       - name: tmp
         emptyDir:
