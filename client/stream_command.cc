@@ -267,8 +267,10 @@ int RunStream() {
     status = stream->Finish();
     // A lost connection (or the injected cut) resumes the same session if
     // the server gave a resume point; an error the server chose does not.
+    // A resume a full replica refused may find room on the next try.
     const bool lost = status.error_code() == grpc::StatusCode::UNAVAILABLE ||
-                      (dropped_on_purpose && status.error_code() == grpc::StatusCode::CANCELLED);
+                      (dropped_on_purpose && status.error_code() == grpc::StatusCode::CANCELLED) ||
+                      (resuming && status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED);
     if (status.ok() || !lost || !data_status.ok() || resume_point.token().empty() || reconnects >= max_reconnects) {
       break;
     }

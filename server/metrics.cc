@@ -42,6 +42,8 @@ ServerMetrics::ServerMetrics(std::shared_ptr<prometheus::Registry> registry, con
                       .Help("Session RPCs finished, by RPC and gRPC code (OK included).")
                       .Register(*registry_)),
       frames_(Counter(*registry_, "persona_frames_total", "Motion frames delivered.")),
+      stream_resumes_(Counter(*registry_, "persona_stream_resumes_total",
+                              "Streams continued from a resume token after a dropped connection.")),
       compute_seconds_(Counter(*registry_, "persona_compute_seconds_total", "Model time spent, in seconds.")),
       window_compute_(Histogram(*registry_, "persona_window_compute_seconds", "Wall time of one model call.",
                                 {0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.25, 0.5, 1, 2.5})),

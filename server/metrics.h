@@ -50,6 +50,8 @@ class ServerMetrics : public engine::EngineObserver {
   // persona_sessions_total by the code's outcome (OK completed, CANCELLED
   // cancelled, any other failed).
   void OnRpcFinished(const std::string& rpc, const std::string& code_name, bool opened_session);
+  // A StreamGestures call continued a dropped stream from its resume token.
+  void OnStreamResumed() { stream_resumes_.Increment(); }
   void SetDraining(bool draining);
   // Recomputes the one-minute real-time factors and the model's busy share;
   // called about once a second.
@@ -64,6 +66,7 @@ class ServerMetrics : public engine::EngineObserver {
   prometheus::Family<prometheus::Counter>& rpc_errors_;
   prometheus::Family<prometheus::Counter>& rpcs_total_;
   prometheus::Counter& frames_;
+  prometheus::Counter& stream_resumes_;
   prometheus::Counter& compute_seconds_;
   // One per TrafficClass, indexed by it (the `traffic` label).
   std::array<prometheus::Counter*, 2> audio_seconds_{};

@@ -36,7 +36,10 @@ absl::Status StreamGesturesStream::Configure(const persona::v1::SessionConfig& c
     sample_rate_hz_ = options.audio.sample_rate_hz;
     first_frame_to_send_ = first_frame;
   }
-  return OpenSession(std::move(options), config.options().output(), first_frame);
+  const bool resumed = options.resume.has_value();
+  PERSONA_RETURN_IF_ERROR(OpenSession(std::move(options), config.options().output(), first_frame));
+  if (resumed && context_->metrics != nullptr) context_->metrics->OnStreamResumed();
+  return absl::OkStatus();
 }
 
 void StreamGesturesStream::OnFrameBatch(const std::vector<engine::OutputFrame>& frames) {

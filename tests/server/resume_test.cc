@@ -17,6 +17,7 @@
 #include "proto/persona/v1/gesture_service.grpc.pb.h"
 #include "server/server_app.h"
 #include "tests/testing/fixtures.h"
+#include "tests/testing/http_get.h"
 #include "tests/testing/random_model.h"
 
 namespace persona::server {
@@ -136,7 +137,7 @@ class ResumeTest : public ::testing::Test {
       ServerOptions options;
       options.listen_address = "127.0.0.1";
       options.port = 0;
-      options.metrics_port = -1;
+      options.metrics_port = replica == 1 ? 0 : -1;
       options.idle_timeout_seconds = 10;
       // Replicas 0 and 1 share a key; replica 2 resumes nothing.
       if (replica < 2) options.resume_key_file = key_file;
@@ -155,6 +156,15 @@ class ResumeTest : public ::testing::Test {
   std::unique_ptr<persona::v1::GestureService::Stub> Stub(int replica) {
     return persona::v1::GestureService::NewStub(grpc::CreateChannel(
         "127.0.0.1:" + std::to_string(apps_[replica]->grpc_port()), grpc::InsecureChannelCredentials()));
+  }
+
+  // persona_stream_resumes_total on replica 1.
+  static double ResumesCounted() {
+    auto response = testing::HttpGet("127.0.0.1", apps_[1]->metrics_port(), "/metrics");
+    if (!response.ok()) return -1;
+    const std::string name = "\npersona_stream_resumes_total ";
+    const size_t at = response->find(name);
+    return at == std::string::npos ? -1 : std::stod(response->substr(at + name.size()));
   }
 
   static ServerApp* apps_[3];
@@ -187,9 +197,11 @@ TEST_F(ResumeTest, ADroppedStreamContinuesOnAnotherReplicaWithTheFramesItWouldHa
     ASSERT_LT(dropped.frames.size(), total_frames);
     EXPECT_GE(dropped.frames.size(), dropped.resume_points.back().next_frame_index());
 
+    const double resumes_before = ResumesCounted();
     const Received resumed =
         Stream(*second_replica, ResumeConfig(config, dropped), ReplayedPcm(pcm, dropped));
     ASSERT_TRUE(resumed.status.ok()) << resumed.status.error_message();
+    EXPECT_EQ(ResumesCounted(), resumes_before + 1);
     EXPECT_EQ(resumed.started.first_frame_index(), dropped.frames.size());
     std::vector<persona::v1::MotionFrame> all = dropped.frames;
     all.insert(all.end(), resumed.frames.begin(), resumed.frames.end());
