@@ -63,6 +63,7 @@ class Motion:
     session_id: str = ""
     style_parts: list = dataclasses.field(default_factory=list)
     summary: StreamSummary = None
+    reconnects: int = 0  # Dropped connections the stream resumed after.
 
     @property
     def num_frames(self):
@@ -162,7 +163,7 @@ class _MotionBuilder:
         self.expressions.append(expressions)
         self.trans.append(np.array(frame.transl, np.float64))
 
-    def motion(self, summary):
+    def motion(self, summary, reconnects=0):
         started = self.started or pb.SessionStarted(frame_rate_hz=30)
         betas = np.zeros(300, np.float32)
         betas[:len(started.betas)] = started.betas
@@ -171,7 +172,7 @@ class _MotionBuilder:
                       trans=np.array(self.trans, np.float64).reshape(-1, 3), betas=betas,
                       frame_rate_hz=started.frame_rate_hz, session_id=started.session_id,
                       style_parts=[_PART_NAMES.get(p, "face") for p in started.style_parts],
-                      summary=_summary(summary) if summary is not None else None)
+                      summary=_summary(summary) if summary is not None else None, reconnects=reconnects)
 
 
 class Client:
@@ -214,7 +215,8 @@ class Client:
             raise GestureError(error.code(), error.details()) from None
 
     def stream(self, samples, sample_rate_hz, *, speaker_id="", style=None, part_styles=None, profile="quality",
-               seed=0, chunk_ms=100, real_time=True, on_frames=None, timeout_seconds=None):
+               seed=0, chunk_ms=100, real_time=True, on_frames=None, timeout_seconds=None, max_reconnects=3,
+               drop_after_frames=0):
         """Streams audio over StreamGestures and returns the Motion.
 
         samples: float array in [-1, 1], shape (frames,) or (frames, channels).
@@ -223,6 +225,11 @@ class Client:
         real_time: send the audio at its own pace, as a live client would;
         False sends it as fast as the server takes it.
         on_frames: called with each list of MotionFrame messages as it arrives.
+        max_reconnects: when the connection drops (UNAVAILABLE), resume the
+        session from the server's latest ResumePoint this many times: the
+        frames continue without a gap or a repeat (docs/api.md, "Resuming a
+        stream"). drop_after_frames: fault injection, cuts the first
+        connection once that many frames arrived (0: off).
         """
         samples = np.asarray(samples, np.float32)
         if samples.ndim == 1:
@@ -234,15 +241,15 @@ class Client:
             audio=pb.AudioFormat(sample_rate_hz=int(sample_rate_hz), encoding=pb.AUDIO_ENCODING_PCM_F32LE,
                                  num_channels=samples.shape[1]),
             options=_options(speaker_id, style, part_styles, profile, seed))
-        stop = threading.Event()
+        start = time.monotonic()
 
-        def requests():
-            yield pb.StreamGesturesRequest(config=config)
-            start = time.monotonic()
-            for begin in range(0, len(samples), chunk_frames):
+        def requests(message, first_frame, stop):
+            yield pb.StreamGesturesRequest(config=message)
+            for begin in range(first_frame, len(samples), chunk_frames):
                 if stop.is_set():
                     return
                 if real_time:
+                    # Audio sent again after a drop has happened already: at once.
                     delay = start + begin / sample_rate_hz - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
@@ -252,24 +259,48 @@ class Client:
 
         duration = len(samples) / sample_rate_hz
         timeout = timeout_seconds if timeout_seconds is not None else 60.0 + 3.0 * duration
-        builder, summary = _MotionBuilder(), None
-        try:
-            for response in self._stub.StreamGestures(requests(), timeout=timeout):
-                kind = response.WhichOneof("message")
-                if kind == "started":
-                    builder.start(response.started)
-                elif kind == "frames":
-                    for frame in response.frames.frames:
-                        builder.add(frame)
-                    if on_frames is not None:
-                        on_frames(list(response.frames.frames))
-                elif kind == "summary":
-                    summary = response.summary
-        except grpc.RpcError as error:
-            raise GestureError(error.code(), error.details()) from None
-        finally:
-            stop.set()
-        return builder.motion(summary)
+        builder, summary, resume_point, reconnects = _MotionBuilder(), None, None, 0
+        while True:
+            message, first_frame = config, 0
+            if reconnects > 0:
+                message = pb.SessionConfig()
+                message.CopyFrom(config)
+                message.resume.token = resume_point.token
+                message.resume.next_frame_index = len(builder.poses)
+                first_frame = resume_point.audio_sample
+            stop = threading.Event()
+            call = self._stub.StreamGestures(requests(message, first_frame, stop), timeout=timeout)
+            cut = False
+            try:
+                for response in call:
+                    kind = response.WhichOneof("message")
+                    if kind == "started":
+                        if reconnects == 0:
+                            builder.start(response.started)
+                    elif kind == "frames":
+                        for frame in response.frames.frames:
+                            builder.add(frame)
+                        if on_frames is not None:
+                            on_frames(list(response.frames.frames))
+                        if (reconnects == 0 and drop_after_frames > 0 and not cut and resume_point is not None
+                                and len(builder.poses) >= drop_after_frames):
+                            cut = True
+                            call.cancel()
+                    elif kind == "resume":
+                        resume_point = response.resume
+                    elif kind == "summary":
+                        summary = response.summary
+                return builder.motion(summary, reconnects)
+            except grpc.RpcError as error:
+                code = error.code()
+                lost = (code == grpc.StatusCode.UNAVAILABLE or (cut and code == grpc.StatusCode.CANCELLED)
+                        or (reconnects > 0 and code == grpc.StatusCode.RESOURCE_EXHAUSTED))
+                if not lost or resume_point is None or reconnects >= max_reconnects:
+                    raise GestureError(code, error.details()) from None
+                reconnects += 1
+                time.sleep(0.1 * 2 ** min(reconnects - 1, 4))
+            finally:
+                stop.set()
 
     def stream_file(self, path, **kwargs):
         """stream() of a PCM WAV file's samples at its own rate."""
