@@ -85,7 +85,8 @@ struct MaskedInput {
 // every position from a uniform L in [1, T') on (a known prefix, the rest
 // to predict): how the sliding windows decode, a locked prefix of the
 // previous window followed by free tokens, which the scattered choices
-// above almost never show (not in the paper; docs/training.md, "Joins").
+// above almost never show (not in the paper; tried for the quality join
+// and not adopted: docs/training.md, "Held-out results").
 MaskedInput SemanticAwareMask(const torch::Tensor& ids, const torch::Tensor& semantic_score, int64_t mask_id,
                               int64_t num_codes, double random_share, at::Generator& generator,
                               double continuation_share = 0.0);
