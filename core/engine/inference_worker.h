@@ -151,14 +151,13 @@ class InferenceWorker {
   // encoding) or batch job past max_batch_wait, else the oldest batch job;
   // end() when the queue is empty.
   std::deque<Job>::iterator NextLocked(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // What windows may share a model call: one class, one decoding setup.
+  // What windows may share a model call: one traffic class (live windows
+  // never wait behind a batch call). Profiles and decoding options mix: the
+  // model decodes each window on its own schedule in one call.
   struct BatchKey {
     TrafficClass traffic;
-    model::DecodingOptions decoding;
-    explicit BatchKey(const Job& head) : traffic(head.traffic), decoding(head.request.decoding) {}
-    bool Matches(const Job& job) const {
-      return !job.is_style && job.traffic == traffic && job.request.decoding == decoding;
-    }
+    explicit BatchKey(const Job& head) : traffic(head.traffic) {}
+    bool Matches(const Job& job) const { return !job.is_style && job.traffic == traffic; }
   };
   int CountBatchableLocked(const BatchKey& key) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Windows one call of `key` may take (fewer for batch beside live), which

@@ -34,6 +34,9 @@ class CounterNoise {
   // sample's values still its own (for per-part draws of (P, B, ...)).
   torch::Tensor NextUniformParts(int64_t leading, at::IntArrayRef shape);
 
+  // The next draw is `draw` (a decoding's phases start at fixed draws).
+  void Seek(int64_t draw) { draw_ = draw; }
+
   int64_t samples() const { return keys_.size(1); }
   int64_t draws() const { return draw_; }
 

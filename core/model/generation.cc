@@ -5,8 +5,10 @@
 
 #include <torch/cuda.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 
 namespace persona::model {
 namespace {
@@ -28,16 +30,14 @@ torch::Tensor GumbelFromUniform(const torch::Tensor& uniform) {
   return -torch::log(-torch::log(uniform.clamp(1e-20, 1.0 - 1e-7)));
 }
 
-// Masks `counts[b]` tokens per row among the candidates (finite score):
-// a share `random_share` chosen uniformly at random, the rest those with
-// the lowest score.
-torch::Tensor ChooseMask(const torch::Tensor& scores, const torch::Tensor& counts,
-                         double random_share, const torch::Tensor& uniform) {
+// Masks `counts[r]` tokens per row r among the candidates (finite score):
+// `random_counts[r]` of them chosen uniformly at random (the smallest
+// `uniform` draws), the rest those with the lowest score.
+torch::Tensor ChooseMask(const torch::Tensor& scores, const torch::Tensor& counts, const torch::Tensor& random_counts,
+                         bool any_random, const torch::Tensor& uniform) {
   const auto candidates = torch::isfinite(scores);
   auto priority = scores.clone();
-  if (random_share > 0) {
-    auto random_counts = torch::round(counts.to(torch::kFloat32) * random_share).to(torch::kLong);
-    // The random picks: candidates with the smallest uniform draws.
+  if (any_random) {
     auto draw = uniform.masked_fill(candidates.logical_not(), 2.0);
     auto draw_rank = draw.argsort(int64_t{1}).argsort(int64_t{1});
     auto forced = draw_rank.lt(random_counts.unsqueeze(1)).logical_and(candidates);
@@ -45,6 +45,58 @@ torch::Tensor ChooseMask(const torch::Tensor& scores, const torch::Tensor& count
   }
   auto rank = priority.argsort(int64_t{1}).argsort(int64_t{1});
   return rank.lt(counts.unsqueeze(1)).logical_and(candidates);
+}
+
+// One draw of top-k sampling noise, (P, B, K, T): element (p, k, t) of a
+// sample is its k P T + p T + t-th value, so a sample's noise for its
+// first keep[b] ranks does not depend on the batch's largest K.
+torch::Tensor TopKUniform(CounterNoise& noise, int64_t parts, int64_t kept, int64_t tokens) {
+  return noise.NextUniform({kept, parts, tokens}).permute({2, 0, 1, 3});
+}
+
+// (B) viewed to broadcast over a (P, B, ...) tensor of `dims` dimensions.
+torch::Tensor PerSample(const torch::Tensor& values, int64_t dims) {
+  std::vector<int64_t> shape(static_cast<size_t>(dims), 1);
+  shape[1] = -1;
+  return values.view(shape);
+}
+
+// Each sample's decoding settings, as (B) tensors on the device (made once
+// per call: the loops copy nothing from the host).
+struct SampleSettings {
+  torch::Tensor cmt_scale, srt_scale;  // float
+  bool cmt_unguided = true;            // Every cmt_scale is 1: one pass.
+  torch::Tensor temperature;           // float
+  torch::Tensor keep;                  // long: logits the top-k filter keeps
+  int64_t max_keep = 1;
+  torch::Tensor remask_alpha, remask_beta;  // float
+};
+
+SampleSettings MakeSettings(const std::vector<DecodingOptions>& params, int64_t vocabulary,
+                            const torch::Device& device) {
+  std::vector<float> cmt_scale, srt_scale, temperature, alpha, beta;
+  std::vector<int64_t> keep;
+  SampleSettings settings;
+  for (const DecodingOptions& p : params) {
+    cmt_scale.push_back(p.cmt_cfg_scale);
+    srt_scale.push_back(p.srt_cfg_scale);
+    temperature.push_back(std::max(p.temperature, 1e-10f));
+    alpha.push_back(p.remask_alpha);
+    beta.push_back(p.remask_beta);
+    keep.push_back(TopKKept(p.topk_filter, vocabulary));
+    settings.max_keep = std::max(settings.max_keep, keep.back());
+    settings.cmt_unguided = settings.cmt_unguided && p.cmt_cfg_scale == 1.0f;
+  }
+  const auto on = [&device](const auto& values, torch::Dtype type) {
+    return torch::tensor(values, torch::TensorOptions().dtype(type)).to(device);
+  };
+  settings.cmt_scale = on(cmt_scale, torch::kFloat32);
+  settings.srt_scale = on(srt_scale, torch::kFloat32);
+  settings.temperature = on(temperature, torch::kFloat32);
+  settings.keep = on(keep, torch::kLong);
+  settings.remask_alpha = on(alpha, torch::kFloat32);
+  settings.remask_beta = on(beta, torch::kFloat32);
+  return settings;
 }
 
 }  // namespace
@@ -98,12 +150,19 @@ torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor&
   return unconditional + scale * (conditional - unconditional);
 }
 
+torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
+                          const torch::Tensor& scale) {
+  const auto per_sample = PerSample(scale, conditional.dim());
+  return torch::where(per_sample.eq(1.0f), conditional,
+                      unconditional + per_sample * (conditional - unconditional));
+}
+
 torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
                                   const torch::Tensor& speech, const torch::Tensor& speaker_weights,
-                                  double scale) {
+                                  const torch::Tensor& scale, bool every_scale_is_one) {
   const int64_t samples = ids.size(1);
   const auto flags = torch::TensorOptions().dtype(torch::kBool).device(ids.device());
-  if (scale == 1.0) {
+  if (every_scale_is_one) {
     return cmt.forward(ids, speech, speaker_weights, torch::ones({samples}, flags)).to(torch::kFloat32);
   }
   auto use_condition = torch::cat({torch::ones({samples}, flags), torch::zeros({samples}, flags)});
@@ -113,9 +172,17 @@ torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, cons
   return GuidanceMix(logits.narrow(1, 0, samples), logits.narrow(1, samples, samples), scale);
 }
 
+torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
+                                  const torch::Tensor& speech, const torch::Tensor& speaker_weights, double scale) {
+  const auto per_sample = torch::full({ids.size(1)}, static_cast<float>(scale),
+                                      torch::TensorOptions().dtype(torch::kFloat32).device(ids.device()));
+  return GuidedContentLogits(cmt, ids, speech, speaker_weights, per_sample, scale == 1.0);
+}
+
 int64_t MaskedCount(int step, int steps, int64_t free_tokens) {
   if (free_tokens <= 0) return 0;
-  const double t = steps <= 1 ? 1.0 : static_cast<double>(step) / (steps - 1);
+  // A single step decodes every free token (t = 0, as MoMask's linspace).
+  const double t = steps <= 1 ? 0.0 : static_cast<double>(step) / (steps - 1);
   const int64_t count = std::llround(std::cos(M_PI / 2 * t) * static_cast<double>(free_tokens));
   return std::max<int64_t>(1, std::min(count, free_tokens));
 }
@@ -135,26 +202,40 @@ torch::Tensor AllowedContentCodes(nn::RvqVaeImpl& rvq, const torch::Tensor& sema
   return torch::cat({body, face});
 }
 
-torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
-                             CounterNoise& noise_source) {
-  const int64_t vocabulary = logits.size(-1);
-  const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
-  auto [values, indices] = logits.topk(k, -1);
-  auto noise = GumbelFromUniform(noise_source.NextUniformParts(logits.size(0), {logits.size(2), k}));
-  auto choice = (values / std::max(temperature, 1e-10) + noise).argmax(-1, /*keepdim=*/true);
+int64_t TopKKept(double filter, int64_t vocabulary) {
+  return std::max<int64_t>(1, static_cast<int64_t>(std::ceil((1.0 - filter) * vocabulary)));
+}
+
+torch::Tensor SampleFromTopK(const torch::Tensor& logits, const torch::Tensor& keep, const torch::Tensor& temperature,
+                             const torch::Tensor& uniform) {
+  const int64_t kept = uniform.size(2);
+  auto [values, indices] = logits.topk(kept, -1);  // (P, B, T, K), largest first
+  auto rank = torch::arange(kept, keep.options()).view({1, 1, 1, kept});
+  values = values.masked_fill(rank.ge(PerSample(keep, 4)), -INFINITY);
+  auto noise = GumbelFromUniform(uniform.transpose(2, 3));
+  auto choice = (values / PerSample(temperature, 4) + noise).argmax(-1, /*keepdim=*/true);
   return indices.gather(-1, choice).squeeze(-1);
 }
 
+torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
+                             CounterNoise& noise_source) {
+  const int64_t samples = logits.size(1), kept = TopKKept(filter, logits.size(-1));
+  const auto options = torch::TensorOptions().device(logits.device());
+  return SampleFromTopK(logits, torch::full({samples}, kept, options.dtype(torch::kLong)),
+                        torch::full({samples}, std::max(temperature, 1e-10), options.dtype(torch::kFloat32)),
+                        TopKUniform(noise_source, logits.size(0), kept, logits.size(2)));
+}
 
 namespace {
 
 // Iterative masked decoding of every part's content tokens at once (section
-// 3.2.1; MoMask's generate() with locked tokens as in its edit()).
+// 3.2.1; MoMask's generate() with locked tokens as in its edit()), each
+// sample on its own schedule: a sample whose steps are done leaves the
+// forward passes.
 torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const GenerationBatch& batch,
-                            const torch::Tensor& speech, const torch::Tensor& semantic,
+                            const SampleSettings& settings, const torch::Tensor& speech, const torch::Tensor& semantic,
                             const torch::Tensor& allowed_codes, CounterNoise& noise,
                             const std::function<void(int, int, const torch::Tensor&, const torch::Tensor&)>& observer) {
-  const DecodingOptions& params = batch.params;
   auto locked_ids = torch::stack(batch.locked_tokens);  // (P, B, T)
   const int64_t parts = locked_ids.size(0), samples = locked_ids.size(1), tokens = locked_ids.size(2);
   const torch::Device device = locked_ids.device();
@@ -170,35 +251,74 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
   std::vector<int64_t> free_counts(free_tensor.data_ptr<int64_t>(), free_tensor.data_ptr<int64_t>() + samples);
   auto semantic_rows = semantic.unsqueeze(0);  // (1, B, T), shared by the parts
 
-  // Every step's re-masked count per sample, repeated for each part's rows
-  // (P x B, part-major) and moved to the device once: the loop copies
-  // nothing from the host.
-  std::vector<int64_t> counts;
-  for (int step = 0; step < params.steps; ++step) {
-    for (int64_t b = 0; b < samples; ++b) counts.push_back(MaskedCount(step, params.steps, free_counts[b]));
+  // Each sample's schedule, every step's row of it made once on the host and
+  // moved to the device once: re-masked and randomly re-masked counts
+  // (repeated for each part's rows, P x B part-major) and the remaining
+  // time 1 - t of the semantic term. A sample's rows take no part in a
+  // step past its own last.
+  int max_steps = 0;
+  bool any_random = false;
+  for (const DecodingOptions& p : batch.params) {
+    max_steps = std::max(max_steps, p.steps);
+    any_random = any_random || p.remask_random > 0;
   }
+  std::vector<int64_t> counts, random_counts;
+  std::vector<float> time_left;
+  std::vector<std::vector<int64_t>> active(static_cast<size_t>(max_steps));
+  for (int step = 0; step < max_steps; ++step) {
+    for (int64_t b = 0; b < samples; ++b) {
+      const DecodingOptions& p = batch.params[static_cast<size_t>(b)];
+      const bool running = step < p.steps;
+      const int64_t count = running ? MaskedCount(step, p.steps, free_counts[b]) : 0;
+      counts.push_back(count);
+      random_counts.push_back(static_cast<int64_t>(std::nearbyint(static_cast<double>(count) * p.remask_random)));
+      const double t = p.steps <= 1 ? 0.0 : static_cast<double>(step) / (p.steps - 1);
+      time_left.push_back(running ? static_cast<float>(1.0 - t) : 0.0f);
+      if (running) active[static_cast<size_t>(step)].push_back(b);
+    }
+  }
+  const auto long_options = torch::TensorOptions().dtype(torch::kLong);
   const auto step_counts =
-      torch::tensor(counts, torch::kLong).view({params.steps, samples}).repeat({1, parts}).to(device);
+      torch::tensor(counts, long_options).view({max_steps, samples}).repeat({1, parts}).to(device);
+  const auto step_random_counts =
+      torch::tensor(random_counts, long_options).view({max_steps, samples}).repeat({1, parts}).to(device);
+  const auto step_time_left = torch::tensor(time_left).view({max_steps, 1, samples, 1}).to(device);
+  std::vector<torch::Tensor> active_rows;
+  for (const auto& rows : active) {
+    active_rows.push_back(static_cast<int64_t>(rows.size()) == samples ? torch::Tensor()
+                                                                       : torch::tensor(rows, long_options).to(device));
+  }
 
-  for (int step = 0; step < params.steps; ++step) {
-    const double t = params.steps <= 1 ? 1.0 : static_cast<double>(step) / (params.steps - 1);
-    const auto row_counts = step_counts[step];
-    auto is_mask = ChooseMask(scores.view({parts * samples, tokens}), row_counts, params.remask_random,
-                              noise.NextUniformParts(parts, {tokens}).reshape({parts * samples, tokens}))
+  for (int step = 0; step < max_steps; ++step) {
+    noise.Seek(2 * int64_t{step});
+    auto is_mask = ChooseMask(scores.view({parts * samples, tokens}), step_counts[step], step_random_counts[step],
+                              any_random, noise.NextUniformParts(parts, {tokens}).reshape({parts * samples, tokens}))
                        .view({parts, samples, tokens});
     ids = ids.masked_fill(is_mask, cmt.mask_id());
     if (observer) {
       for (int64_t part = 0; part < parts; ++part) observer(static_cast<int>(part), step, ids[part], is_mask[part]);
     }
-    auto logits = GuidedContentLogits(cmt, ids, speech, speaker_weights, params.cmt_cfg_scale);
-    if (allowed_codes.defined()) logits = logits.masked_fill(allowed_codes.logical_not(), -INFINITY);
-    auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, noise);
-    ids = torch::where(is_mask, predicted, ids);
+    auto uniform = TopKUniform(noise, parts, settings.max_keep, tokens);
+    // The forward of the samples still decoding (all of them, usually).
+    const torch::Tensor& rows = active_rows[static_cast<size_t>(step)];
+    const auto pick = [&rows](const torch::Tensor& x, int64_t dim) { return rows.defined() ? x.index_select(dim, rows) : x; };
+    auto step_ids = pick(ids, 1);
+    auto logits = GuidedContentLogits(cmt, step_ids, pick(speech, 0), pick(speaker_weights, 1),
+                                      pick(settings.cmt_scale, 0), settings.cmt_unguided);
+    if (allowed_codes.defined()) logits = logits.masked_fill(pick(allowed_codes, 1).logical_not(), -INFINITY);
+    auto predicted = SampleFromTopK(logits, pick(settings.keep, 0), pick(settings.temperature, 0), pick(uniform, 1));
     // Confidence from the unfiltered guided distribution (as MoMask):
     // exp(logit - logsumexp) without materialising the softmax.
     auto confidence =
         torch::exp(logits.gather(-1, predicted.unsqueeze(-1)).squeeze(-1) - torch::logsumexp(logits, -1));
-    auto remask_score = params.remask_alpha * semantic_rows * (1.0 - t) + params.remask_beta * confidence;
+    if (rows.defined()) {
+      // Rows past their last step are never masked: what they hold is kept.
+      predicted = ids.index_copy(1, rows, predicted);
+      confidence = torch::zeros({parts, samples, tokens}, confidence.options()).index_copy(1, rows, confidence);
+    }
+    ids = torch::where(is_mask, predicted, ids);
+    auto remask_score = PerSample(settings.remask_alpha, 3) * semantic_rows * step_time_left[step] +
+                        PerSample(settings.remask_beta, 3) * confidence;
     scores = torch::where(is_mask, remask_score, torch::full_like(scores, INFINITY));
   }
   return ids;
@@ -207,9 +327,8 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
 // The style layers of every styled part, one Style Residual Transformer
 // step per layer. content (P, B, T) -> (P, B, T, layers).
 torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const GenerationBatch& batch,
-                          const torch::Tensor& content, CounterNoise& noise) {
-  const DecodingOptions& params = batch.params;
-  const int64_t samples = content.size(1);
+                          const SampleSettings& settings, const torch::Tensor& content, CounterNoise& noise) {
+  const int64_t samples = content.size(1), parts = content.size(0), tokens = content.size(2);
   auto history = srt.InputEmbedding(content);
   auto global2 = torch::cat({batch.global_style, batch.global_style});
   auto both = torch::cat({batch.has_style, torch::zeros_like(batch.has_style)});
@@ -217,8 +336,10 @@ torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const Generati
   for (int64_t layer = 0; layer < srt.num_style_layers(); ++layer) {
     auto both_logits = srt.forward(torch::cat({history, history}, 1), layer, global2, both).to(torch::kFloat32);
     auto logits = GuidanceMix(both_logits.narrow(1, 0, samples), both_logits.narrow(1, samples, samples),
-                              params.srt_cfg_scale);
-    auto predicted = SampleFromTopK(logits, params.topk_filter, params.temperature, noise);
+                              settings.srt_scale);
+    noise.Seek(kStyleNoiseDraw + layer);
+    auto predicted = SampleFromTopK(logits, settings.keep, settings.temperature,
+                                    TopKUniform(noise, parts, settings.max_keep, tokens));
     if (!batch.locked_style_tokens.empty()) {
       // (P, B, T) of this layer: the locked prefix keeps its tokens.
       std::vector<torch::Tensor> locked;
@@ -324,6 +445,8 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   const int64_t tokens = batch.frame_features.size(1) / net_->config().downsample_factor();
   TORCH_CHECK(static_cast<int64_t>(batch.seeds.size()) == samples, "generation batch: ", batch.seeds.size(),
               " seeds for ", samples, " samples");
+  TORCH_CHECK(static_cast<int64_t>(batch.params.size()) == samples, "generation batch: ", batch.params.size(),
+              " decoding settings for ", samples, " samples");
   const torch::Device device = batch.frame_features.device();
 
   auto start = Clock::now();
@@ -332,29 +455,48 @@ GenerationResult WindowGenerator::Generate(const GenerationBatch& batch, const D
   result.semantic_scores = SemanticScore(semantic_logits);
 
   auto cmt_speech = net_->CmtSpeech(batch.frame_features, speech);
+  const SampleSettings settings = MakeSettings(batch.params, net_->config().rvq.num_codes, device);
+  // SMoC sampling for the samples that ask for it; the others may draw any code.
+  std::vector<uint8_t> free_sampling;
+  for (const DecodingOptions& p : batch.params) free_sampling.push_back(p.smoc_sampling ? 0 : 1);
   torch::Tensor allowed;
-  if (batch.params.smoc_sampling) allowed = AllowedContentCodes(*rvq, semantic_logits);
+  if (std::find(free_sampling.begin(), free_sampling.end(), 0) != free_sampling.end()) {
+    allowed = AllowedContentCodes(*rvq, semantic_logits)
+                  .logical_or(PerSample(torch::tensor(free_sampling, torch::kBool).to(device), 4));
+  }
   SyncDevice(device);
   result.timings.speech_seconds = SecondsSince(start);
 
   start = Clock::now();
-  // Draws: each step's re-masking and sampling, then one per style layer.
-  CounterNoise noise(batch.seeds, 2 * int64_t{batch.params.steps} + srt_->num_style_layers(), device);
-  auto content = DecodeContent(*cmt_, batch, cmt_speech, result.semantic_scores, allowed, noise, observer);
+  // Draws at fixed indices: content step s at 2s and 2s + 1, style layer l
+  // at kStyleNoiseDraw + l.
+  CounterNoise noise(batch.seeds, kStyleNoiseDraw + srt_->num_style_layers(), device);
+  auto content =
+      DecodeContent(*cmt_, batch, settings, cmt_speech, result.semantic_scores, allowed, noise, observer);
   for (int part = 0; part < nn::kNumParts; ++part) result.content_tokens.push_back(content[part]);
   SyncDevice(device);
   result.timings.cmt_seconds = SecondsSince(start);
 
   start = Clock::now();
-  auto style = DecodeStyle(*srt_, batch, content.narrow(0, 0, nn::kNumStyledParts), noise);
+  auto style = DecodeStyle(*srt_, batch, settings, content.narrow(0, 0, nn::kNumStyledParts), noise);
   for (int part = 0; part < nn::kNumStyledParts; ++part) result.style_tokens.push_back(style[part]);
   SyncDevice(device);
   result.timings.srt_seconds = SecondsSince(start);
 
   start = Clock::now();
-  result.features = net_->WithSpeechFace(
-      SmoothBody(DecodeTokens(net_, result.content_tokens, result.style_tokens, speech), batch.params.smoothing_frames),
-      batch.frame_features, batch.speaker);
+  // Each sample smoothed at its own width (one pass per distinct width).
+  auto decoded = DecodeTokens(net_, result.content_tokens, result.style_tokens, speech);
+  std::map<float, std::vector<int64_t>> by_width;
+  for (int64_t b = 0; b < samples; ++b) by_width[batch.params[static_cast<size_t>(b)].smoothing_frames].push_back(b);
+  if (by_width.size() == 1) {
+    decoded = SmoothBody(decoded, by_width.begin()->first);
+  } else {
+    for (const auto& [width, rows] : by_width) {
+      const auto index = torch::tensor(rows, torch::kLong).to(device);
+      decoded = decoded.index_copy(0, index, SmoothBody(decoded.index_select(0, index), width));
+    }
+  }
+  result.features = net_->WithSpeechFace(decoded, batch.frame_features, batch.speaker);
   SyncDevice(device);
   result.timings.decode_seconds = SecondsSince(start);
   return result;

@@ -2,7 +2,11 @@
 // iterative masked decoding of content tokens with semantic-aware remasking
 // and classifier-free guidance, the Style Residual Transformer cascade, and
 // decoding tokens back to motion features. Every sample of a batch carries
-// its own seed and its noise is drawn on the device by CounterNoise, so a
+// its own seed and decoding settings (step count, guidance, temperature,
+// top-k filter, re-masking, SMoC sampling, smoothing): windows of different
+// profiles share one call and its forward passes, a sample's rows leave the
+// content loop once its own steps are done, and its noise is drawn on the
+// device by CounterNoise at draws fixed by the step or style layer, so a
 // batched call equals per-sample calls.
 //
 // Include only from core/model and core/train sources. Not thread-safe: the
@@ -40,8 +44,14 @@ struct GenerationBatch {
   // Each sample's seed; its noise is CounterNoise's, keyed by (seed, draw),
   // so a batched call equals per-sample calls.
   std::vector<uint64_t> seeds;
-  DecodingOptions params;
+  // Each sample's decoding settings (ValidateDecoding's).
+  std::vector<DecodingOptions> params;
 };
+
+// Content step s draws its noise at draws 2s and 2s + 1, and style layer l
+// at kStyleNoiseDraw + l, whatever the step counts of a batch's samples
+// (at most kMaxDecodingSteps, ValidateDecoding).
+inline constexpr int64_t kStyleNoiseDraw = 2 * int64_t{kMaxDecodingSteps};
 
 struct GenerationTimings {
   double speech_seconds = 0;
@@ -96,9 +106,18 @@ class WindowGenerator {
 torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
                           double scale);
 
-// CMT logits (P, B, T, V) with classifier-free guidance: conditional and
-// unconditional rows in one batched forward (a single conditional pass at
-// scale 1). speaker_weights (P, B, speakers) as GenerationBatch's.
+// Per sample: uncond + scale[b] * (cond - uncond), and exactly cond where
+// scale[b] is 1. conditional/unconditional (P, B, ...), scale (B) float.
+torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
+                          const torch::Tensor& scale);
+
+// CMT logits (P, B, T, V) with classifier-free guidance at each sample's
+// scale (B) float: conditional and unconditional rows in one batched
+// forward (a single conditional pass when every scale is 1).
+// speaker_weights (P, B, speakers) as GenerationBatch's.
+torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
+                                  const torch::Tensor& speech, const torch::Tensor& speaker_weights,
+                                  const torch::Tensor& scale, bool every_scale_is_one);
 torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
                                   const torch::Tensor& speech, const torch::Tensor& speaker_weights, double scale);
 
@@ -106,11 +125,20 @@ torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, cons
 torch::Tensor OneHotSpeakerWeights(const torch::Tensor& speaker, int64_t num_speakers, int64_t parts);
 
 // Number of tokens re-masked at `step` of `steps` for `free_tokens`
-// unlocked tokens: round(cos(pi/2 * t) * free), at least 1, t = step/(steps-1).
+// unlocked tokens: round(cos(pi/2 * t) * free), at least 1, t = step/(steps-1)
+// (0 for a single step, which decodes every free token).
 int64_t MaskedCount(int step, int steps, int64_t free_tokens);
 
-// Draws one token per row of logits (P, B, T, V) from the top
-// ceil((1 - filter) V) logits at `temperature` (Gumbel-max), with the next
+// How many logits a top-k filter keeps of `vocabulary`: ceil((1 - filter) V), at least 1.
+int64_t TopKKept(double filter, int64_t vocabulary);
+
+// Draws one token per row of logits (P, B, T, V) from each sample's top
+// keep[b] logits at its temperature[b] (Gumbel-max): keep (B) long,
+// temperature (B) float, `uniform` (P, B, K, T) with K >= every keep[b]
+// (rank-major, so a sample's draw does not depend on K).
+torch::Tensor SampleFromTopK(const torch::Tensor& logits, const torch::Tensor& keep, const torch::Tensor& temperature,
+                             const torch::Tensor& uniform);
+// The same for one filter and temperature for every sample, with the next
 // draw of `noise` (its B samples are the logits' B).
 torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature, CounterNoise& noise);
 

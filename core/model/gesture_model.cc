@@ -36,15 +36,4 @@ absl::StatusOr<std::shared_ptr<const StyleCondition>> GestureModel::EncodeStyles
   return encoding->Finish();
 }
 
-absl::Status ValidateOneDecodingSetup(absl::Span<const WindowRequest> requests) {
-  for (size_t i = 1; i < requests.size(); ++i) {
-    if (!(requests[i].decoding == requests[0].decoding)) {
-      return absl::InvalidArgumentError(absl::StrCat("window request ", i,
-                                                     ": decoding options differ from request 0's (one call takes "
-                                                     "one decoding setup)"));
-    }
-  }
-  return absl::OkStatus();
-}
-
 }  // namespace persona::model

@@ -163,16 +163,13 @@ class GestureModel {
 
   // Generates a batch of windows in one pass through each network. Results
   // are in request order; a batched call equals per-request calls with the
-  // same seeds. Every request of a call has the same decoding options (the
-  // InferenceWorker batches that way; ValidateOneDecodingSetup).
-  // INVALID_ARGUMENT names the request and field at fault.
+  // same seeds. Requests may differ in every decoding option (profiles of
+  // different step counts share the forward passes; a window leaves them
+  // once its own steps are done). INVALID_ARGUMENT names the request and
+  // field at fault.
   virtual absl::StatusOr<std::vector<WindowResult>> GenerateWindows(
       absl::Span<const WindowRequest> requests, BatchTimings* timings) = 0;
 };
-
-// INVALID_ARGUMENT naming the first request whose decoding options differ
-// from request 0's: one GenerateWindows call takes one decoding setup.
-absl::Status ValidateOneDecodingSetup(absl::Span<const WindowRequest> requests);
 
 // Hashes a word to the model's text vocabulary: 1 + FNV-1a(lowercase word)
 // mod buckets, so ids are 1..buckets and 0 means "no word". Hashing instead

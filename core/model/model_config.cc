@@ -224,7 +224,9 @@ absl::Status ValidateDecoding(const DecodingOptions& d) {
   auto fail = [](absl::string_view field, absl::string_view why) {
     return absl::InvalidArgumentError(absl::StrCat("decoding: ", field, " ", why));
   };
-  if (d.steps < 1) return fail("steps", "must be >= 1");
+  if (d.steps < 1 || d.steps > kMaxDecodingSteps) {
+    return fail("steps", absl::StrCat("must be in [1, ", kMaxDecodingSteps, "]"));
+  }
   if (!(d.cmt_cfg_scale >= 0) || !(d.srt_cfg_scale >= 0)) return fail("cmt/srt_cfg_scale", "must be >= 0");
   if (!(d.topk_filter >= 0 && d.topk_filter < 1)) return fail("topk_filter", "must be in [0, 1)");
   if (!(d.temperature > 0)) return fail("temperature", "must be > 0");

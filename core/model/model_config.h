@@ -74,8 +74,11 @@ struct SpeechEncoderConfig {
 
 // How windows are decoded (Appendix B defaults). The config holds the
 // model's defaults; streaming profiles copy and adjust them per window.
+// The most decoding steps DecodingOptions::steps may ask for.
+inline constexpr int kMaxDecodingSteps = 64;
+
 struct DecodingOptions {
-  int steps = 18;
+  int steps = 18;  // 1..kMaxDecodingSteps
   float cmt_cfg_scale = 4.0f;
   float srt_cfg_scale = 3.0f;
   float topk_filter = 0.9f;   // Keep the top ceil((1 - f) * num_codes) logits.
@@ -94,7 +97,6 @@ struct DecodingOptions {
   // sigma 1 keeps 92 % of a 2 Hz movement and 29 % of 7.5 Hz.
   float smoothing_frames = 0.0f;
 
-  // Windows with equal options can share one model call.
   bool operator==(const DecodingOptions& other) const;
   bool operator!=(const DecodingOptions& other) const { return !(*this == other); }
 };

@@ -264,7 +264,6 @@ class TorchGestureModel : public GestureModel {
     for (size_t i = 0; i < requests.size(); ++i) {
       PERSONA_RETURN_IF_ERROR(Annotate(ValidateRequest(requests[i]), absl::StrCat("window request ", i)));
     }
-    PERSONA_RETURN_IF_ERROR(ValidateOneDecodingSetup(requests));
     std::vector<WindowResult> results(requests.size());
     std::vector<size_t> all(requests.size());
     std::iota(all.begin(), all.end(), 0);
@@ -279,6 +278,7 @@ class TorchGestureModel : public GestureModel {
   absl::Status ValidateRequest(const WindowRequest& request) const {
     const ModelConfig& c = config();
     const size_t frames = static_cast<size_t>(c.window_frames);
+    PERSONA_RETURN_IF_ERROR(ValidateDecoding(request.decoding));
     if (request.speaker_index < 0 || request.speaker_index >= c.num_speakers()) {
       return absl::InvalidArgumentError(absl::StrCat("speaker index ", request.speaker_index,
                                                      " out of range [0, ", c.num_speakers(), ")"));
@@ -469,7 +469,7 @@ class TorchGestureModel : public GestureModel {
           input.locked_style_tokens.push_back(torch::stack(locked_style_rows[part]).to(device_));
         }
       }
-      input.params = requests[group[0]].decoding;
+      for (size_t index : group) input.params.push_back(requests[index].decoding);
 
       GenerationResult output = generator_->Generate(input);
       auto motion = output.features.to(torch::kCPU, torch::kFloat32).contiguous();

@@ -130,7 +130,7 @@ absl::StatusOr<std::vector<model::WindowResult>> FakeGestureModel::GenerateWindo
     }
   }
   // The contract the worker must keep, checked as the real model does.
-  PERSONA_RETURN_IF_ERROR(model::ValidateOneDecodingSetup(requests));
+  for (const model::WindowRequest& request : requests) PERSONA_RETURN_IF_ERROR(model::ValidateDecoding(request.decoding));
   const int frames = config_.window_frames, tokens = config_.tokens_per_window();
   std::vector<model::WindowResult> results;
   std::vector<float> row;

@@ -622,10 +622,16 @@ TEST(InferenceWorkerTest, ALongStyleReferenceIsEncodedBetweenOtherSessionsWindow
   EXPECT_EQ(slices_before_style_done, 1 + 5);
 }
 
+// A window for CallsServing: its owner, traffic class and decoding steps.
+struct QueuedWindow {
+  uint64_t owner;
+  TrafficClass traffic;
+  int steps = 18;
+};
+
 // Windows queued behind a busy worker, submitted in the order given: which
 // calls serve them (owners per call, in call order).
-std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options,
-                                                const std::vector<std::pair<uint64_t, TrafficClass>>& windows) {
+std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options, const std::vector<QueuedWindow>& windows) {
   absl::Notification style_gate;
   FakeGestureModel::Options fake;
   fake.style_gate = &style_gate;
@@ -640,9 +646,10 @@ std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options,
   const absl::Time deadline = absl::Now() + absl::Seconds(30);
   while (worker.queue_depth() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
   const model::ModelConfig config = FakeGestureModel().config();
-  for (const auto& [owner, traffic] : windows) {
+  for (const auto& [owner, traffic, steps] : windows) {
     model::WindowRequest request;
     request.audio_features.assign(static_cast<size_t>(config.window_frames) * audio::kFrameFeatureDims, 0.0f);
+    request.decoding.steps = steps;
     EXPECT_TRUE(worker
                     .SubmitWindow(owner, {traffic, 3.2}, std::move(request),
                                   [&, owner = owner](absl::StatusOr<model::WindowResult>, const JobStats& stats) {
@@ -666,6 +673,18 @@ std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options,
   }
   absl::MutexLock lock(&mu);
   return calls;
+}
+
+TEST(InferenceWorkerTest, WindowsOfDifferentProfilesShareACall) {
+  WorkerOptions options;
+  options.max_batch_size = 8;
+  options.max_queue_delay = absl::ZeroDuration();
+  // Quality (18 steps) and low-latency (4) windows, and another setting.
+  const auto calls = CallsServing(options, {{1, TrafficClass::kLive, 18},
+                                            {2, TrafficClass::kLive, 4},
+                                            {3, TrafficClass::kLive, 18},
+                                            {4, TrafficClass::kLive, 9}});
+  EXPECT_THAT(calls, ElementsAre(ElementsAre(1, 2, 3, 4)));
 }
 
 TEST(InferenceWorkerTest, LiveWindowsAreServedBeforeBatchWindowsAndNeverShareACall) {

@@ -45,7 +45,7 @@ GenerationBatch RandomBatch(nn::PersonaNet& net, int samples, int locked, uint64
     batch.locked_tokens.push_back(ids);
   }
   for (int s = 0; s < samples; ++s) batch.seeds.push_back(seed * 100 + s);
-  batch.params = c.generation;
+  batch.params.assign(static_cast<size_t>(samples), c.generation);
   return batch;
 }
 
@@ -151,7 +151,7 @@ TEST_F(GenerationTest, LockedTokensNeverChangeAcrossDecodingSteps) {
         << "part " << part << " step " << step;
   };
   GenerationResult result = WindowGeneratorTestPeer::Generate(net_, batch, observer);
-  EXPECT_EQ(observed, nn::kNumParts * batch.params.steps);
+  EXPECT_EQ(observed, nn::kNumParts * batch.params[0].steps);
   for (int part = 0; part < nn::kNumParts; ++part) {
     EXPECT_TRUE(result.content_tokens[part].narrow(1, 0, locked).equal(
         batch.locked_tokens[part].narrow(1, 0, locked)));
@@ -191,7 +191,7 @@ TEST_F(GenerationTest, LockedStyleTokensKeepThePrefixsStyleAndTheRestIsDrawn) {
 TEST_F(GenerationTest, SmocSamplingDrawsBodyCodesOnlyFromTheRegionsPsiRoutesTheSpeechTo) {
   torch::InferenceMode guard;
   GenerationBatch batch = RandomBatch(net_, 3, 0, 13);
-  batch.params.smoc_sampling = 1;
+  for (DecodingOptions& params : batch.params) params.smoc_sampling = 1;
   GenerationResult result = WindowGeneratorTestPeer::Generate(net_, batch);
   auto& rvq = net_->rvq();
   auto speech = rvq->EncodeSpeech(batch.frame_features, batch.mel);
@@ -236,13 +236,13 @@ TEST_F(GenerationTest, RemaskedTokenCountFollowsTheCosineSchedule) {
   for (auto& ids : batch.locked_tokens) {
     ids[1].narrow(0, 0, more_locked).copy_(torch::randint(0, net_->config().rvq.num_codes, {more_locked}));
   }
-  batch.params.steps = 10;
+  for (DecodingOptions& params : batch.params) params.steps = 10;
   const int64_t tokens = net_->config().tokens_per_window();
   const int64_t free[] = {tokens - locked, tokens - more_locked};
   std::vector<int64_t> counts;
   auto observe = [&](int part, int step, const torch::Tensor&, const torch::Tensor& is_mask) {
     for (int64_t b = 0; b < is_mask.size(0); ++b) {
-      EXPECT_EQ(is_mask[b].sum().item<int64_t>(), MaskedCount(step, batch.params.steps, free[b]))
+      EXPECT_EQ(is_mask[b].sum().item<int64_t>(), MaskedCount(step, batch.params[b].steps, free[b]))
           << "part " << part << ", sample " << b << ", step " << step;
     }
     if (part == 0) counts.push_back(is_mask[0].sum().item<int64_t>());
@@ -446,10 +446,80 @@ TEST(GestureModelTest, RejectsMalformedRequestsNamingTheField) {
   EXPECT_THAT(model->GenerateWindows(requests, nullptr),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("locked_tokens[2]")));
   requests = Requests(config, 3);
-  requests[2].decoding.steps += 1;
+  requests[2].decoding.steps = kMaxDecodingSteps + 1;
   EXPECT_THAT(model->GenerateWindows(requests, nullptr),
-              StatusIs(absl::StatusCode::kInvalidArgument,
-                       HasSubstr("window request 2: decoding options differ from request 0's")));
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("window request 2: decoding: steps")));
+}
+
+// Windows of different profiles and decoding settings share one call and
+// its forward passes, and each gets what it would have alone: a window
+// leaves the content loop after its own steps, and its noise is drawn at
+// draws fixed by the step and style layer, not by its neighbours' steps.
+TEST_P(BatchedGenerationTest, WindowsWithDifferentDecodingSettingsShareACallAndEachGetsItsOwnResult) {
+  const IntraOpThreads threads(GetParam());
+  const ModelConfig config = testing::TinyConfig();
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto model, CreateRandomGestureModel(config, 6, testing::TestLoadOptions()));
+  std::vector<WindowRequest> requests = Requests(config, 4);
+  requests[0].decoding.steps = 18;
+  requests[1].decoding.steps = 4;  // The low-latency profile's.
+  requests[1].decoding.temperature = 0.6f;
+  requests[1].decoding.topk_filter = 0.75f;
+  requests[1].decoding.cmt_cfg_scale = 1.0f;
+  requests[2].decoding.steps = 1;
+  requests[2].decoding.srt_cfg_scale = 1.0f;
+  requests[2].decoding.remask_random = 0.0f;
+  requests[2].decoding.smoothing_frames = 2.0f;
+  requests[3].decoding.steps = 7;
+  requests[3].decoding.smoc_sampling = 1;
+  requests[3].decoding.remask_alpha = 0.9f;
+  requests[3].decoding.remask_beta = 0.1f;
+  requests[3].decoding.cmt_cfg_scale = 6.0f;
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto batched, model->GenerateWindows(requests, nullptr));
+  ASSERT_EQ(batched.size(), requests.size());
+  // On one thread every window's rows go through the same products alone
+  // and batched: equal tokens. On two the batch is split into groups whose
+  // matrix products take other BLAS paths (other row counts) than a lone
+  // window's rows: last-bit differences may flip a near-tie draw, no more.
+  const bool exact = GetParam() == 1;
+  for (size_t i = 0; i < requests.size(); ++i) {
+    PERSONA_ASSERT_OK_AND_ASSIGN(auto single, model->GenerateWindows({requests[i]}, nullptr));
+    int64_t tokens = 0, equal = 0;
+    for (int part = 0; part < motion::kNumBodyParts; ++part) {
+      for (auto field : {&WindowResult::content_tokens, &WindowResult::style_tokens}) {
+        const auto& a = (single[0].*field)[part];
+        const auto& b = (batched[i].*field)[part];
+        ASSERT_EQ(a.size(), b.size());
+        if (exact) {
+          EXPECT_EQ(a, b) << "request " << i << " part " << part;
+        }
+        for (size_t k = 0; k < a.size(); ++k) equal += a[k] == b[k];
+        tokens += static_cast<int64_t>(a.size());
+      }
+    }
+    EXPECT_GE(static_cast<double>(equal), 0.98 * static_cast<double>(tokens)) << "request " << i;
+    ASSERT_EQ(single[0].motion_features.size(), batched[i].motion_features.size());
+    double largest = 0;
+    for (size_t k = 0; k < single[0].motion_features.size(); ++k) {
+      largest = std::max<double>(largest, std::abs(single[0].motion_features[k] - batched[i].motion_features[k]));
+    }
+    EXPECT_LE(largest, exact ? 1e-4 : 1e-2) << "request " << i;
+  }
+  // The settings matter: the 18-step window decoded in 4 steps differs.
+  std::vector<WindowRequest> fewer = {requests[0]};
+  fewer[0].decoding.steps = 4;
+  PERSONA_ASSERT_OK_AND_ASSIGN(auto four, model->GenerateWindows(fewer, nullptr));
+  bool differs = false;
+  for (int part = 0; part < motion::kNumBodyParts; ++part) {
+    differs = differs || four[0].content_tokens[part] != batched[0].content_tokens[part];
+  }
+  EXPECT_TRUE(differs);
+}
+
+TEST(MaskedCountTest, OneStepDecodesEveryFreeTokenAndTheLastStepOne) {
+  EXPECT_EQ(MaskedCount(0, 1, 24), 24);
+  EXPECT_EQ(MaskedCount(0, 4, 24), 24);
+  EXPECT_EQ(MaskedCount(3, 4, 24), 1);
+  EXPECT_EQ(MaskedCount(0, 4, 0), 0);
 }
 
 TEST(GestureModelTest, StyleIsEncodedOnceAndDeterministically) {
