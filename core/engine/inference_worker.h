@@ -152,12 +152,18 @@ class InferenceWorker {
   // end() when the queue is empty.
   std::deque<Job>::iterator NextLocked(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // What windows may share a model call: one traffic class (live windows
-  // never wait behind a batch call). Profiles and decoding options mix: the
-  // model decodes each window on its own schedule in one call.
+  // never wait behind a batch call) and one step count. The model decodes
+  // windows of any settings in one call, each on its own schedule, but the
+  // call returns when its longest window is done: a low-latency window (4
+  // steps) batched with quality ones (18) would wait for their steps.
+  // Other settings mix freely.
   struct BatchKey {
     TrafficClass traffic;
-    explicit BatchKey(const Job& head) : traffic(head.traffic) {}
-    bool Matches(const Job& job) const { return !job.is_style && job.traffic == traffic; }
+    int steps;
+    explicit BatchKey(const Job& head) : traffic(head.traffic), steps(head.request.decoding.steps) {}
+    bool Matches(const Job& job) const {
+      return !job.is_style && job.traffic == traffic && job.request.decoding.steps == steps;
+    }
   };
   int CountBatchableLocked(const BatchKey& key) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Windows one call of `key` may take (fewer for batch beside live), which

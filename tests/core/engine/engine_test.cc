@@ -675,16 +675,17 @@ std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options, co
   return calls;
 }
 
-TEST(InferenceWorkerTest, WindowsOfDifferentProfilesShareACall) {
+TEST(InferenceWorkerTest, WindowsShareACallByStepCountSoShortOnesNeverWaitForLongOnes) {
   WorkerOptions options;
   options.max_batch_size = 8;
   options.max_queue_delay = absl::ZeroDuration();
-  // Quality (18 steps) and low-latency (4) windows, and another setting.
+  // Quality (18 steps) and low-latency (4) windows queued together: the
+  // low-latency ones are not held for the quality ones' steps.
   const auto calls = CallsServing(options, {{1, TrafficClass::kLive, 18},
                                             {2, TrafficClass::kLive, 4},
                                             {3, TrafficClass::kLive, 18},
-                                            {4, TrafficClass::kLive, 9}});
-  EXPECT_THAT(calls, ElementsAre(ElementsAre(1, 2, 3, 4)));
+                                            {4, TrafficClass::kLive, 4}});
+  EXPECT_THAT(calls, ElementsAre(ElementsAre(1, 3), ElementsAre(2, 4)));
 }
 
 TEST(InferenceWorkerTest, LiveWindowsAreServedBeforeBatchWindowsAndNeverShareACall) {
