@@ -106,8 +106,9 @@ std::string ResumeTokens::Mac(absl::string_view message) const {
 }
 
 std::string ResumeTokens::Issue(const engine::SessionCheckpoint& checkpoint, const std::string& config_digest,
-                                absl::Time now) const {
+                                const std::string& stream_id, absl::Time now) const {
   persona::internal::ResumeState state = ToProto(checkpoint);
+  state.set_stream_id(stream_id);
   state.set_model_fingerprint(model_fingerprint_);
   state.set_issued_at_unix_ms(absl::ToUnixMillis(now));
   state.set_config_digest(config_digest);
@@ -117,8 +118,8 @@ std::string ResumeTokens::Issue(const engine::SessionCheckpoint& checkpoint, con
   return token;
 }
 
-absl::StatusOr<engine::SessionCheckpoint> ResumeTokens::Open(absl::string_view token,
-                                                             const std::string& config_digest, absl::Time now) const {
+absl::StatusOr<ResumedStream> ResumeTokens::Open(absl::string_view token, const std::string& config_digest,
+                                                 absl::Time now) const {
   if (token.size() > kMaxResumeTokenBytes) {
     return absl::InvalidArgumentError(
         absl::StrCat("resume token of ", token.size(), " bytes is longer than any this server issues (",
@@ -158,7 +159,8 @@ absl::StatusOr<engine::SessionCheckpoint> ResumeTokens::Open(absl::string_view t
     return absl::InvalidArgumentError(
         "resume: the SessionConfig's audio and options differ from those the stream began with");
   }
-  return FromProto(state);
+  PERSONA_ASSIGN_OR_RETURN(engine::SessionCheckpoint checkpoint, FromProto(state));
+  return ResumedStream{std::move(checkpoint), state.stream_id()};
 }
 
 std::string SessionConfigDigest(const persona::v1::SessionConfig& config) {

@@ -26,6 +26,12 @@
 namespace persona::server {
 
 inline constexpr size_t kMaxResumeTokenBytes = 64 * 1024;
+
+// What a token gives back: where the stream resumes, and its id.
+struct ResumedStream {
+  engine::SessionCheckpoint checkpoint;
+  std::string stream_id;
+};
 inline constexpr size_t kMinResumeKeyBytes = 32;
 
 class ResumeTokens {
@@ -35,10 +41,11 @@ class ResumeTokens {
   static absl::StatusOr<ResumeTokens> Create(std::string key, std::string model_fingerprint,
                                              double valid_for_seconds);
 
-  // A signed token for `checkpoint` of the stream whose SessionConfig has
-  // digest `config_digest` (SessionConfigDigest), issued at `now`.
+  // A signed token for `checkpoint` of stream `stream_id`, whose
+  // SessionConfig has digest `config_digest` (SessionConfigDigest), issued
+  // at `now`.
   std::string Issue(const engine::SessionCheckpoint& checkpoint, const std::string& config_digest,
-                    absl::Time now) const;
+                    const std::string& stream_id, absl::Time now) const;
   // The checkpoint in `token`, checked in this order: size and version
   // (INVALID_ARGUMENT), signature (INVALID_ARGUMENT: forged, corrupted or
   // signed with another key), model (FAILED_PRECONDITION: issued by a server
@@ -46,8 +53,8 @@ class ResumeTokens {
   // or issued in the future beyond a few seconds of clock skew), and the
   // stream's configuration (INVALID_ARGUMENT: the SessionConfig differs from
   // the one the stream began with).
-  absl::StatusOr<engine::SessionCheckpoint> Open(absl::string_view token, const std::string& config_digest,
-                                                 absl::Time now) const;
+  absl::StatusOr<ResumedStream> Open(absl::string_view token, const std::string& config_digest,
+                                     absl::Time now) const;
 
   double valid_for_seconds() const { return valid_for_seconds_; }
 

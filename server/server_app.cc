@@ -119,6 +119,7 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
                                                                        options.resume_window_seconds));
     app->resume_tokens_ = std::make_unique<ResumeTokens>(std::move(tokens));
     app->context_.resume_tokens = app->resume_tokens_.get();
+    app->context_.resumable_streams = &app->resumable_streams_;
   }
   app->service_ = std::make_unique<GestureService>(&app->context_);
 

@@ -72,6 +72,9 @@ class ServerApp {
   std::shared_ptr<prometheus::Registry> registry_;
   std::unique_ptr<ServerMetrics> metrics_;
   std::unique_ptr<MetricsHttpServer> metrics_server_;
+  // Before the engine: a stream the engine's last session still holds
+  // unregisters from it when it goes.
+  ResumableStreams resumable_streams_;
   std::unique_ptr<engine::Engine> engine_;
   StreamRegistry streams_;
   JobThreads jobs_;

@@ -13,6 +13,7 @@
 
 #include <atomic>
 #include <functional>
+#include <map>
 #include <memory>
 #include <set>
 #include <string>
@@ -75,6 +76,50 @@ class StreamRegistry {
   std::set<std::shared_ptr<IdleCheckable>> streams_ ABSL_GUARDED_BY(mu_);
 };
 
+// A StreamGestures call a resume of its stream can end (ResumableStreams).
+class Supersedable {
+ public:
+  virtual ~Supersedable() = default;
+  // The stream continued on another call: end this one (ABORTED).
+  virtual void Supersede() = 0;
+};
+
+// The open StreamGestures calls of this process by stream id (the id a
+// stream keeps across its resumes), so that a resume ends the call it
+// replaces: a dropped connection's call otherwise holds its session slot
+// until the idle timeout, and a replica at its limit would refuse the
+// resume. Thread-safe; holds the calls weakly.
+class ResumableStreams {
+ public:
+  // Registers `stream` as the call of stream `id` and returns the call
+  // registered for it before, if that one is still open (null otherwise).
+  std::shared_ptr<Supersedable> Register(const std::string& id, const std::shared_ptr<Supersedable>& stream) {
+    absl::MutexLock lock(&mu_);
+    Entry& entry = calls_[id];
+    std::shared_ptr<Supersedable> previous = entry.call.lock();
+    entry = Entry{stream.get(), stream};
+    return previous;
+  }
+  // Forgets `stream` if it is still the call of stream `id`.
+  void Unregister(const std::string& id, const Supersedable* stream) {
+    absl::MutexLock lock(&mu_);
+    auto it = calls_.find(id);
+    if (it != calls_.end() && it->second.raw == stream) calls_.erase(it);
+  }
+  size_t size() const {
+    absl::MutexLock lock(&mu_);
+    return calls_.size();
+  }
+
+ private:
+  struct Entry {
+    const Supersedable* raw = nullptr;
+    std::weak_ptr<Supersedable> call;
+  };
+  mutable absl::Mutex mu_;
+  std::map<std::string, Entry> calls_ ABSL_GUARDED_BY(mu_);
+};
+
 // Threads for batch jobs (Generate's decoding and feeding), owned by the
 // server so that it can join them before the engine goes away. A job must
 // end soon after its stream's session is cancelled. Thread-safe.
@@ -131,6 +176,7 @@ struct ServiceContext {
   ByteBudget* upload_budget = nullptr;  // Generate's buffered uploads, server-wide.
   BoundedWorkQueue* slow_requests = nullptr;  // Messages too slow for a callback thread.
   const ResumeTokens* resume_tokens = nullptr;  // Null: no stream resumes.
+  ResumableStreams* resumable_streams = nullptr;  // With resume_tokens.
 };
 
 // A random session id ("s-" + 16 hex digits); unguessable, unique in practice.

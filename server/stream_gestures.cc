@@ -12,34 +12,65 @@ absl::Status StreamGesturesStream::Configure(const persona::v1::SessionConfig& c
   const ResumeTokens* tokens = context_->resume_tokens;
   const std::string digest = tokens != nullptr ? SessionConfigDigest(config) : std::string();
   int64_t first_frame = 0;
+  std::string stream_id;
   if (config.has_resume()) {
     if (tokens == nullptr) {
       return absl::FailedPreconditionError("this server does not resume streams (resume_window_seconds is 0)");
     }
-    PERSONA_ASSIGN_OR_RETURN(engine::SessionCheckpoint checkpoint,
-                             tokens->Open(config.resume().token(), digest, absl::Now()));
+    PERSONA_ASSIGN_OR_RETURN(ResumedStream resumed, tokens->Open(config.resume().token(), digest, absl::Now()));
+    engine::SessionCheckpoint& checkpoint = resumed.checkpoint;
+    stream_id = resumed.stream_id;
     const uint64_t wanted = config.resume().next_frame_index();
     if (wanted < static_cast<uint64_t>(checkpoint.next_frame)) {
       return absl::InvalidArgumentError(absl::StrCat(
           "resume.next_frame_index ", wanted, " is before the token's frame ", checkpoint.next_frame,
           ": the frames between were sent before the token; resume with the latest token received"));
     }
+    // Past the next window's frames the client would have had a later token.
+    const uint64_t latest = static_cast<uint64_t>(checkpoint.next_frame + options.profile.plan.hop_frames);
+    if (wanted > latest) {
+      return absl::InvalidArgumentError(absl::StrCat("resume.next_frame_index ", wanted,
+                                                     " is past the frames sent before the next token (at most ",
+                                                     latest, "); resume with the latest token received"));
+    }
     first_frame = static_cast<int64_t>(wanted);
     options.seed = checkpoint.seed;
     options.resume = std::move(checkpoint);
   }
   options.checkpoints = tokens != nullptr;
+  if (tokens != nullptr && stream_id.empty()) stream_id = NewSessionId();
   {
     absl::MutexLock lock(&mu_);
     configured_ = true;
     config_digest_ = digest;
+    stream_id_ = stream_id;
     sample_rate_hz_ = options.audio.sample_rate_hz;
     first_frame_to_send_ = first_frame;
+  }
+  if (tokens != nullptr && context_->resumable_streams != nullptr) {
+    // The call this one resumes, if still open here, gives up its session
+    // (and slot) first.
+    auto self = std::dynamic_pointer_cast<Supersedable>(shared_from_this());
+    if (auto previous = context_->resumable_streams->Register(stream_id, self)) previous->Supersede();
   }
   const bool resumed = options.resume.has_value();
   PERSONA_RETURN_IF_ERROR(OpenSession(std::move(options), config.options().output(), first_frame));
   if (resumed && context_->metrics != nullptr) context_->metrics->OnStreamResumed();
   return absl::OkStatus();
+}
+
+StreamGesturesStream::~StreamGesturesStream() {
+  if (context_->resumable_streams == nullptr) return;
+  std::string id;
+  {
+    absl::MutexLock lock(&mu_);
+    id = stream_id_;
+  }
+  if (!id.empty()) context_->resumable_streams->Unregister(id, this);
+}
+
+void StreamGesturesStream::Supersede() {
+  Fail(absl::AbortedError("the stream continued on a new connection (resumed with its token)"));
 }
 
 void StreamGesturesStream::OnFrameBatch(const std::vector<engine::OutputFrame>& frames) {
@@ -60,18 +91,19 @@ void StreamGesturesStream::OnFrameBatch(const std::vector<engine::OutputFrame>& 
 }
 
 void StreamGesturesStream::OnCheckpoint(const engine::SessionCheckpoint& checkpoint) {
-  std::string digest;
+  std::string digest, stream_id;
   int rate;
   {
     absl::MutexLock lock(&mu_);
     digest = config_digest_;
+    stream_id = stream_id_;
     rate = sample_rate_hz_;
   }
   const ResumeTokens* tokens = context_->resume_tokens;
   if (tokens == nullptr) return;
   persona::v1::StreamGesturesResponse response;
   persona::v1::ResumePoint* point = response.mutable_resume();
-  point->set_token(tokens->Issue(checkpoint, digest, absl::Now()));
+  point->set_token(tokens->Issue(checkpoint, digest, stream_id, absl::Now()));
   point->set_next_frame_index(static_cast<uint64_t>(checkpoint.next_frame));
   point->set_audio_sample(static_cast<uint64_t>(engine::ReplayInputSample(checkpoint, rate)));
   point->set_words_from_seconds(engine::ReplayStartSeconds(checkpoint));

@@ -9,12 +9,17 @@
 namespace persona::server {
 
 class StreamGesturesStream
-    : public SessionStream<persona::v1::StreamGesturesRequest, persona::v1::StreamGesturesResponse> {
+    : public SessionStream<persona::v1::StreamGesturesRequest, persona::v1::StreamGesturesResponse>,
+      public Supersedable {
  public:
   StreamGesturesStream(grpc::ServerBidiReactor<persona::v1::StreamGesturesRequest,
                                                persona::v1::StreamGesturesResponse>* reactor,
                        grpc::CallbackServerContext* rpc_context, ServiceContext* context)
       : SessionStream(reactor, rpc_context, context, "StreamGestures") {}
+  ~StreamGesturesStream() override;
+
+  // Supersedable: the stream resumed on another call.
+  void Supersede() override;
 
  protected:
   absl::Status HandleRequest(const persona::v1::StreamGesturesRequest& request) override;
@@ -35,6 +40,7 @@ class StreamGesturesStream
   bool end_of_audio_ ABSL_GUARDED_BY(mu_) = false;
   // What resume points need: the config's digest and the audio's rate.
   std::string config_digest_ ABSL_GUARDED_BY(mu_);
+  std::string stream_id_ ABSL_GUARDED_BY(mu_);  // Kept across resumes.
   int sample_rate_hz_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t first_frame_to_send_ ABSL_GUARDED_BY(mu_) = 0;
 };

@@ -152,8 +152,8 @@ class StreamingFeatureExtractor {
   std::vector<float> SilenceFeaturesAt(int64_t t) const;
 
   // The state at the start of `frame` (see FeatureResumePoint).
-  // FAILED_PRECONDITION unless frame 0, or frames frame - 1 and frame are
-  // computed and frame - 1 and its last mel row are still retained.
+  // FAILED_PRECONDITION unless frame 0, or frame - 1 is computed and it and
+  // its last mel row are still retained.
   absl::StatusOr<FeatureResumePoint> ResumePointAt(int64_t frame) const;
 
   // The same for the 100 Hz log-mel rows (kNumMels values each).

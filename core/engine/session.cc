@@ -314,7 +314,7 @@ void Session::QueueCheckpointLocked(int64_t k) {
   // end of the audio.
   if (!point || closed_ || finaliser_.frames_emitted() != options_.profile.plan.FinalAfterWindow(k)) return;
   Outgoing out(Outgoing::kCheckpoint);
-  SessionCheckpoint& checkpoint = out.checkpoint;
+  SessionCheckpoint& checkpoint = out.checkpoint.emplace();
   checkpoint.seed = options_.seed;
   checkpoint.replay_window = k;
   checkpoint.next_frame = finaliser_.frames_emitted();
@@ -424,7 +424,7 @@ void Session::Deliver() {
         sink_->OnAudioCapacity();
         break;
       case Outgoing::kCheckpoint:
-        sink_->OnCheckpoint(item.checkpoint);
+        sink_->OnCheckpoint(*item.checkpoint);
         break;
     }
   }

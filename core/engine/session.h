@@ -94,7 +94,7 @@ class Session {
     std::vector<OutputFrame> frames;
     SessionSummary summary;
     absl::Status status;
-    SessionCheckpoint checkpoint;
+    std::optional<SessionCheckpoint> checkpoint;  // Only for kCheckpoint.
   };
 
   // Produces 16 kHz samples from the intake (under input_mu_, outside mu_)

@@ -268,10 +268,13 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
   for (int step = 0; step < max_steps; ++step) {
     for (int64_t b = 0; b < samples; ++b) {
       const DecodingOptions& p = batch.params[static_cast<size_t>(b)];
-      const bool running = step < p.steps;
+      // A window with every token locked (a resumed stream's replay) has
+      // nothing to decode and takes no pass.
+      const bool running = step < p.steps && free_counts[b] > 0;
       const int64_t count = running ? MaskedCount(step, p.steps, free_counts[b]) : 0;
       counts.push_back(count);
-      random_counts.push_back(static_cast<int64_t>(std::nearbyint(static_cast<double>(count) * p.remask_random)));
+      // In float32, as the training's masking (torch::round, half to even).
+      random_counts.push_back(static_cast<int64_t>(std::nearbyint(static_cast<float>(count) * p.remask_random)));
       const double t = p.steps <= 1 ? 0.0 : static_cast<double>(step) / (p.steps - 1);
       time_left.push_back(running ? static_cast<float>(1.0 - t) : 0.0f);
       if (running) active[static_cast<size_t>(step)].push_back(b);
@@ -290,6 +293,7 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
   }
 
   for (int step = 0; step < max_steps; ++step) {
+    if (active[static_cast<size_t>(step)].empty()) continue;  // Nothing left to decode.
     noise.Seek(2 * int64_t{step});
     auto is_mask = ChooseMask(scores.view({parts * samples, tokens}), step_counts[step], step_random_counts[step],
                               any_random, noise.NextUniformParts(parts, {tokens}).reshape({parts * samples, tokens}))

@@ -131,7 +131,7 @@ class ResumeTest : public ::testing::Test {
     ASSERT_TRUE(testing::WriteRandomModelDirectory(testing::SmallTestConfig(), 5, dir).ok());
     const std::string key_file = dir + "/resume.key";
     ASSERT_TRUE(WriteStringToFile(key_file, "0123456789abcdef0123456789abcdef-shared").ok());
-    for (int replica = 0; replica < 3; ++replica) {
+    for (int replica = 0; replica < kReplicas; ++replica) {
       auto model = model::LoadGestureModel(dir, {});
       ASSERT_TRUE(model.ok()) << model.status();
       ServerOptions options;
@@ -139,9 +139,11 @@ class ResumeTest : public ::testing::Test {
       options.port = 0;
       options.metrics_port = replica == 1 ? 0 : -1;
       options.idle_timeout_seconds = 10;
-      // Replicas 0 and 1 share a key; replica 2 resumes nothing.
-      if (replica < 2) options.resume_key_file = key_file;
+      // Replicas 0, 1 and 3 share a key; replica 2 resumes nothing; replica
+      // 3 holds one session at a time.
+      if (replica != 2) options.resume_key_file = key_file;
       if (replica == 2) options.resume_window_seconds = 0;
+      if (replica == 3) options.max_sessions = 1;
       auto app = ServerApp::Start(options, *std::move(model));
       ASSERT_TRUE(app.ok()) << app.status();
       apps_[replica] = app->release();
@@ -167,10 +169,11 @@ class ResumeTest : public ::testing::Test {
     return at == std::string::npos ? -1 : std::stod(response->substr(at + name.size()));
   }
 
-  static ServerApp* apps_[3];
+  static constexpr int kReplicas = 4;
+  static ServerApp* apps_[kReplicas];
 };
 
-ServerApp* ResumeTest::apps_[3] = {nullptr, nullptr, nullptr};
+ServerApp* ResumeTest::apps_[kReplicas] = {nullptr, nullptr, nullptr, nullptr};
 
 TEST_F(ResumeTest, ADroppedStreamContinuesOnAnotherReplicaWithTheFramesItWouldHaveHad) {
   const std::string pcm = TestPcm(10.0);
@@ -246,6 +249,41 @@ TEST_F(ResumeTest, ATokenThatCannotResumeGetsAClearError) {
   const Received resumed = Stream(*Stub(1), ResumeConfig(config, dropped), replay);
   ASSERT_TRUE(resumed.status.ok()) << resumed.status.error_message();
   EXPECT_EQ(dropped.frames.size() + resumed.frames.size(), 240u);
+}
+
+// A connection that dropped without the server noticing still holds its
+// session (and, on a full replica, the last slot): the resume ends it.
+TEST_F(ResumeTest, AResumeEndsTheCallItReplacesAndTakesItsSlot) {
+  const std::string pcm = TestPcm(8.0);
+  const persona::v1::SessionConfig config = Config(persona::v1::PROFILE_LOW_LATENCY);
+  auto full_replica = Stub(3);  // max_sessions 1
+  grpc::ClientContext stale_context;
+  auto stale = full_replica->StreamGestures(&stale_context);
+  StreamGesturesRequest first;
+  *first.mutable_config() = config;
+  ASSERT_TRUE(stale->Write(first));
+  // Five of the eight seconds, no end of audio: the session waits for more.
+  for (size_t offset = 0; offset < pcm.size() * 5 / 8; offset += 640) {
+    StreamGesturesRequest chunk;
+    chunk.mutable_audio()->set_data(pcm.substr(offset, 640));
+    ASSERT_TRUE(stale->Write(chunk));
+  }
+  Received before;
+  StreamGesturesResponse response;
+  while (before.resume_points.size() < 2 && stale->Read(&response)) {
+    for (const auto& frame : response.frames().frames()) before.frames.push_back(frame);
+    if (response.has_resume()) before.resume_points.push_back(response.resume());
+  }
+  ASSERT_EQ(before.resume_points.size(), 2u);
+  // The stale call neither sends nor cancels: as if its network had gone.
+  const Received resumed = Stream(*full_replica, ResumeConfig(config, before), ReplayedPcm(pcm, before));
+  ASSERT_TRUE(resumed.status.ok()) << resumed.status.error_message();
+  EXPECT_EQ(before.frames.size() + resumed.frames.size(), 240u);
+  while (stale->Read(&response)) {
+  }
+  const grpc::Status ended = stale->Finish();
+  EXPECT_EQ(ended.error_code(), grpc::StatusCode::ABORTED) << ended.error_message();
+  EXPECT_THAT(ended.error_message(), HasSubstr("continued on a new connection"));
 }
 
 }  // namespace

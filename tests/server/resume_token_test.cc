@@ -58,10 +58,12 @@ TEST(ResumeTokenTest, ACheckpointSurvivesTheRoundTripExactly) {
   const ResumeTokens tokens = Tokens();
   const std::string digest = SessionConfigDigest(SampleConfig());
   const engine::SessionCheckpoint original = SampleCheckpoint();
-  const std::string token = tokens.Issue(original, digest, kIssued);
+  const std::string token = tokens.Issue(original, digest, "stream-7", kIssued);
   EXPECT_LE(token.size(), 8u * 1024) << "tokens stay small";
-  auto opened = tokens.Open(token, digest, kIssued + absl::Seconds(29));
-  ASSERT_TRUE(opened.ok()) << opened.status();
+  auto resumed = tokens.Open(token, digest, kIssued + absl::Seconds(29));
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_EQ(resumed->stream_id, "stream-7");
+  const engine::SessionCheckpoint* opened = &resumed->checkpoint;
   EXPECT_EQ(opened->seed, original.seed);
   EXPECT_EQ(opened->replay_window, original.replay_window);
   EXPECT_EQ(opened->next_frame, original.next_frame);
@@ -80,15 +82,15 @@ TEST(ResumeTokenTest, ACheckpointSurvivesTheRoundTripExactly) {
   // Frame 0's resume point has no running maximum yet.
   engine::SessionCheckpoint first = original;
   first.features = audio::FeatureResumePoint{};
-  auto opened_first = tokens.Open(tokens.Issue(first, digest, kIssued), digest, kIssued);
+  auto opened_first = tokens.Open(tokens.Issue(first, digest, "stream-7", kIssued), digest, kIssued);
   ASSERT_TRUE(opened_first.ok());
-  EXPECT_EQ(opened_first->features.running_max_log10, -std::numeric_limits<float>::infinity());
+  EXPECT_EQ(opened_first->checkpoint.features.running_max_log10, -std::numeric_limits<float>::infinity());
 }
 
 TEST(ResumeTokenTest, AChangedByteAnywhereIsRefused) {
   const ResumeTokens tokens = Tokens();
   const std::string digest = SessionConfigDigest(SampleConfig());
-  const std::string token = tokens.Issue(SampleCheckpoint(), digest, kIssued);
+  const std::string token = tokens.Issue(SampleCheckpoint(), digest, "stream-7", kIssued);
   for (size_t i = 1; i < token.size(); i += std::max<size_t>(1, token.size() / 97)) {
     std::string forged = token;
     forged[i] = static_cast<char>(forged[i] ^ 0x20);
@@ -102,7 +104,7 @@ TEST(ResumeTokenTest, AChangedByteAnywhereIsRefused) {
 
 TEST(ResumeTokenTest, AnotherKeyModelStreamOrFormatIsRefusedWithItsReason) {
   const std::string digest = SessionConfigDigest(SampleConfig());
-  const std::string token = Tokens().Issue(SampleCheckpoint(), digest, kIssued);
+  const std::string token = Tokens().Issue(SampleCheckpoint(), digest, "stream-7", kIssued);
   EXPECT_THAT(Tokens(std::string(32, 'x')).Open(token, digest, kIssued),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("another server's key")));
   EXPECT_THAT(Tokens(std::string(32, 'k'), "model-b-fp32").Open(token, digest, kIssued),
@@ -120,7 +122,7 @@ TEST(ResumeTokenTest, AnotherKeyModelStreamOrFormatIsRefusedWithItsReason) {
 TEST(ResumeTokenTest, TokensExpireAndMustNotComeFromTheFuture) {
   const ResumeTokens tokens = Tokens();
   const std::string digest = SessionConfigDigest(SampleConfig());
-  const std::string token = tokens.Issue(SampleCheckpoint(), digest, kIssued);
+  const std::string token = tokens.Issue(SampleCheckpoint(), digest, "stream-7", kIssued);
   EXPECT_THAT(tokens.Open(token, digest, kIssued + absl::Seconds(31)),
               StatusIs(absl::StatusCode::kFailedPrecondition, HasSubstr("expired")));
   EXPECT_TRUE(tokens.Open(token, digest, kIssued - absl::Seconds(4)).ok()) << "a little clock skew is fine";
