@@ -106,11 +106,6 @@ class ResumableStreams {
     auto it = calls_.find(id);
     if (it != calls_.end() && it->second.raw == stream) calls_.erase(it);
   }
-  size_t size() const {
-    absl::MutexLock lock(&mu_);
-    return calls_.size();
-  }
-
  private:
   struct Entry {
     const Supersedable* raw = nullptr;

@@ -1,5 +1,6 @@
 #include "core/model/generation.h"
 
+#include "core/model/counter_noise.h"
 #include "core/model/nn/grouped.h"
 #include "core/motion/smplx_layout.h"
 
@@ -146,11 +147,6 @@ torch::Tensor ResembledSpeakers(nn::PersonaNet& net, const torch::Tensor& normal
 }
 
 torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
-                          double scale) {
-  return unconditional + scale * (conditional - unconditional);
-}
-
-torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
                           const torch::Tensor& scale) {
   const auto per_sample = PerSample(scale, conditional.dim());
   return torch::where(per_sample.eq(1.0f), conditional,
@@ -170,13 +166,6 @@ torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, cons
                             torch::cat({speaker_weights, speaker_weights}, 1), use_condition)
                     .to(torch::kFloat32);
   return GuidanceMix(logits.narrow(1, 0, samples), logits.narrow(1, samples, samples), scale);
-}
-
-torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
-                                  const torch::Tensor& speech, const torch::Tensor& speaker_weights, double scale) {
-  const auto per_sample = torch::full({ids.size(1)}, static_cast<float>(scale),
-                                      torch::TensorOptions().dtype(torch::kFloat32).device(ids.device()));
-  return GuidedContentLogits(cmt, ids, speech, speaker_weights, per_sample, scale == 1.0);
 }
 
 int64_t MaskedCount(int step, int steps, int64_t free_tokens) {
@@ -215,15 +204,6 @@ torch::Tensor SampleFromTopK(const torch::Tensor& logits, const torch::Tensor& k
   auto noise = GumbelFromUniform(uniform.transpose(2, 3));
   auto choice = (values / PerSample(temperature, 4) + noise).argmax(-1, /*keepdim=*/true);
   return indices.gather(-1, choice).squeeze(-1);
-}
-
-torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature,
-                             CounterNoise& noise_source) {
-  const int64_t samples = logits.size(1), kept = TopKKept(filter, logits.size(-1));
-  const auto options = torch::TensorOptions().device(logits.device());
-  return SampleFromTopK(logits, torch::full({samples}, kept, options.dtype(torch::kLong)),
-                        torch::full({samples}, std::max(temperature, 1e-10), options.dtype(torch::kFloat32)),
-                        TopKUniform(noise_source, logits.size(0), kept, logits.size(2)));
 }
 
 namespace {

@@ -20,7 +20,6 @@
 #include <memory>
 #include <vector>
 
-#include "core/model/counter_noise.h"
 #include "core/model/model_config.h"
 #include "core/model/nn/persona_net.h"
 
@@ -102,10 +101,6 @@ class WindowGenerator {
 
 // ---- Pieces, exposed for tests and training diagnostics.
 
-// uncond + scale * (cond - uncond).
-torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
-                          double scale);
-
 // Per sample: uncond + scale[b] * (cond - uncond), and exactly cond where
 // scale[b] is 1. conditional/unconditional (P, B, ...), scale (B) float.
 torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor& unconditional,
@@ -118,8 +113,6 @@ torch::Tensor GuidanceMix(const torch::Tensor& conditional, const torch::Tensor&
 torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
                                   const torch::Tensor& speech, const torch::Tensor& speaker_weights,
                                   const torch::Tensor& scale, bool every_scale_is_one);
-torch::Tensor GuidedContentLogits(const nn::GroupedContentTransformer& cmt, const torch::Tensor& ids,
-                                  const torch::Tensor& speech, const torch::Tensor& speaker_weights, double scale);
 
 // One-hot speaker weights (parts, B, num_speakers) float for speaker ids (B).
 torch::Tensor OneHotSpeakerWeights(const torch::Tensor& speaker, int64_t num_speakers, int64_t parts);
@@ -138,9 +131,6 @@ int64_t TopKKept(double filter, int64_t vocabulary);
 // (rank-major, so a sample's draw does not depend on K).
 torch::Tensor SampleFromTopK(const torch::Tensor& logits, const torch::Tensor& keep, const torch::Tensor& temperature,
                              const torch::Tensor& uniform);
-// The same for one filter and temperature for every sample, with the next
-// draw of `noise` (its B samples are the logits' B).
-torch::Tensor SampleFromTopK(const torch::Tensor& logits, double filter, double temperature, CounterNoise& noise);
 
 // With DecodingOptions::smoc_sampling, the codes each part's CMT may draw
 // (P, B, T', codes) bool: for the body parts the union of the SMoC regions

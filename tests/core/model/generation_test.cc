@@ -13,6 +13,7 @@
 
 #include "core/audio/features.h"
 #include "core/model/checkpoint.h"
+#include "core/model/counter_noise.h"
 #include "core/model/nn/grouped.h"
 #include "core/model/torch_gesture_model.h"
 #include "core/motion/body_parts.h"
@@ -270,7 +271,7 @@ TEST_F(GenerationTest, GuidanceEqualsUncondPlusScaleTimesDifference) {
   auto speaker = torch::tensor({0, 1, 0}, torch::kLong);
   auto weights = OneHotSpeakerWeights(speaker, c.num_speakers(), nn::kNumParts);
   // The logits decoding uses: one batched forward of both halves, mixed.
-  auto guided = GuidedContentLogits(grouped, ids, speech, weights, 4.0);
+  auto guided = GuidedContentLogits(grouped, ids, speech, weights, torch::full({3}, 4.0f), false);
   for (int part = 0; part < nn::kNumParts; ++part) {
     auto conditional = net_->cmt(part)(ids[part], speech, speaker, torch::ones({3}, torch::kBool));
     auto unconditional = net_->cmt(part)(ids[part], speech, speaker, torch::zeros({3}, torch::kBool));
@@ -278,10 +279,12 @@ TEST_F(GenerationTest, GuidanceEqualsUncondPlusScaleTimesDifference) {
         << "part " << part;
     EXPECT_FALSE(torch::allclose(conditional, unconditional)) << "the condition must matter";
   }
-  auto plain = GuidedContentLogits(grouped, ids, speech, weights, 1.0);
+  auto plain = GuidedContentLogits(grouped, ids, speech, weights, torch::ones({3}), true);
   EXPECT_TRUE(torch::allclose(plain[1], net_->cmt(1)(ids[1], speech, speaker, torch::ones({3}, torch::kBool)),
                               1e-4, 1e-5));
-  EXPECT_TRUE(GuidanceMix(torch::full({2}, 3.0), torch::full({2}, 1.0), 4.0).equal(torch::full({2}, 9.0)));
+  // Per sample; a scale of 1 gives the conditional logits exactly.
+  EXPECT_TRUE(GuidanceMix(torch::full({1, 2}, 3.0f), torch::full({1, 2}, 1.0f), torch::tensor({4.0f, 1.0f}))
+                  .equal(torch::tensor({{9.0f, 3.0f}})));
 }
 
 // Grouped execution (all parts in one batched pass) is an optimisation only:
@@ -342,24 +345,32 @@ TEST_F(GenerationTest, GroupedTransformersMatchThePerPartModules) {
   }
 }
 
-TEST(SampleFromTopKTest, DrawsOnlyFromTheTopTenthAndFollowsTheSeed) {
+TEST(SampleFromTopKTest, DrawsOnlyFromEachSamplesTopKAndFollowsTheSeed) {
   torch::manual_seed(4);
   auto logits = torch::randn({2, 3, 5, 40});
   const std::vector<uint64_t> seeds = {1, 2, 3};
-  CounterNoise noise(seeds, 201, torch::kCPU);
-  auto kth = std::get<0>(logits.topk(4, -1)).narrow(-1, 3, 1).squeeze(-1);  // ceil(0.1 x 40) = 4
+  // Samples 0 and 2 keep ceil(0.1 x 40) = 4 logits, sample 1 only its best.
+  const auto keep = torch::tensor({TopKKept(0.9, 40), int64_t{1}, TopKKept(0.9, 40)});
+  const auto temperature = torch::ones({3});
+  const auto draw = [&](CounterNoise& noise) {
+    return SampleFromTopK(logits, keep, temperature, noise.NextUniformParts(2, {4, 5}));
+  };
+  CounterNoise noise(seeds, 200, torch::kCPU);
+  auto kth = std::get<0>(logits.topk(4, -1)).narrow(-1, 3, 1).squeeze(-1);
+  const auto best = logits.argmax(-1);
   std::set<int64_t> seen;
-  for (int draw = 0; draw < 200; ++draw) {
-    auto tokens = SampleFromTopK(logits, 0.9, 1.0, noise);
+  for (int step = 0; step < 200; ++step) {
+    auto tokens = draw(noise);
     auto chosen = logits.gather(-1, tokens.unsqueeze(-1)).squeeze(-1);
     ASSERT_TRUE(chosen.ge(kth).all().item<bool>()) << "a token outside the top 4";
+    ASSERT_TRUE(tokens.select(1, 1).equal(best.select(1, 1))) << "sample 1 keeps one logit";
     seen.insert(tokens[0][0][0].item<int64_t>());
   }
   EXPECT_GT(seen.size(), 1u) << "it samples, not argmax";
   CounterNoise again(seeds, 1, torch::kCPU), fresh(seeds, 1, torch::kCPU), other({4, 5, 6}, 1, torch::kCPU);
-  const auto drawn = SampleFromTopK(logits, 0.9, 1.0, again);
-  EXPECT_TRUE(drawn.equal(SampleFromTopK(logits, 0.9, 1.0, fresh))) << "the same seeds drew other tokens";
-  EXPECT_FALSE(drawn.equal(SampleFromTopK(logits, 0.9, 1.0, other))) << "other seeds drew the same 30 tokens";
+  const auto drawn = draw(again);
+  EXPECT_TRUE(drawn.equal(draw(fresh))) << "the same seeds drew other tokens";
+  EXPECT_FALSE(drawn.equal(draw(other))) << "other seeds drew the same tokens";
 }
 
 TEST(SemanticScoreTest, IsZeroForUniformAndOneForCertain) {
