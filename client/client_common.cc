@@ -27,7 +27,7 @@ ABSL_FLAG(std::string, style, "",
 ABSL_FLAG(std::string, style_upper, "", "Part-wise style: the upper body's own reference (.npz or .bvh)");
 ABSL_FLAG(std::string, style_hands, "", "Part-wise style: the hands' own reference (.npz or .bvh)");
 ABSL_FLAG(std::string, style_lower, "", "Part-wise style: the lower body's own reference (.npz or .bvh)");
-ABSL_FLAG(std::string, profile, "quality", "quality or low_latency");
+ABSL_FLAG(std::string, profile, "quality", "quality, low_latency or live");
 ABSL_FLAG(uint64_t, seed, 0, "Generation seed");
 ABSL_FLAG(std::string, rotation, "axis_angle", "Rotation format of streamed frames: axis_angle or rot6d");
 ABSL_FLAG(bool, omit_face, false, "Ask for frames without jaw, eyes and expressions");
@@ -132,8 +132,11 @@ absl::Status FillGenerationOptions(persona::v1::GenerationOptions* options) {
     options->set_profile(persona::v1::PROFILE_QUALITY);
   } else if (profile == "low_latency") {
     options->set_profile(persona::v1::PROFILE_LOW_LATENCY);
+  } else if (profile == "live") {
+    options->set_profile(persona::v1::PROFILE_LIVE);
   } else {
-    return absl::InvalidArgumentError(absl::StrCat("--profile must be quality or low_latency, got '", profile, "'"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--profile must be quality, low_latency or live, got '", profile, "'"));
   }
   options->set_seed(absl::GetFlag(FLAGS_seed));
   const std::string rotation = absl::GetFlag(FLAGS_rotation);

@@ -50,16 +50,20 @@ if [[ "$what" == all || "$what" == sessions ]]; then
   # Concurrent real-time-paced sessions through the engine (small config).
   bench --sessions=48 --sweep --profile=quality --config=small --threads=2 --blas_threads=1 --seconds=20
   bench --sessions=16 --sweep --profile=low_latency --config=small --threads=2 --blas_threads=1 --seconds=20
+  # The live profile as meeting clients send: 20 ms chunks.
+  bench --sessions=16 --sweep --profile=live --config=small --threads=2 --blas_threads=1 --seconds=20 --chunk_ms=20
   bench --sessions=1 --profile=quality --config=small --threads=2 --blas_threads=1 --seconds=20
 
   # End to end: the server on its default model, the client streaming the
   # sample utterance at real-time pace, once per profile.
   log="$out/server.log"
   start_local_server "$bin" "$log"
-  for profile in quality low_latency; do
-    echo "bench: persona-client stream --profile=$profile" >&2
+  for profile in quality low_latency live; do
+    chunk_ms=100
+    [[ "$profile" == live ]] && chunk_ms=20
+    echo "bench: persona-client stream --profile=$profile --chunk_ms=$chunk_ms" >&2
     "$bin/persona-client" stream --server="127.0.0.1:$port" --audio="$root/models/samples/sample_utterance.flac" \
-      --out="$out/stream_$profile.npz" --profile="$profile" --json 2>>"$out/bench.log" |
+      --out="$out/stream_$profile.npz" --profile="$profile" --chunk_ms="$chunk_ms" --json 2>>"$out/bench.log" |
       tail -n 1 | sed "s/^{/{\"bench\":\"client_stream\",\"profile\":\"$profile\",/" >>"$results"
   done
   stop_local_server

@@ -24,6 +24,8 @@ persona::v1::Profile ToProto(engine::ProfileKind kind) {
       return persona::v1::PROFILE_QUALITY;
     case engine::ProfileKind::kLowLatency:
       return persona::v1::PROFILE_LOW_LATENCY;
+    case engine::ProfileKind::kLive:
+      return persona::v1::PROFILE_LIVE;
   }
   return persona::v1::PROFILE_UNSPECIFIED;
 }
@@ -214,6 +216,8 @@ absl::Status ApplyGenerationOptions(const persona::v1::GenerationOptions& proto,
     options->profile = engine.Profile(engine::ProfileKind::kQuality);
   } else if (proto.profile() == persona::v1::PROFILE_LOW_LATENCY) {
     options->profile = engine.Profile(engine::ProfileKind::kLowLatency);
+  } else if (proto.profile() == persona::v1::PROFILE_LIVE) {
+    options->profile = engine.Profile(engine::ProfileKind::kLive);
   } else {
     return absl::InvalidArgumentError(absl::StrCat("unknown profile ", proto.profile()));
   }

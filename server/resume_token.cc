@@ -52,6 +52,7 @@ persona::internal::ResumeState ToProto(const engine::SessionCheckpoint& checkpoi
   state.set_silent_run(assembler.silent_run);
   state.set_idle_weight(assembler.idle_weight);
   state.mutable_smoothed()->Add(assembler.smoothed.begin(), assembler.smoothed.end());
+  state.mutable_handover_history()->Add(checkpoint.handover_history.begin(), checkpoint.handover_history.end());
   state.set_first_frame_latency_seconds(checkpoint.first_frame_latency_seconds);
   return state;
 }
@@ -79,6 +80,7 @@ absl::StatusOr<engine::SessionCheckpoint> FromProto(const persona::internal::Res
   assembler.silent_run = state.silent_run();
   assembler.idle_weight = state.idle_weight();
   assembler.smoothed.assign(state.smoothed().begin(), state.smoothed().end());
+  checkpoint.handover_history.assign(state.handover_history().begin(), state.handover_history().end());
   checkpoint.first_frame_latency_seconds = state.first_frame_latency_seconds();
   return checkpoint;
 }

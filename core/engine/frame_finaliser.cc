@@ -1,5 +1,6 @@
 #include "core/engine/frame_finaliser.h"
 
+#include <algorithm>
 #include <utility>
 
 #include "core/audio/features.h"
@@ -10,17 +11,36 @@ namespace persona::engine {
 
 FrameFinaliser::FrameFinaliser(const WindowPlan& plan, std::vector<float> rest_pose)
     : plan_(plan),
-      overlap_add_(plan, motion::kFrameFeatureDims),
+      overlap_add_(plan, motion::kFrameFeatureDims, motion::kFaceOffset),
       assembler_(PostprocessOptions{}, std::move(rest_pose)) {}
 
-absl::Status FrameFinaliser::Resume(int64_t next_window, int64_t next_frame, const FrameAssemblerState& assembler) {
+absl::Status FrameFinaliser::Resume(int64_t next_window, int64_t next_frame, const FrameAssemblerState& assembler,
+                                    absl::Span<const float> handover_history) {
   PERSONA_RETURN_IF_ERROR(assembler_.Restore(assembler));
-  overlap_add_ = OverlapAdd(plan_, motion::kFrameFeatureDims, next_window, next_frame);
+  if (handover_history.size() % motion::kFrameFeatureDims != 0 ||
+      handover_history.size() > 2 * static_cast<size_t>(motion::kFrameFeatureDims)) {
+    return absl::InvalidArgumentError("handover history must be at most two whole frames");
+  }
+  overlap_add_ = OverlapAdd(plan_, motion::kFrameFeatureDims, motion::kFaceOffset, next_window, next_frame,
+                            handover_history);
   return absl::OkStatus();
 }
 
 void FrameFinaliser::AddWindow(int64_t k, absl::Span<const float> motion_features) {
-  overlap_add_.AddWindow(k, motion_features);
+  const int delay = plan_.body_delay_frames;
+  if (delay == 0) {
+    overlap_add_.AddWindow(k, motion_features);
+    return;
+  }
+  // Frame i takes its body from frame i - delay (the window's first frame
+  // for the first `delay`, which never contribute) and keeps its own face.
+  constexpr int kDims = motion::kFrameFeatureDims, kBody = motion::kFaceOffset;
+  delayed_.assign(motion_features.begin(), motion_features.end());
+  for (int i = 0; i < plan_.window_frames; ++i) {
+    const float* body = motion_features.data() + std::max(0, i - delay) * kDims;
+    std::copy(body, body + kBody, delayed_.begin() + static_cast<size_t>(i) * kDims);
+  }
+  overlap_add_.AddWindow(k, delayed_);
 }
 
 std::vector<OutputFrame> FrameFinaliser::PopFinal(int64_t limit, bool end_of_stream,
@@ -40,13 +60,14 @@ std::vector<OutputFrame> FrameFinaliser::PopFinal(int64_t limit, bool end_of_str
 }
 
 void FrameFinaliser::Clear() {
-  overlap_add_ = OverlapAdd(plan_, motion::kFrameFeatureDims);
+  overlap_add_ = OverlapAdd(plan_, motion::kFrameFeatureDims, motion::kFaceOffset);
   std::vector<float>().swap(scratch_);
+  std::vector<float>().swap(delayed_);
 }
 
 size_t FrameFinaliser::RetainedBytes() const {
   return overlap_add_.retained_frames() * motion::kFrameFeatureDims * sizeof(double) +
-         scratch_.capacity() * sizeof(float);
+         (scratch_.capacity() + delayed_.capacity()) * sizeof(float);
 }
 
 }  // namespace persona::engine

@@ -29,9 +29,13 @@ class FrameFinaliser {
 
   // Continues a stream (SessionCheckpoint) on a finaliser nothing was added
   // to yet: frames below `next_frame` were delivered, the next window added
-  // is `next_window`, and post-processing goes on from `assembler`.
-  absl::Status Resume(int64_t next_window, int64_t next_frame, const FrameAssemblerState& assembler);
+  // is `next_window`, post-processing goes on from `assembler`, and a
+  // handover offset from `handover_history` (handover_history()).
+  absl::Status Resume(int64_t next_window, int64_t next_frame, const FrameAssemblerState& assembler,
+                      absl::Span<const float> handover_history);
   FrameAssemblerState assembler_state() const { return assembler_.state(); }
+  // The last final frames a handover offset continues (empty without one).
+  std::vector<float> handover_history() const { return overlap_add_.handover_history(); }
 
   // Window k's decoded motion features (window_frames x kFrameFeatureDims);
   // windows in order 0, 1, 2, ...
@@ -52,6 +56,7 @@ class FrameFinaliser {
   OverlapAdd overlap_add_;
   FrameAssembler assembler_;
   std::vector<float> scratch_;
+  std::vector<float> delayed_;  // A window with its body delayed (WindowPlan::body_delay_frames).
 };
 
 }  // namespace persona::engine

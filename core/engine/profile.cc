@@ -1,5 +1,7 @@
 #include "core/engine/profile.h"
 
+#include <algorithm>
+
 #include "absl/strings/str_cat.h"
 
 namespace persona::engine {
@@ -27,15 +29,17 @@ absl::string_view ProfileName(ProfileKind kind) {
       return "quality";
     case ProfileKind::kLowLatency:
       return "low_latency";
+    case ProfileKind::kLive:
+      return "live";
   }
   return "unknown";
 }
 
 absl::StatusOr<ProfileKind> ParseProfileKind(absl::string_view name) {
-  for (ProfileKind kind : {ProfileKind::kQuality, ProfileKind::kLowLatency}) {
+  for (ProfileKind kind : {ProfileKind::kQuality, ProfileKind::kLowLatency, ProfileKind::kLive}) {
     if (name == ProfileName(kind)) return kind;
   }
-  return absl::InvalidArgumentError(absl::StrCat("unknown profile '", name, "' (quality or low_latency)"));
+  return absl::InvalidArgumentError(absl::StrCat("unknown profile '", name, "' (quality, low_latency or live)"));
 }
 
 StreamProfile QualityProfile(const model::ModelConfig& config) {
@@ -50,12 +54,33 @@ StreamProfile LowLatencyProfile(const model::ModelConfig& config) {
   return profile;
 }
 
+StreamProfile LiveProfile(const model::ModelConfig& config) {
+  // One token a hop at any window size; every other token is locked.
+  WindowPlan plan = LivePlan();
+  plan.window_frames = config.window_frames;
+  plan.downsample = config.downsample_factor();
+  plan.hop_frames = plan.downsample;
+  plan.preroll_frames = plan.window_frames - plan.hop_frames;
+  plan.body_delay_frames = std::min(plan.body_delay_frames, plan.window_frames - plan.hop_frames - 2);
+  StreamProfile profile{ProfileKind::kLive, plan, config.generation};
+  profile.decoding.steps = 1;
+  return profile;
+}
+
 std::vector<StreamProfile> BuiltInProfiles(const model::ModelConfig& config) {
-  return {QualityProfile(config), LowLatencyProfile(config)};
+  return {QualityProfile(config), LowLatencyProfile(config), LiveProfile(config)};
 }
 
 StreamProfile BuiltInProfile(const model::ModelConfig& config, ProfileKind kind) {
-  return kind == ProfileKind::kLowLatency ? LowLatencyProfile(config) : QualityProfile(config);
+  switch (kind) {
+    case ProfileKind::kLowLatency:
+      return LowLatencyProfile(config);
+    case ProfileKind::kLive:
+      return LiveProfile(config);
+    case ProfileKind::kQuality:
+      break;
+  }
+  return QualityProfile(config);
 }
 
 }  // namespace persona::engine

@@ -4,6 +4,10 @@
 //   low_latency  for live meetings: hop 16 frames (4 new tokens), 28 locked
 //                tokens, 4 decoding steps, a 12-frame crossfade; a frame is
 //                final about 0.93 s after its audio plus compute.
+//   live         for meetings that need the avatar to move with the voice:
+//                hop 4 frames (one new token), 31 locked tokens, one
+//                decoding step, no crossfade (a handover offset instead);
+//                a frame waits at most 0.13 s for its audio plus compute.
 // Value type; thread-safe.
 #ifndef PERSONA_CORE_ENGINE_PROFILE_H_
 #define PERSONA_CORE_ENGINE_PROFILE_H_
@@ -20,9 +24,10 @@
 namespace persona::engine {
 
 // The built-in profiles; the RPC's Profile enum maps onto these one to one.
-enum class ProfileKind { kQuality, kLowLatency };
+enum class ProfileKind { kQuality, kLowLatency, kLive };
 
-// "quality" or "low_latency": the name in flags, logs and metric labels.
+// "quality", "low_latency" or "live": the name in flags, logs and metric
+// labels.
 absl::string_view ProfileName(ProfileKind kind);
 // The kind `name` names; INVALID_ARGUMENT listing the names otherwise.
 absl::StatusOr<ProfileKind> ParseProfileKind(absl::string_view name);
@@ -37,8 +42,9 @@ struct StreamProfile {
 
 StreamProfile QualityProfile(const model::ModelConfig& config);
 StreamProfile LowLatencyProfile(const model::ModelConfig& config);
+StreamProfile LiveProfile(const model::ModelConfig& config);
 StreamProfile BuiltInProfile(const model::ModelConfig& config, ProfileKind kind);
-// Both, quality first.
+// All three, in ProfileKind order.
 std::vector<StreamProfile> BuiltInProfiles(const model::ModelConfig& config);
 
 }  // namespace persona::engine

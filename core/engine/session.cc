@@ -71,7 +71,7 @@ absl::Status Session::Start(std::weak_ptr<Session> self) {
   self_ = std::move(self);
   if (options_.resume) {
     PERSONA_RETURN_IF_ERROR(finaliser_.Resume(options_.resume->replay_window, options_.resume->next_frame,
-                                              options_.resume->assembler));
+                                              options_.resume->assembler, options_.resume->handover_history));
     first_frame_latency_ = options_.resume->first_frame_latency_seconds;
   }
   if (!options_.style_references.empty()) {
@@ -313,6 +313,10 @@ void Session::QueueCheckpointLocked(int64_t k) {
   // None once the stream is complete, or while its last frames wait for the
   // end of the audio.
   if (!point || closed_ || finaliser_.frames_emitted() != options_.profile.plan.FinalAfterWindow(k)) return;
+  // About one a second at most: the live profile's windows come 7.5 a
+  // second, and a resume replays at most one more second of audio.
+  const int64_t every = std::max(1, motion::kFrameRateHz / options_.profile.plan.hop_frames);
+  if (k % every != 0) return;
   Outgoing out(Outgoing::kCheckpoint);
   SessionCheckpoint& checkpoint = out.checkpoint.emplace();
   checkpoint.seed = options_.seed;
@@ -322,6 +326,7 @@ void Session::QueueCheckpointLocked(int64_t k) {
   checkpoint.style_tokens = scheduler_.previous_style_tokens();
   checkpoint.features = *std::move(point);
   checkpoint.assembler = finaliser_.assembler_state();
+  checkpoint.handover_history = finaliser_.handover_history();
   checkpoint.first_frame_latency_seconds = first_frame_latency_;
   outbox_.push_back(std::move(out));
 }

@@ -50,6 +50,12 @@ absl::Status ValidateCheckpoint(const SessionCheckpoint& checkpoint, const Windo
   if (checkpoint.assembler.smoothed.size() != static_cast<size_t>(motion::kFrameFeatureDims)) {
     return absl::InvalidArgumentError("checkpoint post-processing state has the wrong size");
   }
+  const size_t history = plan.handover_decay_frames > 0 ? 2 * static_cast<size_t>(motion::kFrameFeatureDims) : 0;
+  if (checkpoint.handover_history.size() != history) {
+    return absl::InvalidArgumentError(absl::StrCat("checkpoint handover history holds ",
+                                                   checkpoint.handover_history.size(), " values; this profile needs ",
+                                                   history));
+  }
   return absl::OkStatus();
 }
 

@@ -3,8 +3,9 @@
 // the same model (the server signs it into a resume token, server/
 // resume_token.h; docs/api.md, "Resuming a stream").
 //
-// A Session takes one after every decoded window j (FrameSink::OnCheckpoint,
-// right after that window's final frames). A session opened from it decodes
+// A Session takes one after decoded windows j, about one a second (every
+// window of the quality and low-latency profiles, every 7th of the live one;
+// FrameSink::OnCheckpoint, right after that window's final frames). A session opened from it decodes
 // window j again with every content and style token locked to the ones it
 // had: a window's motion is a function of its tokens and its audio, so this
 // rebuilds exactly the overlap-add state the frames from next_frame on were
@@ -52,6 +53,10 @@ struct SessionCheckpoint {
   audio::FeatureResumePoint features;
   // The post-processing filters after frame next_frame - 1.
   FrameAssemblerState assembler;
+  // The final frames before next_frame that a handover offset continues
+  // (FrameFinaliser::handover_history: two frames of kFrameFeatureDims,
+  // oldest first; empty for plans without one).
+  std::vector<float> handover_history;
   // Carried for the stream's summary: the first frame came before the drop.
   double first_frame_latency_seconds = 0;
 };

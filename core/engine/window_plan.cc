@@ -24,6 +24,18 @@ absl::Status WindowPlan::Validate() const {
   if (preroll_frames < 0 || preroll_frames > window_frames - hop_frames) {
     return fail("preroll_frames must be in [0, window_frames - hop_frames]");
   }
+  if (!(handover_decay_frames >= 0)) return fail("handover_decay_frames must be >= 0");
+  if (handover_decay_frames > 0 && (crossfade_frames != 0 || window_frames - hop_frames < 2)) {
+    // The offset is taken from the two frames before the new ones, which
+    // the new window must cover, and it replaces the crossfade.
+    return fail("a handover offset needs crossfade_frames 0 and window_frames - hop_frames >= 2");
+  }
+  // The delayed body frames, and the two before them a handover offset
+  // reads, must lie inside the window.
+  if (body_delay_frames < 0 ||
+      (body_delay_frames > 0 && body_delay_frames > window_frames - hop_frames - crossfade_frames - 2)) {
+    return fail("body_delay_frames must be in [0, window_frames - hop_frames - crossfade_frames - 2]");
+  }
   return absl::OkStatus();
 }
 
@@ -59,6 +71,21 @@ double WindowPlan::AlgorithmicLatencySeconds() const {
 WindowPlan QualityPlan() { return WindowPlan{128, 96, 32, 0, 4}; }
 
 WindowPlan LowLatencyPlan() { return WindowPlan{128, 16, 12, 112, 4}; }
+
+// The body 12 frames (0.4 s) behind the face, and tau 2 frames: the
+// offset is 41 % of its start after a hop (4 frames), 9 % after two. On the
+// held-out tails a delay of 8 frames left joins at 1.24x (12: 1.07, 16:
+// 1.07; tau 4: 1.06); docs/performance.md, "The live profile".
+WindowPlan LivePlan() {
+  WindowPlan plan{128, 4, 0, 124, 4, 2.0};
+  plan.body_delay_frames = 12;
+  return plan;
+}
+
+double HandoverOffset(double d0, double v0, double decay_frames, int64_t n) {
+  const double x = static_cast<double>(n);
+  return (d0 + (v0 + d0 / decay_frames) * x) * std::exp(-x / decay_frames);
+}
 
 double ShiftedHann(int64_t n, int64_t length) {
   return 0.5 * (1.0 - std::cos(2.0 * M_PI * static_cast<double>(n + 1) / static_cast<double>(length + 1)));

@@ -19,6 +19,23 @@
 // window's version of them (a 4-frame crossfade showed as a lurch every
 // hop: acceleration in the band 1.6-1.9x elsewhere; 12 frames: 1.03-1.06,
 // docs/training.md "Smooth motion").
+// The live profile takes the low-latency layout to one new token a window
+// (S = 4, 31 locked tokens, no crossfade): a frame is final as soon as the
+// window that decodes it is, so it waits for at most a hop of audio. The
+// face runs ahead of the body: the motion decoder sees about 13 tokens on
+// each side, and a window's last frames, decoded without right context,
+// move little and twitch (upper-body jitter 20 against the capture's 9), so
+// a live frame takes its face from the window's end and its body from
+// body_delay_frames earlier, where the window has that much right context:
+// the lips follow the voice within the hop, the gestures trail it by the
+// delay. Without a crossfade the body's handover is smoothed by an offset
+// instead (handover_decay_frames > 0; the speech-driven face needs none, and
+// an offset there blurred the lips): the new window's frames are shifted so that
+// position and velocity continue the frames already final, and the shift
+// decays to zero as a critically damped spring, d(n) = (d0 + (v0 + d0 / tau)
+// n) exp(-n / tau), n frames after the last final frame. That costs no
+// latency, and the output follows the new window's motion within a few tau
+// (game engines call it inertialisation).
 //
 // Value type; thread-safe.
 #ifndef PERSONA_CORE_ENGINE_WINDOW_PLAN_H_
@@ -37,6 +54,11 @@ struct WindowPlan {
   int crossfade_frames = 32;   // X, at most W - S
   int preroll_frames = 0;      // P: silence frames before the audio
   int downsample = 4;          // Motion frames per content token
+  // tau of the handover offset, in frames (0: none). Needs crossfade 0.
+  double handover_decay_frames = 0;
+  // How far the body features trail the face's: frame t's body is the
+  // window's frame t - body_delay_frames (0: the same frame).
+  int body_delay_frames = 0;
 
   absl::Status Validate() const;
 
@@ -56,13 +78,19 @@ struct WindowPlan {
   double Envelope(int64_t k, int64_t t) const;
   // The longest a frame waits for audio before it is final: from the frame's
   // own time to the end of the window that finalises it, in seconds at
-  // 30 fps (quality 4.27 s, low-latency 0.93 s), before compute time.
+  // 30 fps (quality 4.27 s, low-latency 0.93 s, live 0.13 s), before compute
+  // time.
   double AlgorithmicLatencySeconds() const;
 };
 
-// The two built-in plans.
+// The built-in plans.
 WindowPlan QualityPlan();
 WindowPlan LowLatencyPlan();
+WindowPlan LivePlan();
+
+// The handover offset n frames after the last final frame (n >= 1), for an
+// offset d0 and velocity offset v0 at that frame (n = 0).
+double HandoverOffset(double d0, double v0, double decay_frames, int64_t n);
 
 // Shifted Hann h(n) = 0.5 (1 - cos(2 pi (n + 1) / (L + 1))), n in [0, L):
 // strictly positive, so the normalised blend never divides by zero.

@@ -139,7 +139,8 @@ class Evaluator {
     // Systems: reconstruction, generation runs per profile, baselines.
     SystemMetrics truth_metrics, reconstruction, mean_pose;
     std::vector<SystemMetrics> replays(kReplayOffsets);  // [0] is the baseline.
-    std::vector<SystemMetrics> generation(options_.generation_runs), low_latency(options_.generation_runs);
+    std::vector<SystemMetrics> generation(options_.generation_runs), low_latency(options_.generation_runs),
+        live(options_.generation_runs);
     L1Diversity truth_diversity;
     double truth_bc_sum = 0, truth_bc_weight = 0;
     for (Sequence& sequence : sequences_) {
@@ -160,7 +161,8 @@ class Evaluator {
       for (int k = 0; k < kReplayOffsets; ++k) {
         Score(sequence, Encode(sequence, Replay(sequence, k)), &replays[k]);
       }
-      for (auto [profile, systems] : {std::pair{&quality_profile_, &generation}, std::pair{&low_latency_profile_, &low_latency}}) {
+      for (auto [profile, systems] : {std::pair{&quality_profile_, &generation},
+                                      std::pair{&low_latency_profile_, &low_latency}, std::pair{&live_profile_, &live}}) {
         PERSONA_ASSIGN_OR_RETURN(std::vector<motion::MotionClip> runs,
                                  GenerateRuns(sequence, *profile, sequence.audio, sequence.words));
         PERSONA_RETURN_IF_ERROR(WriteGenerated(sequence, std::string(profile->name()), runs.front()));
@@ -191,7 +193,8 @@ class Evaluator {
     report_.rows.push_back(truth);
     PERSONA_ASSIGN_OR_RETURN(EvalRow rec_row, Summarise(kReconstructionRow, {&reconstruction}, truth_latents, truth_bc));
     report_.rows.push_back(rec_row);
-    for (auto [name, systems] : {std::pair{kGenerationRow, &generation}, std::pair{kLowLatencyRow, &low_latency}}) {
+    for (auto [name, systems] : {std::pair{kGenerationRow, &generation}, std::pair{kLowLatencyRow, &low_latency},
+                                 std::pair{kLiveRow, &live}}) {
       std::vector<const SystemMetrics*> runs;
       for (const SystemMetrics& g : *systems) runs.push_back(&g);
       PERSONA_ASSIGN_OR_RETURN(EvalRow gen_row, Summarise(name, runs, truth_latents, truth_bc));
@@ -256,7 +259,8 @@ class Evaluator {
     PERSONA_ASSIGN_OR_RETURN(engine_, engine::Engine::Create(std::move(served), engine_options, nullptr));
     quality_profile_ = engine_->Profile(engine::ProfileKind::kQuality);
     low_latency_profile_ = engine_->Profile(engine::ProfileKind::kLowLatency);
-    for (engine::StreamProfile* profile : {&quality_profile_, &low_latency_profile_}) {
+    live_profile_ = engine_->Profile(engine::ProfileKind::kLive);
+    for (engine::StreamProfile* profile : {&quality_profile_, &low_latency_profile_, &live_profile_}) {
       PERSONA_RETURN_IF_ERROR(model::ApplyDecodingOverrides(options_.decoding_overrides, &profile->decoding));
     }
     const model::ModelConfig config = net_->config();
@@ -635,14 +639,23 @@ class Evaluator {
     return absl::OkStatus();
   }
 
-  // Frames where window k >= 1 of `plan` hands over: the kJoinBandFrames
-  // frames after its locked prefix, or, with `crossfade`, its crossfade.
-  std::vector<uint8_t> JoinBand(const engine::WindowPlan& plan, bool crossfade, int frames) const {
+  // Frames where window k >= 1 of `profile` hands over: quality, the
+  // kJoinBandFrames frames after its locked prefix; low latency, its
+  // crossfade; live, the two frames whose acceleration spans the first new
+  // frame (one before it and itself).
+  std::vector<uint8_t> JoinBand(const engine::StreamProfile& profile, int frames) const {
+    const engine::WindowPlan& plan = profile.plan;
     std::vector<uint8_t> band(frames, 0);
     for (int64_t k = 1; plan.WindowStart(k) < frames; ++k) {
       const int64_t prefix_end = plan.WindowStart(k) + static_cast<int64_t>(plan.locked_prefix_tokens()) * plan.downsample;
-      const int64_t begin = crossfade ? plan.ContributionBegin(k) : prefix_end;
-      const int64_t end = crossfade ? plan.ContributionBegin(k) + plan.crossfade_frames : prefix_end + kJoinBandFrames;
+      int64_t begin = prefix_end, end = prefix_end + kJoinBandFrames;
+      if (profile.kind == engine::ProfileKind::kLowLatency) {
+        begin = plan.ContributionBegin(k);
+        end = begin + plan.crossfade_frames;
+      } else if (profile.kind == engine::ProfileKind::kLive) {
+        begin = plan.ContributionBegin(k) - 1;
+        end = begin + 2;
+      }
       for (int64_t t = std::max<int64_t>(begin, 0); t < std::min<int64_t>(end, frames); ++t) band[t] = 1;
     }
     return band;
@@ -666,10 +679,11 @@ class Evaluator {
     m["wrist_3_8hz"].push_back(OrUndefined(WristBandPowerShare(positions, frames, motion::kFrameRateHz)));
     m["join_quality"].push_back(OrUndefined(BandAccelerationRatio(positions, frames, UpperJoints(),
                                                                   motion::kFrameRateHz,
-                                                                  JoinBand(quality_profile_.plan, false, frames), 0, frames)));
+                                                                  JoinBand(quality_profile_, frames), 0, frames)));
     m["join_low_latency"].push_back(OrUndefined(BandAccelerationRatio(
-        positions, frames, UpperJoints(), motion::kFrameRateHz, JoinBand(low_latency_profile_.plan, true, frames),
-        0, frames)));
+        positions, frames, UpperJoints(), motion::kFrameRateHz, JoinBand(low_latency_profile_, frames), 0, frames)));
+    m["join_live"].push_back(OrUndefined(BandAccelerationRatio(positions, frames, UpperJoints(), motion::kFrameRateHz,
+                                                               JoinBand(live_profile_, frames), 0, frames)));
     const std::vector<uint8_t> silence = LongSilenceFrames(sequence.rms, kSilenceRms, kLongSilenceFrames, kSettleFrames);
     const double speech_speed = MeanJointSpeed(positions, frames, UpperJoints(), motion::kFrameRateHz,
                                                SpeechFrames(sequence.rms, kSilenceRms));
@@ -1324,7 +1338,7 @@ class Evaluator {
   PersonaNet net_{nullptr};
   PersonaNet fgd_net_{nullptr};  // FGD's encoder: net_ unless fgd_model_dir names another.
   std::unique_ptr<engine::Engine> engine_;
-  engine::StreamProfile quality_profile_, low_latency_profile_;
+  engine::StreamProfile quality_profile_, low_latency_profile_, live_profile_;
   std::optional<MouthReadout> mouth_readout_;
   model::DecodingOptions decoding_;  // The model's, with the overrides applied.
   std::optional<motion::Normalizer> normalizer_;
@@ -1360,7 +1374,7 @@ const std::vector<std::string>& PartFgdNames() {
 const std::vector<std::string>& ListeningMetricNames() {
   static const std::vector<std::string>* const names = new std::vector<std::string>{
       "jaw_rms_r",        "mouth_r",          "beat_gain",           "jitter_upper",          "jitter_hands",
-      "jitter_lower",     "wrist_3_8hz",      "join_quality",        "join_low_latency",      "silence_speed_ratio",
+      "jitter_lower",     "wrist_3_8hz",      "join_quality",        "join_low_latency",      "join_live", "silence_speed_ratio",
       "silence10_speed_ratio", "silence10_jaw_ratio"};
   return *names;
 }
@@ -1439,9 +1453,10 @@ std::string EvalReport::Markdown() const {
                   "read-out of the RMS from the expressions and jaw (least squares on the real training frames) "
                   "with the RMS; beat_gain: BC minus the mean BC over circular onset shifts of 1 s or more; "
                   "jitter_*: mean |acceleration| / mean speed of the part's joints (1/s); wrist_3_8hz: share of "
-                  "the wrists' velocity power in 3-8 Hz; join_quality / join_low_latency: upper-body |acceleration| "
-                  "on the frames where the profile's windows hand over (quality: the 8 frames after each locked "
-                  "prefix; low_latency: each crossfade) over that elsewhere; silence_speed_ratio: upper-body speed "
+                  "the wrists' velocity power in 3-8 Hz; join_quality / join_low_latency / join_live: upper-body "
+                  "|acceleration| on the frames where the profile's windows hand over (quality: the 8 frames after "
+                  "each locked prefix; low_latency: each crossfade; live: the frame before each hop's first and "
+                  "that one) over that elsewhere; silence_speed_ratio: upper-body speed "
                   "in silences of at least 1 s (from 0.5 s in) over that in speech; silence10_*: the sequence's "
                   "audio with 10 s of digital silence inserted at its middle, upper-body (jaw) speed in seconds "
                   "2-10 of it over that in speech. Generation: ± is the std over runs.\n\n");

@@ -5,7 +5,7 @@
 //   * generation through the serving engine (a Session per run, as a
 //     client's stream: the quality profile's W 128, S 96, 8-token locked
 //     prefix and Hann overlap-add, then post-processing; and the
-//     low_latency profile), several seeded runs: FGD on the RVQ-VAE
+//     low_latency and live profiles), several seeded runs: FGD on the RVQ-VAE
 //     encoder's concatenated part latents, BC, L1 diversity, JRMSE against
 //     the truth;
 //   * for every row the listening measures (lip sync, beat alignment gain,
@@ -70,7 +70,7 @@ bool HigherIsBetter(const std::string& metric);
 
 // The listening measures (listening_metrics.h; docs/training.md), in table
 // order: jaw_rms_r, mouth_r, beat_gain, jitter_upper, jitter_hands,
-// jitter_lower, wrist_3_8hz, join_quality, join_low_latency,
+// jitter_lower, wrist_3_8hz, join_quality, join_low_latency, join_live,
 // silence_speed_ratio (long silences inside the clips, where there are
 // any), silence10_speed_ratio and silence10_jaw_ratio (generation only: the
 // clip's audio with 10 s of digital silence inserted at its middle).
@@ -158,6 +158,7 @@ inline constexpr char kGroundTruthRow[] = "ground truth";
 inline constexpr char kReconstructionRow[] = "RVQ-VAE reconstruction";
 inline constexpr char kGenerationRow[] = "generation";  // The quality profile.
 inline constexpr char kLowLatencyRow[] = "generation, low_latency profile";
+inline constexpr char kLiveRow[] = "generation, live profile";
 inline constexpr char kMeanPoseRow[] = "baseline: mean pose";
 inline constexpr char kReplayRow[] = "baseline: training clip replay";
 // Not a baseline: the replay from kReplayOffsets evenly spaced start frames

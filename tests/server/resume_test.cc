@@ -179,7 +179,8 @@ TEST_F(ResumeTest, ADroppedStreamContinuesOnAnotherReplicaWithTheFramesItWouldHa
   const std::string pcm = TestPcm(10.0);
   const size_t total_frames = 300;
   auto first_replica = Stub(0), second_replica = Stub(1);
-  for (persona::v1::Profile profile : {persona::v1::PROFILE_QUALITY, persona::v1::PROFILE_LOW_LATENCY}) {
+  for (persona::v1::Profile profile :
+       {persona::v1::PROFILE_QUALITY, persona::v1::PROFILE_LOW_LATENCY, persona::v1::PROFILE_LIVE}) {
     SCOPED_TRACE(persona::v1::Profile_Name(profile));
     const persona::v1::SessionConfig config = Config(profile);
     const Received reference = Stream(*first_replica, config, pcm);

@@ -145,6 +145,10 @@ absl::StatusOr<std::vector<model::WindowResult>> FakeGestureModel::GenerateWindo
     result.motion_features.reserve(static_cast<size_t>(frames) * motion::kFrameFeatureDims);
     for (int t = 0; t < frames; ++t) {
       FrameFor(request.audio_features.data() + t * audio::kFrameFeatureDims, options_.jitter, &row);
+      if (options_.window_bias != 0) {
+        const float bias = options_.window_bias * (static_cast<float>(request.seed % 9) / 4.0f - 1.0f);
+        for (int d = 0; d < motion::PartDims(motion::BodyPart::kUpper); ++d) row[d] += bias;
+      }
       result.motion_features.insert(result.motion_features.end(), row.begin(), row.end());
     }
     for (int part = 0; part < motion::kNumBodyParts; ++part) {

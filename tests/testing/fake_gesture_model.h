@@ -8,7 +8,9 @@
 // agree and overlap-add is invisible, which lets tests check alignment.
 // Content tokens echo the locked prefix, then (hash of the token's audio)
 // mod codes; style tokens likewise echo their locked prefix, then follow
-// from the content token. With jitter, motion gets per-frame pseudo-random noise.
+// from the content token. With jitter, motion gets per-frame pseudo-random noise;
+// with window_bias, each window's body rotations a constant offset that
+// follows from its seed, so overlapping windows disagree.
 //
 // Thread-safe (the engine calls from its worker; tests read the log).
 #ifndef PERSONA_TESTS_TESTING_FAKE_GESTURE_MODEL_H_
@@ -32,6 +34,7 @@ class FakeGestureModel : public model::GestureModel {
   struct Options {
     absl::Duration latency_per_call = absl::ZeroDuration();  // Sleep per GenerateWindows.
     float jitter = 0.0f;  // Amplitude of per-frame noise on the body rotations.
+    float window_bias = 0.0f;  // Largest per-window offset of the upper body's features.
     int num_speakers = 2;
     bool record_calls = true;  // Keep every request in log() (off for long streams).
     // A style encoding's Finish waits until this is notified (when set):

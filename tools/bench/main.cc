@@ -3,7 +3,7 @@
 //   persona-bench [--config=small|paper] [--batch=B] [--threads=T] [--json]
 //       generates windows with random weights; reports compute per second of
 //       motion for the whole model and per component.
-//   persona-bench --sessions=N [--profile=quality|low_latency] [--model=DIR]
+//   persona-bench --sessions=N [--profile=quality|low_latency|live] [--model=DIR]
 //       runs N concurrent real-time-paced sessions through the engine.
 #include <cstdio>
 #include <cstdlib>
@@ -28,8 +28,9 @@ ABSL_FLAG(int, locked_tokens, 0, "Locked prefix tokens per window (0 = first win
 ABSL_FLAG(bool, json, false, "Print the figures as one JSON object on the last line");
 ABSL_FLAG(std::string, trace, "", "Model benchmark: write a Chrome trace of the measured calls");
 ABSL_FLAG(int, sessions, 0, "Run N concurrent real-time-paced sessions through the engine");
+ABSL_FLAG(int, chunk_ms, 100, "Sessions benchmark: audio per push, in milliseconds");
 ABSL_FLAG(bool, sweep, false, "With --sessions: try 1, 2, 4, ... up to N and report the largest real-time N");
-ABSL_FLAG(std::string, profile, "quality", "Sessions benchmark profile: quality or low_latency");
+ABSL_FLAG(std::string, profile, "quality", "Sessions benchmark profile: quality, low_latency or live");
 ABSL_FLAG(std::string, model, "", "Sessions benchmark model directory (empty: random weights of --config)");
 ABSL_FLAG(std::string, audio, "", "Sessions benchmark audio (empty: models/samples/sample_utterance.flac)");
 ABSL_FLAG(double, seconds, 20, "Audio per session in the sessions benchmark");
@@ -47,6 +48,7 @@ int main(int argc, char** argv) {
     persona::bench::SessionsBenchOptions sessions;
     sessions.sessions = absl::GetFlag(FLAGS_sessions);
     sessions.sweep = absl::GetFlag(FLAGS_sweep);
+    sessions.chunk_ms = absl::GetFlag(FLAGS_chunk_ms);
     sessions.profile = absl::GetFlag(FLAGS_profile);
     sessions.model_dir = absl::GetFlag(FLAGS_model);
     sessions.preset = absl::GetFlag(FLAGS_config);

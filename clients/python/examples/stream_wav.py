@@ -20,7 +20,7 @@ def main():
     parser.add_argument("--out", required=True, help="the BEAT2 npz to write")
     parser.add_argument("--speaker", default="", help="speaker id; the model's default when empty")
     parser.add_argument("--style", help="a style reference: BEAT2 .npz or .bvh")
-    parser.add_argument("--profile", default="quality", choices=["quality", "low_latency"])
+    parser.add_argument("--profile", default="quality", choices=["quality", "low_latency", "live"])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--fast", action="store_true", help="send the audio as fast as the server takes it")
     parser.add_argument("--generate", action="store_true", help="one Generate call instead of a stream")

@@ -19,7 +19,7 @@ from persona.v1 import gesture_service_pb2 as pb
 from persona.v1 import gesture_service_pb2_grpc as pb_grpc
 
 _UPLOAD_CHUNK_BYTES = 512 << 10
-_PROFILES = {"quality": pb.PROFILE_QUALITY, "low_latency": pb.PROFILE_LOW_LATENCY}
+_PROFILES = {"quality": pb.PROFILE_QUALITY, "low_latency": pb.PROFILE_LOW_LATENCY, "live": pb.PROFILE_LIVE}
 _PARTS = {"upper": pb.BODY_PART_UPPER, "hands": pb.BODY_PART_HANDS, "lower": pb.BODY_PART_LOWER}
 _PART_NAMES = {value: name for name, value in _PARTS.items()}
 _HEALTH_STATUS = {0: "UNKNOWN", 1: "SERVING", 2: "NOT_SERVING", 3: "SERVICE_UNKNOWN"}
@@ -117,7 +117,7 @@ def _style_reference(style):
 
 def _options(speaker_id, style, part_styles, profile, seed):
     if profile not in _PROFILES:
-        raise ValueError(f"unknown profile {profile!r} (quality or low_latency)")
+        raise ValueError(f"unknown profile {profile!r} (quality, low_latency or live)")
     options = pb.GenerationOptions(speaker_id=speaker_id, profile=_PROFILES[profile], seed=seed)
     if style is not None:
         options.style.CopyFrom(_style_reference(style))

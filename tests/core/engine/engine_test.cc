@@ -154,7 +154,7 @@ TEST(EngineTest, EveryThirtiethOfASecondYieldsExactlyOneFrame) {
   options.session.max_buffered_audio_seconds = 1e9;
   EngineHarness harness({}, options);
   std::mt19937 rng(3);
-  for (const std::string profile : {"quality", "low_latency"}) {
+  for (const std::string profile : {"quality", "low_latency", "live"}) {
     for (double seconds : {0.02, 0.1, 1.0, 4.2, 128 / 30.0, 4.3, 7.5, 10.0, 13.37}) {
       auto sink = std::make_shared<RecordingSink>();
       auto session = harness.engine->OpenSession(harness.Options(profile), sink);
@@ -182,7 +182,7 @@ TEST(EngineTest, EachFrameComesFromItsOwnAudio) {
   const std::vector<float> audio = TestAudio(12.3);
   auto offline = audio::ComputeFeatures(audio);
   ASSERT_TRUE(offline.ok());
-  for (const std::string profile : {"quality", "low_latency"}) {
+  for (const std::string profile : {"quality", "low_latency", "live"}) {
     auto sink = std::make_shared<RecordingSink>();
     auto session = harness.engine->OpenSession(harness.Options(profile), sink);
     ASSERT_TRUE(session.ok());
@@ -200,7 +200,7 @@ TEST(EngineTest, EachFrameComesFromItsOwnAudio) {
 
 TEST(EngineTest, WindowsLockThePreviousWindowsLastContentAndStyleTokens) {
   EngineHarness harness;
-  for (const std::string profile : {"quality", "low_latency"}) {
+  for (const std::string profile : {"quality", "low_latency", "live"}) {
     {
       absl::MutexLock lock(&harness.log->mu);
       harness.log->calls.clear();
@@ -948,8 +948,12 @@ void StreamFrom(Session& session, const std::vector<float>& samples, int64_t fir
 }
 
 TEST(EngineTest, AStreamResumedFromACheckpointContinuesWithTheFramesItWouldHaveHad) {
-  EngineHarness harness;
-  for (const std::string profile : {"quality", "low_latency"}) {
+  // Windows that disagree where they meet, so the resumed overlap-add and
+  // the live profile's handover offset have something to continue.
+  FakeGestureModel::Options fake;
+  fake.window_bias = 0.05f;
+  EngineHarness harness(fake);
+  for (const std::string profile : {"quality", "low_latency", "live"}) {
     for (int rate : {16000, 48000}) {
       SCOPED_TRACE(profile + " at " + std::to_string(rate) + " Hz");
       // Pauses long enough for the avatar to settle (the post-processing's

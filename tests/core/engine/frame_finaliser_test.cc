@@ -76,5 +76,37 @@ TEST(FrameFinaliserTest, HoldsAtMostAWindowAndClearFreesIt) {
   EXPECT_EQ(finaliser.RetainedBytes(), 0u);
 }
 
+// The live plan's face runs ahead of its body: frame t keeps its own
+// expressions and takes the body of frame t - body_delay_frames.
+TEST(FrameFinaliserTest, TheLivePlansBodyTrailsItsFaceByTheBodyDelay) {
+  const WindowPlan plan = LivePlan();
+  ASSERT_GT(plan.body_delay_frames, 0);
+  FrameFinaliser finaliser(plan, /*rest_pose=*/{});
+  // Every window agrees on every frame: the spine's x rotation and the
+  // first expression both tell the frame's index.
+  auto window = [&](int64_t k) {
+    std::vector<float> frames(static_cast<size_t>(plan.window_frames) * motion::kFrameFeatureDims);
+    for (int i = 0; i < plan.window_frames; ++i) {
+      const int64_t t = plan.WindowStart(k) + i;
+      std::vector<float> poses(motion::kPoseDims, 0.0f), expressions(motion::kNumExpressions, 0.0f);
+      poses[3 * 3] = 0.002f * static_cast<float>(t);  // Joint 3 (spine1), about x.
+      expressions[0] = 0.01f * static_cast<float>(t);
+      motion::PoseToFeatureFrame(poses.data(), expressions.data(), frames.data() + i * motion::kFrameFeatureDims);
+    }
+    return frames;
+  };
+  std::vector<OutputFrame> out;
+  for (int64_t k = 0; k < 20; ++k) {
+    finaliser.AddWindow(k, window(k));
+    for (OutputFrame& frame : finaliser.PopFinal(kNoLimit, false, Speech)) out.push_back(std::move(frame));
+  }
+  ASSERT_EQ(static_cast<int64_t>(out.size()), plan.WindowEnd(19));
+  for (const OutputFrame& frame : out) {
+    const float t = static_cast<float>(frame.index);
+    EXPECT_NEAR(frame.expressions[0], 0.01f * t, 1e-5) << frame.index;
+    EXPECT_NEAR(frame.poses[3 * 3], 0.002f * (t - static_cast<float>(plan.body_delay_frames)), 1e-5) << frame.index;
+  }
+}
+
 }  // namespace
 }  // namespace persona::engine

@@ -75,7 +75,7 @@ void ExpectSameFrames(const std::vector<OutputFrame>& a, const std::vector<Outpu
 TEST(OfflineStreamTest, FramesEqualAClientsStreamOfTheSameAudio) {
   std::unique_ptr<Engine> engine = MakeEngine();
   const std::vector<float> audio = Tone(5.0, 200);
-  for (const std::string profile : {"quality", "low_latency"}) {
+  for (const std::string profile : {"quality", "low_latency", "live"}) {
     auto offline = RunOfflineStreams(*engine, {Stream(*engine, audio, profile, 7)});
     ASSERT_THAT(offline, IsOk());
     SessionOptions options;

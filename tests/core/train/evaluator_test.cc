@@ -77,15 +77,15 @@ TEST_F(EvaluatorTest, ReportsEveryRowAndMetricAgainstTheBaselines) {
   absl::StatusOr<EvalReport> report = RunEvaluation(Options(out));
   ASSERT_THAT(report, IsOk());
   EXPECT_EQ(report->sequences, 3);  // The test clip of each speaker.
-  ASSERT_EQ(report->rows.size(), 7u);
-  for (const char* name : {kGroundTruthRow, kReconstructionRow, kGenerationRow, kLowLatencyRow, kMeanPoseRow,
-                           kReplayRow, kReplayOffsetsRow}) {
+  ASSERT_EQ(report->rows.size(), 8u);
+  for (const char* name : {kGroundTruthRow, kReconstructionRow, kGenerationRow, kLowLatencyRow, kLiveRow,
+                           kMeanPoseRow, kReplayRow, kReplayOffsetsRow}) {
     ASSERT_NE(report->Row(name), nullptr) << name;
   }
   const EvalRow& truth = *report->Row(kGroundTruthRow);
   EXPECT_EQ(truth.metrics.at("fgd").mean, 0.0);
   EXPECT_TRUE(truth.metrics.at("l1div").available);
-  for (const char* name : {kReconstructionRow, kGenerationRow, kLowLatencyRow, kMeanPoseRow, kReplayRow}) {
+  for (const char* name : {kReconstructionRow, kGenerationRow, kLowLatencyRow, kLiveRow, kMeanPoseRow, kReplayRow}) {
     const EvalRow& row = *report->Row(name);
     for (const char* metric : {"jrmse_upper", "jrmse_hands", "jrmse_lower", "jrmse_face", "jrmse", "fgd", "l1div"}) {
       ASSERT_TRUE(row.metrics.at(metric).available) << name << " " << metric;
@@ -106,15 +106,15 @@ TEST_F(EvaluatorTest, ReportsEveryRowAndMetricAgainstTheBaselines) {
   // The listening measures: overall and per held-out clip for every row;
   // motion measures for what moves, the silence case for generation only.
   ASSERT_EQ(report->sequence_names.size(), 3u);
-  for (const char* name : {kGroundTruthRow, kGenerationRow, kLowLatencyRow, kReplayRow}) {
+  for (const char* name : {kGroundTruthRow, kGenerationRow, kLowLatencyRow, kLiveRow, kReplayRow}) {
     const EvalRow& row = *report->Row(name);
     ASSERT_EQ(row.listening_by_sequence.size(), 3u) << name;
-    for (const char* metric : {"jitter_upper", "wrist_3_8hz", "join_quality", "join_low_latency"}) {
+    for (const char* metric : {"jitter_upper", "wrist_3_8hz", "join_quality", "join_low_latency", "join_live"}) {
       ASSERT_TRUE(row.listening.at(metric).available) << name << " " << metric;
       EXPECT_GT(row.listening.at(metric).mean, 0.0) << name << " " << metric;
     }
   }
-  for (const char* name : {kGenerationRow, kLowLatencyRow}) {
+  for (const char* name : {kGenerationRow, kLowLatencyRow, kLiveRow}) {
     const MetricValue& silence = report->Row(name)->listening.at("silence10_speed_ratio");
     ASSERT_TRUE(silence.available) << name;
     EXPECT_LT(silence.mean, 1.0) << name << ": the avatar settles in 10 s of silence";
@@ -124,6 +124,7 @@ TEST_F(EvaluatorTest, ReportsEveryRowAndMetricAgainstTheBaselines) {
   EXPECT_THAT(report->Markdown(), HasSubstr("Listening measures, all held-out sequences"));
   for (const std::string& clip : report->sequence_names) {
     EXPECT_TRUE(fs::exists(out + "/generated/" + clip + "_quality.npz")) << clip;
+    EXPECT_TRUE(fs::exists(out + "/generated/" + clip + "_live.npz")) << clip;
     EXPECT_TRUE(fs::exists(out + "/generated/" + clip + "_reconstruction.npz")) << clip;
   }
   for (const char* file : {"eval.md", "eval.csv", "eval.json"}) EXPECT_TRUE(fs::exists(out + "/" + file)) << file;
