@@ -32,6 +32,9 @@ if [[ "$what" == all || "$what" == model ]]; then
   bench --config=small --threads=1 --blas_threads=1 --windows=9
   bench --config=small --threads=1 --blas_threads=1 --batch=8 --windows=5
   bench --config=small --threads=2 --blas_threads=1 --batch=16 --windows=5
+  # A live-profile window (31 locked tokens, one step), alone and 8 at once.
+  bench --config=small --threads=2 --blas_threads=1 --windows=20 --locked_tokens=31 --steps=1
+  bench --config=small --threads=2 --blas_threads=1 --windows=10 --locked_tokens=31 --steps=1 --batch=8
   # Paper config on both cores, fp32 and bf16, first window and a
   # window with the 8-token locked prefix.
   bench --config=paper --threads=2 --blas_threads=1 --windows=5

@@ -2,6 +2,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "core/engine/session_checkpoint.h"
 #include "core/util/status_macros.h"
 
 namespace persona::server {
@@ -26,8 +27,10 @@ absl::Status StreamGesturesStream::Configure(const persona::v1::SessionConfig& c
           "resume.next_frame_index ", wanted, " is before the token's frame ", checkpoint.next_frame,
           ": the frames between were sent before the token; resume with the latest token received"));
     }
-    // Past the next window's frames the client would have had a later token.
-    const uint64_t latest = static_cast<uint64_t>(checkpoint.next_frame + options.profile.plan.hop_frames);
+    // Past the windows before the next checkpoint the client would have had
+    // a later token.
+    const uint64_t latest = static_cast<uint64_t>(
+        checkpoint.next_frame + engine::CheckpointIntervalWindows(options.profile.plan) * options.profile.plan.hop_frames);
     if (wanted > latest) {
       return absl::InvalidArgumentError(absl::StrCat("resume.next_frame_index ", wanted,
                                                      " is past the frames sent before the next token (at most ",

@@ -313,10 +313,7 @@ void Session::QueueCheckpointLocked(int64_t k) {
   // None once the stream is complete, or while its last frames wait for the
   // end of the audio.
   if (!point || closed_ || finaliser_.frames_emitted() != options_.profile.plan.FinalAfterWindow(k)) return;
-  // About one a second at most: the live profile's windows come 7.5 a
-  // second, and a resume replays at most one more second of audio.
-  const int64_t every = std::max(1, motion::kFrameRateHz / options_.profile.plan.hop_frames);
-  if (k % every != 0) return;
+  if (k % CheckpointIntervalWindows(options_.profile.plan) != 0) return;
   Outgoing out(Outgoing::kCheckpoint);
   SessionCheckpoint& checkpoint = out.checkpoint.emplace();
   checkpoint.seed = options_.seed;

@@ -59,6 +59,10 @@ absl::Status ValidateCheckpoint(const SessionCheckpoint& checkpoint, const Windo
   return absl::OkStatus();
 }
 
+int64_t CheckpointIntervalWindows(const WindowPlan& plan) {
+  return std::max(1, motion::kFrameRateHz / plan.hop_frames);
+}
+
 double ReplayMarginSeconds() { return 0.05; }
 
 int64_t ReplayInputSample(const SessionCheckpoint& checkpoint, int sample_rate_hz) {

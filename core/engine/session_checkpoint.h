@@ -68,6 +68,13 @@ struct SessionCheckpoint {
 absl::Status ValidateCheckpoint(const SessionCheckpoint& checkpoint, const WindowPlan& plan,
                                 const model::ModelConfig& config);
 
+// A session takes a checkpoint after every this many windows (k a multiple
+// of it): about one a second at most, since the live profile's windows come
+// 7.5 a second and a resume replays at most one more second of audio. A
+// client holding the latest checkpoint has received at most this many hops
+// of frames past its next_frame.
+int64_t CheckpointIntervalWindows(const WindowPlan& plan);
+
 // Where a resampled stream's replay starts before the features need it: the
 // resampler's start-up transient dies out within it.
 double ReplayMarginSeconds();

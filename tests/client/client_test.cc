@@ -156,27 +156,30 @@ TEST_F(ClientTest, StreamHonoursSeedAndOutputOptions) {
 // server's resampler.
 TEST_F(ClientTest, AStreamWhoseConnectionIsCutResumesWithEveryFrameOnce) {
   const std::string wav = WriteAudio("talk.wav", 9.0, 44100, 2);
-  testing::CommandResult whole =
-      Client({"stream", "--audio=" + wav, "--out=" + dir_ + "/whole.npz", "--as_fast_as_possible", "--seed=4",
-              "--profile=low_latency"});
-  ASSERT_EQ(whole.exit_code, 0) << whole.stderr_text;
-  testing::CommandResult cut =
-      Client({"stream", "--audio=" + wav, "--out=" + dir_ + "/cut.npz", "--as_fast_as_possible", "--seed=4",
-              "--profile=low_latency", "--drop_after_frames=100", "--json"});
-  ASSERT_EQ(cut.exit_code, 0) << cut.stderr_text;
-  EXPECT_THAT(cut.stderr_text, HasSubstr("connection lost"));
-  EXPECT_THAT(cut.stderr_text, HasSubstr("resumed after 1 dropped connection"));
-  EXPECT_EQ(LastJsonLine(cut.stdout_text)["reconnects"], 1);
-  absl::StatusOr<motion::MotionClip> a = motion::ReadBeat2Npz(dir_ + "/whole.npz");
-  absl::StatusOr<motion::MotionClip> b = motion::ReadBeat2Npz(dir_ + "/cut.npz");
-  ASSERT_TRUE(a.ok() && b.ok());
-  ASSERT_EQ(b->num_frames, 270);
-  ASSERT_EQ(a->poses.size(), b->poses.size());
-  double max_difference = 0;
-  for (size_t i = 0; i < a->poses.size(); ++i) {
-    max_difference = std::max(max_difference, static_cast<double>(std::abs(a->poses[i] - b->poses[i])));
+  for (const std::string profile : {"low_latency", "live"}) {
+    SCOPED_TRACE(profile);
+    testing::CommandResult whole =
+        Client({"stream", "--audio=" + wav, "--out=" + dir_ + "/whole.npz", "--as_fast_as_possible", "--seed=4",
+                "--profile=" + profile});
+    ASSERT_EQ(whole.exit_code, 0) << whole.stderr_text;
+    testing::CommandResult cut =
+        Client({"stream", "--audio=" + wav, "--out=" + dir_ + "/cut.npz", "--as_fast_as_possible", "--seed=4",
+                "--profile=" + profile, "--drop_after_frames=100", "--json"});
+    ASSERT_EQ(cut.exit_code, 0) << cut.stderr_text;
+    EXPECT_THAT(cut.stderr_text, HasSubstr("connection lost"));
+    EXPECT_THAT(cut.stderr_text, HasSubstr("resumed after 1 dropped connection"));
+    EXPECT_EQ(LastJsonLine(cut.stdout_text)["reconnects"], 1);
+    absl::StatusOr<motion::MotionClip> a = motion::ReadBeat2Npz(dir_ + "/whole.npz");
+    absl::StatusOr<motion::MotionClip> b = motion::ReadBeat2Npz(dir_ + "/cut.npz");
+    ASSERT_TRUE(a.ok() && b.ok());
+    ASSERT_EQ(b->num_frames, 270);
+    ASSERT_EQ(a->poses.size(), b->poses.size());
+    double max_difference = 0;
+    for (size_t i = 0; i < a->poses.size(); ++i) {
+      max_difference = std::max(max_difference, static_cast<double>(std::abs(a->poses[i] - b->poses[i])));
+    }
+    EXPECT_LT(max_difference, 1e-3);
   }
-  EXPECT_LT(max_difference, 1e-3);
 }
 
 // A BVH reference and a part's own reference go from files to the server,

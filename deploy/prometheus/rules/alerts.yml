@@ -21,7 +21,8 @@ groups:
 
   - alert: PersonaLiveLagHigh
     # Live frames normally arrive about 4.3 s after their audio in the quality
-    # profile and about 1 s in low_latency; 8 s at p95 is lag piling up.
+    # profile, about 1 s in low_latency and 0.2 s in live; 8 s at p95 is lag
+    # piling up.
     expr: job:persona_audio_to_frame_lag_seconds:p95_rate5m > 8
     for: 5m
     labels:
