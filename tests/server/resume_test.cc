@@ -238,6 +238,12 @@ TEST_F(ResumeTest, ATokenThatCannotResumeGetsAClearError) {
   persona::v1::SessionConfig behind = ResumeConfig(config, dropped);
   behind.mutable_resume()->set_next_frame_index(dropped.resume_points.back().next_frame_index() - 1);
   cases.push_back({"frames missing", 1, behind, grpc::StatusCode::INVALID_ARGUMENT, "before the token's frame"});
+  // Low latency: a token every window (16 frames), so the client cannot have
+  // received more than one hop past the latest token's frame.
+  persona::v1::SessionConfig ahead = ResumeConfig(config, dropped);
+  ahead.mutable_resume()->set_next_frame_index(dropped.resume_points.back().next_frame_index() + 17);
+  cases.push_back({"frames past the next token", 1, ahead, grpc::StatusCode::INVALID_ARGUMENT,
+                   "is past the frames sent before the next token (at most"});
   cases.push_back({"resume off", 2, ResumeConfig(config, dropped), grpc::StatusCode::FAILED_PRECONDITION,
                    "does not resume streams"});
   for (const Case& c : cases) {
