@@ -6,6 +6,7 @@
 #include <cstdlib>
 
 #include "absl/flags/flag.h"
+#include "absl/strings/str_format.h"
 #include "client/client_common.h"
 #include "nlohmann/json.hpp"
 #include "proto/grpc/health/v1/health.grpc.pb.h"
@@ -68,9 +69,12 @@ int RunInfo() {
                 speaker.has_default_style() ? ", own style" : "");
   }
   for (const auto& profile : info.profiles()) {
-    std::printf("profile %s: window %u frames, hop %u, %u locked tokens, %u steps, algorithmic latency %.2f s\n",
+    std::printf("profile %s: window %u frames, hop %u, %u locked tokens, %u steps, algorithmic latency %.2f s%s\n",
                 profile.name().c_str(), profile.window_frames(), profile.hop_frames(),
-                profile.locked_prefix_tokens(), profile.decoding_steps(), profile.algorithmic_latency_seconds());
+                profile.locked_prefix_tokens(), profile.decoding_steps(), profile.algorithmic_latency_seconds(),
+                profile.body_delay_frames() > 0
+                    ? absl::StrFormat(", body %u frames behind the face", profile.body_delay_frames()).c_str()
+                    : "");
   }
   const auto& limits = info.limits();
   std::printf("limits: %u sessions, %u-byte chunks, %u..%u Hz, idle %.0f s, %.0f s per stream, %llu-byte uploads\n",

@@ -361,6 +361,7 @@ persona::v1::ModelInfo MakeModelInfo(const engine::Engine& engine, const ServerO
     p->set_locked_prefix_tokens(profile.plan.locked_prefix_tokens());
     p->set_decoding_steps(profile.decoding.steps);
     p->set_algorithmic_latency_seconds(profile.plan.AlgorithmicLatencySeconds());
+    p->set_body_delay_frames(static_cast<uint32_t>(profile.plan.body_delay_frames));
   }
   persona::v1::Limits* limits = info.mutable_limits();
   limits->set_max_sessions(options.max_sessions);

@@ -518,8 +518,17 @@ TEST_F(ServerIntegrationTest, ModelInfoAndHealthDescribeTheServer) {
   EXPECT_EQ(info.model_config(), "small");
   ASSERT_EQ(info.speakers_size(), 1);
   EXPECT_EQ(info.speakers(0).id(), "2");
-  ASSERT_EQ(info.profiles_size(), 2);
+  ASSERT_EQ(info.profiles_size(), 3);
   EXPECT_EQ(info.profiles(0).locked_prefix_tokens(), 8u);
+  EXPECT_EQ(info.profiles(0).body_delay_frames(), 0u);
+  const persona::v1::ProfileInfo& live = info.profiles(2);
+  EXPECT_EQ(live.profile(), persona::v1::PROFILE_LIVE);
+  EXPECT_EQ(live.name(), "live");
+  EXPECT_EQ(live.hop_frames(), 4u);
+  EXPECT_EQ(live.locked_prefix_tokens(), 31u);
+  EXPECT_EQ(live.decoding_steps(), 1u);
+  EXPECT_EQ(live.body_delay_frames(), 12u);
+  EXPECT_NEAR(live.algorithmic_latency_seconds(), 4 / 30.0, 1e-9);
   EXPECT_EQ(info.limits().max_chunk_bytes(), 64u << 10);
   auto health = grpc::health::v1::Health::NewStub(channel_);
   for (const char* service : {"", kReadinessService}) {
