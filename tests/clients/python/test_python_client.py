@@ -142,14 +142,17 @@ class PythonClientTest(unittest.TestCase):
 
     def test_a_cut_connection_resumes_the_same_session_without_a_gap_or_a_repeat(self):
         audio = speechlike(8.0)
-        whole = self.client.stream(audio, 16000, real_time=False, seed=6, profile="low_latency")
-        arrived = []
-        cut = self.client.stream(audio, 16000, real_time=False, seed=6, profile="low_latency",
-                                 drop_after_frames=60, on_frames=lambda frames: arrived.extend(f.index for f in frames))
-        self.assertEqual(cut.reconnects, 1)
-        self.assertEqual(arrived, list(range(240)))
-        np.testing.assert_allclose(cut.poses, whole.poses, atol=1e-5)
-        self.assertEqual(cut.summary.frames, 240)
+        for profile in ("low_latency", "live"):
+            with self.subTest(profile=profile):
+                whole = self.client.stream(audio, 16000, real_time=False, seed=6, profile=profile)
+                arrived = []
+                cut = self.client.stream(audio, 16000, real_time=False, seed=6, profile=profile,
+                                         drop_after_frames=60,
+                                         on_frames=lambda frames: arrived.extend(f.index for f in frames))
+                self.assertEqual(cut.reconnects, 1)
+                self.assertEqual(arrived, list(range(240)))
+                np.testing.assert_allclose(cut.poses, whole.poses, atol=1e-5)
+                self.assertEqual(cut.summary.frames, 240)
 
     def test_stream_file_paces_itself_in_real_time(self):
         path = os.path.join(self.dir, "talk.wav")
