@@ -265,15 +265,48 @@ void InferenceWorker::ServeStyle(Job job) {
   if (observer_ != nullptr) observer_->OnQueueDepth(depth);
 }
 
+void InferenceWorker::ServeLiveBetweenSteps() {
+  std::vector<Job> batch;
+  int depth = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    if (stopping_ || queue_.empty()) return;
+    auto head = NextLocked(absl::Now());
+    if (head->is_style || head->traffic != TrafficClass::kLive) return;
+    const BatchKey key(*head);
+    const int limit = BatchLimitLocked(key);
+    for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < limit;) {
+      if (key.Matches(*it)) {
+        batch.push_back(std::move(*it));
+        it = queue_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    depth = static_cast<int>(queue_.size());
+  }
+  if (observer_ != nullptr) observer_->OnQueueDepth(depth);
+  const absl::Time start = absl::Now();
+  RunWindows(std::move(batch));  // A live call: it pauses for nothing.
+  between_steps_seconds_ += absl::ToDoubleSeconds(absl::Now() - start);
+}
+
 void InferenceWorker::RunWindows(std::vector<Job> jobs) {
   const absl::Time start = absl::Now();
   std::vector<model::WindowRequest> requests;
   requests.reserve(jobs.size());
   for (Job& job : jobs) requests.push_back(std::move(job.request));
   model::BatchTimings timings;
-  auto results = model_->GenerateWindows(requests, &timings);
+  const bool batch_call = jobs.front().traffic == TrafficClass::kBatch;
+  if (batch_call) between_steps_seconds_ = 0;
+  auto results = model_->GenerateWindows(
+      requests, &timings,
+      batch_call ? model::GestureModel::BetweenSteps([this] { ServeLiveBetweenSteps(); })
+                 : model::GestureModel::BetweenSteps());
   const absl::Time end = absl::Now();
-  const double compute = absl::ToDoubleSeconds(end - start);
+  // The live calls served between this call's steps were charged by their
+  // own RunWindows; this call keeps only its own time.
+  const double compute = absl::ToDoubleSeconds(end - start) - (batch_call ? between_steps_seconds_ : 0.0);
   double audio_seconds = 0;
   for (const Job& job : jobs) audio_seconds += job.audio_seconds;
   load_.AddCall(jobs.front().traffic, end, compute, audio_seconds);  // A call serves one class.

@@ -4,9 +4,11 @@
 // bounded by max_batch_size and max_queue_delay. Live windows go first: the
 // next call serves the oldest live window (and the live windows batchable
 // with it) whenever one is queued, and batch (Generate) windows otherwise,
-// so a Generate job only ever delays a live stream by the one call it may
-// be in (live and batch windows never share a call, and while live streams
-// run a batch call holds max_batch_size_beside_live windows). Within a class,
+// so a Generate job only ever delays a live stream by one decoding step of
+// the call it may be in: a batch call serves the live windows that arrive
+// during it between its steps (GestureModel::GenerateWindows'
+// between_steps; live and batch windows never share a call, and while live
+// streams run a batch call holds max_batch_size_beside_live windows). Within a class,
 // arrival order: no session starves its class, since each session has at
 // most one window queued at a time. A batch window older than
 // max_batch_wait is served as if it were live, so batch work keeps moving
@@ -56,8 +58,9 @@ struct WorkerOptions {
   absl::Duration max_batch_wait = absl::Seconds(10);
   // While live streams are running (a live window queued in the last 5 s,
   // more than the quality profile's 3.2 s hop), batch calls take at most
-  // this many windows: a live window that arrives during a batch call waits
-  // for the whole call.
+  // this many windows: a batch call of one window runs on the worker's
+  // thread alone, so it can serve arriving live windows between its steps
+  // (a split call of several runs on the intra-op pool and cannot).
   int max_batch_size_beside_live = 1;
   // The window over which the worker's busy share is measured (admission).
   absl::Duration load_window = absl::Seconds(10);
@@ -144,6 +147,12 @@ class InferenceWorker {
   // slice of its encoding, after which it goes back to the end of the queue
   // unless done (or its owner was cancelled meanwhile).
   void ServeStyle(Job job);
+  // Runs a batch of window jobs through the model and calls them back; a
+  // batch call serves waiting live windows between its steps.
+  void RunWindows(std::vector<Job> jobs);
+  // Between a batch call's steps: the live windows queued now, batched as
+  // the main loop would (without waiting for more), run and called back.
+  void ServeLiveBetweenSteps();
   // The cached encoding of `job`'s references (its key computed on the
   // first call), or null.
   std::shared_ptr<const model::StyleCondition> CachedStyle(Job* job);
@@ -169,7 +178,6 @@ class InferenceWorker {
   // Windows one call of `key` may take (fewer for batch beside live), which
   // is also what waiting for a fuller batch waits for.
   int BatchLimitLocked(const BatchKey& key) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  void RunWindows(std::vector<Job> jobs);
 
   const std::unique_ptr<model::GestureModel> model_;
   const WorkerOptions options_;
@@ -190,6 +198,9 @@ class InferenceWorker {
     std::shared_ptr<const model::StyleCondition> style;
   };
   std::deque<CacheEntry> style_cache_;
+  // Worker thread only: model time spent on live calls between the steps of
+  // the batch call in progress (not the batch call's own).
+  double between_steps_seconds_ = 0;
 
   mutable absl::Mutex mu_;
   std::deque<Job> queue_ ABSL_GUARDED_BY(mu_);

@@ -274,6 +274,7 @@ torch::Tensor DecodeContent(const nn::GroupedContentTransformer& cmt, const Gene
 
   for (int step = 0; step < max_steps; ++step) {
     if (active[static_cast<size_t>(step)].empty()) continue;  // Nothing left to decode.
+    if (step > 0 && batch.between_steps) batch.between_steps();
     noise.Seek(2 * int64_t{step});
     auto is_mask = ChooseMask(scores.view({parts * samples, tokens}), step_counts[step], step_random_counts[step],
                               any_random, noise.NextUniformParts(parts, {tokens}).reshape({parts * samples, tokens}))
@@ -318,6 +319,7 @@ torch::Tensor DecodeStyle(const nn::GroupedStyleTransformer& srt, const Generati
   auto both = torch::cat({batch.has_style, torch::zeros_like(batch.has_style)});
   std::vector<torch::Tensor> layers;
   for (int64_t layer = 0; layer < srt.num_style_layers(); ++layer) {
+    if (batch.between_steps) batch.between_steps();
     auto both_logits = srt.forward(torch::cat({history, history}, 1), layer, global2, both).to(torch::kFloat32);
     auto logits = GuidanceMix(both_logits.narrow(1, 0, samples), both_logits.narrow(1, samples, samples),
                               settings.srt_scale);

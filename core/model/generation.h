@@ -45,6 +45,9 @@ struct GenerationBatch {
   std::vector<uint64_t> seeds;
   // Each sample's decoding settings (ValidateDecoding's).
   std::vector<DecodingOptions> params;
+  // Called before every content step but the first and before every style
+  // layer (GestureModel::GenerateWindows' between_steps); unset = never.
+  std::function<void()> between_steps;
 };
 
 // Content step s draws its noise at draws 2s and 2s + 1, and style layer l

@@ -9,6 +9,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -167,8 +168,21 @@ class GestureModel {
   // different step counts share the forward passes; a window leaves them
   // once its own steps are done). INVALID_ARGUMENT names the request and
   // field at fault.
-  virtual absl::StatusOr<std::vector<WindowResult>> GenerateWindows(
-      absl::Span<const WindowRequest> requests, BatchTimings* timings) = 0;
+  //
+  // `between_steps`, when set, is called on the calling thread between the
+  // decoding steps of a call that runs on that thread alone (the content
+  // steps and the style layers of an unsplit call): the inference worker
+  // serves the live windows that arrived meanwhile from it, so a long batch
+  // window delays them by a step rather than by the whole window. It may
+  // call GenerateWindows again; that time is in this call's timings.
+  using BetweenSteps = std::function<void()>;
+  virtual absl::StatusOr<std::vector<WindowResult>> GenerateWindows(absl::Span<const WindowRequest> requests,
+                                                                    BatchTimings* timings,
+                                                                    const BetweenSteps& between_steps) = 0;
+  absl::StatusOr<std::vector<WindowResult>> GenerateWindows(absl::Span<const WindowRequest> requests,
+                                                            BatchTimings* timings) {
+    return GenerateWindows(requests, timings, BetweenSteps());
+  }
 };
 
 // Hashes a word to the model's text vocabulary: 1 + FNV-1a(lowercase word)

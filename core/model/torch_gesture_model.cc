@@ -258,8 +258,10 @@ class TorchGestureModel : public GestureModel {
     return std::make_unique<TorchStyleEncoding>(net_, device_, std::move(encoded));
   }
 
+  using GestureModel::GenerateWindows;
   absl::StatusOr<std::vector<WindowResult>> GenerateWindows(absl::Span<const WindowRequest> requests,
-                                                            BatchTimings* timings) override {
+                                                            BatchTimings* timings,
+                                                            const BetweenSteps& between_steps) override {
     const auto start = std::chrono::steady_clock::now();
     for (size_t i = 0; i < requests.size(); ++i) {
       PERSONA_RETURN_IF_ERROR(Annotate(ValidateRequest(requests[i]), absl::StrCat("window request ", i)));
@@ -268,7 +270,7 @@ class TorchGestureModel : public GestureModel {
     std::vector<size_t> all(requests.size());
     std::iota(all.begin(), all.end(), 0);
     BatchTimings total;
-    PERSONA_RETURN_IF_ERROR(RunGroupParallel(requests, all, &results, &total));
+    PERSONA_RETURN_IF_ERROR(RunGroupParallel(requests, all, between_steps, &results, &total));
     total.total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (timings != nullptr) *timings = total;
     return results;
@@ -338,19 +340,22 @@ class TorchGestureModel : public GestureModel {
   // windows do (docs/performance.md). Results do not depend on the split:
   // every sample's noise is keyed by its own seed (CounterNoise).
   absl::Status RunGroupParallel(absl::Span<const WindowRequest> requests, const std::vector<size_t>& group,
-                                std::vector<WindowResult>* results, BatchTimings* timings) {
+                                const BetweenSteps& between_steps, std::vector<WindowResult>* results,
+                                BatchTimings* timings) {
     const int64_t chunks =
         device_.is_cpu() ? std::min<int64_t>(at::get_num_threads(), static_cast<int64_t>(group.size())) : 1;
     // A lone window runs on all the threads: the grouped transformers split
     // its guided rows across them (nn::GroupedContentTransformer).
-    if (chunks <= 1) return RunGroup(requests, group, results, timings);
+    // Only an unsplit call pauses between steps: the chunks run on the
+    // intra-op pool, not on the caller's thread.
+    if (chunks <= 1) return RunGroup(requests, group, between_steps, results, timings);
     std::vector<absl::Status> statuses(chunks);
     std::vector<BatchTimings> chunk_timings(chunks);
     at::parallel_for(0, chunks, 1, [&](int64_t begin, int64_t end) {
       for (int64_t c = begin; c < end; ++c) {
         const size_t from = group.size() * c / chunks, to = group.size() * (c + 1) / chunks;
         std::vector<size_t> part(group.begin() + from, group.begin() + to);
-        statuses[c] = RunGroup(requests, part, results, &chunk_timings[c]);
+        statuses[c] = RunGroup(requests, part, BetweenSteps(), results, &chunk_timings[c]);
       }
     });
     for (int64_t c = 0; c < chunks; ++c) {
@@ -365,7 +370,8 @@ class TorchGestureModel : public GestureModel {
   }
 
   absl::Status RunGroup(absl::Span<const WindowRequest> requests, const std::vector<size_t>& group,
-                        std::vector<WindowResult>* results, BatchTimings* timings) {
+                        const BetweenSteps& between_steps, std::vector<WindowResult>* results,
+                        BatchTimings* timings) {
     const ModelConfig& c = config();
     const int64_t batch = static_cast<int64_t>(group.size());
     const int64_t frames = c.window_frames, tokens = c.tokens_per_window();
@@ -470,6 +476,7 @@ class TorchGestureModel : public GestureModel {
         }
       }
       for (size_t index : group) input.params.push_back(requests[index].decoding);
+      input.between_steps = between_steps;
 
       GenerationResult output = generator_->Generate(input);
       auto motion = output.features.to(torch::kCPU, torch::kFloat32).contiguous();

@@ -1,5 +1,6 @@
 #include "tests/testing/fake_gesture_model.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -118,7 +119,8 @@ void FakeGestureModel::FrameFor(const float* audio_features, float jitter, std::
 }
 
 absl::StatusOr<std::vector<model::WindowResult>> FakeGestureModel::GenerateWindows(
-    absl::Span<const model::WindowRequest> requests, model::BatchTimings* timings) {
+    absl::Span<const model::WindowRequest> requests, model::BatchTimings* timings,
+    const BetweenSteps& between_steps) {
   if (options_.latency_per_call > absl::ZeroDuration()) absl::SleepFor(options_.latency_per_call);
   // Every call is logged, the refused ones too.
   {
@@ -131,6 +133,12 @@ absl::StatusOr<std::vector<model::WindowResult>> FakeGestureModel::GenerateWindo
   }
   // The contract the worker must keep, checked as the real model does.
   for (const model::WindowRequest& request : requests) PERSONA_RETURN_IF_ERROR(model::ValidateDecoding(request.decoding));
+  int steps = 0;
+  for (const model::WindowRequest& request : requests) steps = std::max(steps, request.decoding.steps);
+  for (int step = 0; step < steps; ++step) {
+    if (step > 0 && between_steps) between_steps();
+    if (options_.latency_per_step > absl::ZeroDuration()) absl::SleepFor(options_.latency_per_step);
+  }
   const int frames = config_.window_frames, tokens = config_.tokens_per_window();
   std::vector<model::WindowResult> results;
   std::vector<float> row;

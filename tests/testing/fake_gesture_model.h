@@ -33,6 +33,9 @@ class FakeGestureModel : public model::GestureModel {
 
   struct Options {
     absl::Duration latency_per_call = absl::ZeroDuration();  // Sleep per GenerateWindows.
+    // Sleep per decoding step of the call's longest request (a slow model
+    // whose calls a worker can interleave between steps).
+    absl::Duration latency_per_step = absl::ZeroDuration();
     float jitter = 0.0f;  // Amplitude of per-frame noise on the body rotations.
     float window_bias = 0.0f;  // Largest per-window offset of the upper body's features.
     int num_speakers = 2;
@@ -70,8 +73,12 @@ class FakeGestureModel : public model::GestureModel {
   // Encodes in slices of Advance's max_frames (each counted in the log).
   absl::StatusOr<std::unique_ptr<model::StyleEncoding>> BeginStyles(
       absl::Span<const model::StyleReference> references) override;
-  absl::StatusOr<std::vector<model::WindowResult>> GenerateWindows(
-      absl::Span<const model::WindowRequest> requests, model::BatchTimings* timings) override;
+  // Calls between_steps before each of the longest request's decoding steps
+  // but the first (after the call's latency_per_step, if any).
+  using model::GestureModel::GenerateWindows;
+  absl::StatusOr<std::vector<model::WindowResult>> GenerateWindows(absl::Span<const model::WindowRequest> requests,
+                                                                   model::BatchTimings* timings,
+                                                                   const BetweenSteps& between_steps) override;
 
   // Shared view of the calls made so far (the engine owns the model).
   struct Log {

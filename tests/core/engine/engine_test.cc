@@ -638,7 +638,10 @@ std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options, co
   InferenceWorker worker(std::make_unique<FakeGestureModel>(fake), options, nullptr);
   absl::Cleanup open_gate = [&] { OpenGate(style_gate); };
   absl::Mutex mu;
-  std::vector<std::vector<uint64_t>> calls;  // Built from the callbacks, which run per call in order.
+  // Built from the callbacks, which run per call in order (a live call
+  // served between a batch call's steps calls back before it).
+  std::vector<std::vector<uint64_t>> calls;
+  std::vector<int> call_sizes;
   int done = 0;
   const std::vector<model::StyleReference> references = {{motion::ZeroMotionClip(60)}};
   // Holds the worker at the gate.
@@ -655,8 +658,10 @@ std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options, co
                                   [&, owner = owner](absl::StatusOr<model::WindowResult>, const JobStats& stats) {
                                     absl::MutexLock lock(&mu);
                                     // A call's windows call back one after another.
-                                    if (calls.empty() || static_cast<int>(calls.back().size()) >= stats.batch_size) {
+                                    if (calls.empty() || static_cast<int>(calls.back().size()) >= call_sizes.back() ||
+                                        call_sizes.back() != stats.batch_size) {
                                       calls.emplace_back();
+                                      call_sizes.push_back(stats.batch_size);
                                     }
                                     calls.back().push_back(owner);
                                     ++done;
@@ -704,6 +709,54 @@ TEST(InferenceWorkerTest, LiveWindowsAreServedBeforeBatchWindowsAndNeverShareACa
   EXPECT_THAT(calls, ElementsAre(ElementsAre(4, 6), ElementsAre(1), ElementsAre(2), ElementsAre(3), ElementsAre(5)));
 }
 
+// A live window that arrives while a long batch window is in the model is
+// served between that window's decoding steps, not after it.
+TEST(InferenceWorkerTest, ALiveWindowArrivingDuringABatchCallIsServedBetweenItsSteps) {
+  FakeGestureModel::Options fake;
+  fake.latency_per_step = absl::Milliseconds(20);  // 18 steps: 0.36 s a batch window.
+  WorkerOptions options;
+  options.max_queue_delay = absl::ZeroDuration();
+  InferenceWorker worker(std::make_unique<FakeGestureModel>(fake), options, nullptr);
+  const model::ModelConfig config = FakeGestureModel().config();
+  auto request = [&](int steps) {
+    model::WindowRequest r;
+    r.audio_features.assign(static_cast<size_t>(config.window_frames) * audio::kFrameFeatureDims, 0.0f);
+    r.decoding.steps = steps;
+    return r;
+  };
+  absl::Mutex mu;
+  std::vector<std::string> finished;
+  absl::Notification batch_done, live_done;
+  JobStats live_stats;
+  ASSERT_TRUE(worker
+                  .SubmitWindow(1, {TrafficClass::kBatch, 3.2}, request(18),
+                                [&](absl::StatusOr<model::WindowResult> result, const JobStats&) {
+                                  EXPECT_TRUE(result.ok());
+                                  absl::MutexLock lock(&mu);
+                                  finished.push_back("batch");
+                                  batch_done.Notify();
+                                })
+                  .ok());
+  // Once the batch window is in the model (the queue is empty again).
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (worker.queue_depth() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
+  ASSERT_TRUE(worker
+                  .SubmitWindow(2, {TrafficClass::kLive, 0.13}, request(1),
+                                [&](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
+                                  EXPECT_TRUE(result.ok());
+                                  absl::MutexLock lock(&mu);
+                                  finished.push_back("live");
+                                  live_stats = stats;
+                                  live_done.Notify();
+                                })
+                  .ok());
+  ASSERT_TRUE(batch_done.WaitForNotificationWithTimeout(absl::Seconds(30)));
+  ASSERT_TRUE(live_done.WaitForNotificationWithTimeout(absl::Seconds(30)));
+  absl::MutexLock lock(&mu);
+  EXPECT_THAT(finished, ElementsAre("live", "batch"));
+  EXPECT_EQ(live_stats.batch_size, 1);
+}
+
 TEST(InferenceWorkerTest, WithoutLiveStreamsBatchWindowsShareCalls) {
   WorkerOptions options;
   options.max_batch_size = 2;
@@ -721,7 +774,9 @@ TEST(InferenceWorkerTest, ABatchWindowPastItsWaitIsServedInTurn) {
   options.max_batch_size_beside_live = 2;
   const auto calls =
       CallsServing(options, {{1, TrafficClass::kBatch}, {2, TrafficClass::kLive}, {3, TrafficClass::kBatch}});
-  EXPECT_THAT(calls, ElementsAre(ElementsAre(1, 3), ElementsAre(2)));
+  // The old batch windows go first, in one call; the live window is served
+  // between that call's steps, so it calls back first.
+  EXPECT_THAT(calls, ElementsAre(ElementsAre(2), ElementsAre(1, 3)));
 }
 
 TEST(EngineTest, SessionLimitAndDrainingRefuseNewSessions) {
