@@ -174,16 +174,7 @@ void InferenceWorker::Run() {
         if (queue_.empty()) continue;
         head = NextLocked(absl::Now());
         if (head->is_style) continue;
-        const BatchKey key(*head);
-        const int limit = BatchLimitLocked(key);
-        for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < limit;) {
-          if (key.Matches(*it)) {
-            batch.push_back(std::move(*it));
-            it = queue_.erase(it);
-          } else {
-            ++it;
-          }
-        }
+        batch = TakeBatchLocked(BatchKey(*head));
       }
       depth = static_cast<int>(queue_.size());
     }
@@ -265,6 +256,20 @@ void InferenceWorker::ServeStyle(Job job) {
   if (observer_ != nullptr) observer_->OnQueueDepth(depth);
 }
 
+std::vector<InferenceWorker::Job> InferenceWorker::TakeBatchLocked(const BatchKey& key) {
+  std::vector<Job> batch;
+  const int limit = BatchLimitLocked(key);
+  for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < limit;) {
+    if (key.Matches(*it)) {
+      batch.push_back(std::move(*it));
+      it = queue_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  return batch;
+}
+
 void InferenceWorker::ServeLiveBetweenSteps() {
   std::vector<Job> batch;
   int depth = 0;
@@ -273,16 +278,7 @@ void InferenceWorker::ServeLiveBetweenSteps() {
     if (stopping_ || queue_.empty()) return;
     auto head = NextLocked(absl::Now());
     if (head->is_style || head->traffic != TrafficClass::kLive) return;
-    const BatchKey key(*head);
-    const int limit = BatchLimitLocked(key);
-    for (auto it = queue_.begin(); it != queue_.end() && static_cast<int>(batch.size()) < limit;) {
-      if (key.Matches(*it)) {
-        batch.push_back(std::move(*it));
-        it = queue_.erase(it);
-      } else {
-        ++it;
-      }
-    }
+    batch = TakeBatchLocked(BatchKey(*head));
     depth = static_cast<int>(queue_.size());
   }
   if (observer_ != nullptr) observer_->OnQueueDepth(depth);

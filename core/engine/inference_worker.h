@@ -178,6 +178,9 @@ class InferenceWorker {
   // Windows one call of `key` may take (fewer for batch beside live), which
   // is also what waiting for a fuller batch waits for.
   int BatchLimitLocked(const BatchKey& key) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Moves the queued windows of `key` into a batch, oldest first, up to
+  // BatchLimitLocked.
+  std::vector<Job> TakeBatchLocked(const BatchKey& key) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const std::unique_ptr<model::GestureModel> model_;
   const WorkerOptions options_;

@@ -4,13 +4,12 @@
 #include <optional>
 
 namespace persona::engine {
-
-OverlapAdd::OverlapAdd(const WindowPlan& plan, int dims, int handover_dims)
-    : plan_(plan), dims_(dims), handover_dims_(handover_dims < 0 ? dims : std::min(handover_dims, dims)) {}
-
 namespace {
 constexpr size_t kHistoryFrames = 2;  // Position and velocity at the handover.
 }  // namespace
+
+OverlapAdd::OverlapAdd(const WindowPlan& plan, int dims, int handover_dims)
+    : plan_(plan), dims_(dims), handover_dims_(handover_dims < 0 ? dims : std::min(handover_dims, dims)) {}
 
 OverlapAdd::OverlapAdd(const WindowPlan& plan, int dims, int handover_dims, int64_t next_window, int64_t next_frame,
                        absl::Span<const float> history)
@@ -96,8 +95,14 @@ int64_t OverlapAdd::PopFinal(int64_t limit, bool end_of_stream, std::vector<floa
     if (plan_.handover_decay_frames > 0) {
       // As delivered (float), so a resumed stream, which gets these from its
       // checkpoint, continues from exactly the same values.
-      history_.emplace_back(out->end() - dims_, out->end());
-      if (history_.size() > kHistoryFrames) history_.pop_front();
+      // The oldest frame's buffer is reused: no allocation per frame.
+      std::vector<double> frame;
+      if (history_.size() == kHistoryFrames) {
+        frame = std::move(history_.front());
+        history_.pop_front();
+      }
+      frame.assign(out->end() - dims_, out->end());
+      history_.push_back(std::move(frame));
     }
     sums_.pop_front();
     weights_.pop_front();

@@ -30,12 +30,12 @@
 // the lips follow the voice within the hop, the gestures trail it by the
 // delay. Without a crossfade the body's handover is smoothed by an offset
 // instead (handover_decay_frames > 0; the speech-driven face needs none, and
-// an offset there blurred the lips): the new window's frames are shifted so that
-// position and velocity continue the frames already final, and the shift
-// decays to zero as a critically damped spring, d(n) = (d0 + (v0 + d0 / tau)
-// n) exp(-n / tau), n frames after the last final frame. That costs no
-// latency, and the output follows the new window's motion within a few tau
-// (game engines call it inertialisation).
+// an offset there blurred the lips): the new window's frames are shifted so
+// that position and velocity continue the frames already final, and the
+// shift decays to zero as a critically damped spring,
+// d(n) = (d0 + (v0 + d0 / tau) n) exp(-n / tau), n frames after the last
+// final frame. That costs no latency, and the output follows the new
+// window's motion within a few tau (game engines call it inertialisation).
 //
 // Value type; thread-safe.
 #ifndef PERSONA_CORE_ENGINE_WINDOW_PLAN_H_
