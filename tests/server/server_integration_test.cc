@@ -568,11 +568,18 @@ TEST_F(ServerIntegrationTest, MetricsParseAndCountWhatHappened) {
     EXPECT_EQ(before.count(series), 1u) << series;
   }
   EXPECT_EQ(before.count("persona_rpc_errors_total{code=\"OK\",rpc=\"Generate\"}"), 0u) << "OK is no error";
-  // OnDone, which counts the RPCs, may trail the client's view slightly.
+  // OnDone, which counts the RPCs, may trail the client's view slightly,
+  // and a scrape reads the series one after another: wait for every counter
+  // the test reads, not only the last one OnDone bumps.
+  const std::string failed = "persona_sessions_total{outcome=\"failed\"}";
+  const std::string completed = "persona_sessions_total{outcome=\"completed\"}";
   std::map<std::string, double> after;
   for (int attempt = 0; attempt < 100; ++attempt) {
     after = ParseMetrics(HttpGet(app_->metrics_port(), "/metrics"));
-    if (after[errors] > before.at(errors) + 2 && after[handled_ok] > before.at(handled_ok)) break;
+    if (after[errors] > before.at(errors) + 2 && after[handled_ok] > before.at(handled_ok) &&
+        after[failed] >= before.at(failed) + 2 && after[completed] >= before.at(completed) + 1) {
+      break;
+    }
     absl::SleepFor(absl::Milliseconds(20));
   }
   auto delta = [&](const std::string& name) {
