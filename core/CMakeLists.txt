@@ -141,6 +141,7 @@ add_library(persona_engine STATIC
   engine/speech_timeline.cc
   engine/transcript_window.cc
   engine/window_plan.cc
+  engine/window_cost.cc
   engine/window_scheduler.cc)
 persona_target_defaults(persona_engine)
 target_link_libraries(persona_engine PUBLIC persona_model_api persona_audio persona_motion

@@ -1,7 +1,7 @@
 # shellcheck shell=bash
 # Sourced by scripts that need a persona-server of their own on 127.0.0.1.
 #
-#   start_local_server BIN_DIR LOG   # sets $server (pid) and $port
+#   start_local_server BIN_DIR LOG [SERVER_FLAG...]   # sets $server (pid) and $port
 #   stop_local_server
 #
 # The server runs on the embedded default model with a free gRPC port and no
@@ -9,7 +9,8 @@
 
 start_local_server() {
   local bin="$1" log="$2"
-  "$bin/persona-server" --port=0 --metrics_port=-1 --listen_address=127.0.0.1 2>"$log" &
+  shift 2
+  "$bin/persona-server" --port=0 --metrics_port=-1 --listen_address=127.0.0.1 "$@" 2>"$log" &
   server=$!
   trap 'kill "$server" 2>/dev/null || true' EXIT
   port=""

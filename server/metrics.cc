@@ -55,6 +55,9 @@ ServerMetrics::ServerMetrics(std::shared_ptr<prometheus::Registry> registry, con
       queue_depth_(Gauge(*registry_, "persona_queue_depth", "Windows waiting for the inference worker.")),
       model_busy_ratio_(Gauge(*registry_, "persona_model_busy_ratio",
                               "Share of the last minute the inference worker spent in model calls (1 = saturated).")),
+      live_streams_share_(Gauge(*registry_, "persona_live_streams_share",
+                                "Share of the device's throughput the open live streams need, as admission prices "
+                                "them (new ones are refused past --max_live_busy_share).")),
       draining_(Gauge(*registry_, "persona_draining", "1 while draining after SIGTERM.")) {
   // Live streams and batch (Generate) jobs apart: dashboards show live latency.
   auto& audio = BuildCounter().Name("persona_audio_seconds_total").Help("Audio received, in seconds, by traffic.")

@@ -43,6 +43,7 @@ class ServerMetrics : public engine::EngineObserver {
   void OnAudioReceived(engine::TrafficClass traffic, double seconds) override;
   void OnWindowCompute(engine::TrafficClass traffic, double compute_seconds) override;
   void OnActiveSessions(int count) override;
+  void OnLiveStreamsShare(double share) override { live_streams_share_.Set(share); }
 
   // A session RPC (StreamGestures, Generate) ended with `code_name` ("OK",
   // "INVALID_ARGUMENT", ...): counted in persona_rpcs_total, unless OK in
@@ -79,6 +80,7 @@ class ServerMetrics : public engine::EngineObserver {
   prometheus::Histogram& batch_size_;
   prometheus::Gauge& queue_depth_;
   prometheus::Gauge& model_busy_ratio_;
+  prometheus::Gauge& live_streams_share_;
   prometheus::Gauge& draining_;
 
   std::pair<prometheus::Counter*, prometheus::Counter*> CountersLocked(const std::string& rpc,

@@ -174,6 +174,16 @@ absl::StatusOr<std::unique_ptr<ServerApp>> ServerApp::Start(const ServerOptions&
   } else {
     PERSONA_LOG(Info) << "BLAS" << LogField("library", blas.library_path) << LogField("config", blas.config);
   }
+  if (app->engine_->window_costs() != nullptr) {
+    // What admission will take: operators compare it with the sweep.
+    for (const engine::StreamProfile& profile : app->engine_->profiles()) {
+      const double share = app->engine_->LiveStreamShare(profile);
+      PERSONA_LOG(Info) << "live admission" << LogField("profile", profile.name())
+                        << LogField("stream_share", share)
+                        << LogField("streams_that_fit", share > 0 ? static_cast<int>(options.max_live_busy_share / share)
+                                                                  : options.max_sessions);
+    }
+  }
   return app;
 }
 

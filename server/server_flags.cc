@@ -21,9 +21,10 @@ ABSL_FLAG(int, blas_threads, 1, "OpenBLAS threads (0 = one per hardware thread)"
 ABSL_FLAG(int, max_sessions, 64, "Concurrent sessions (streams and batch jobs); more get RESOURCE_EXHAUSTED");
 ABSL_FLAG(int, max_batch_size, 16, "Windows per model call");
 ABSL_FLAG(double, max_queue_delay_ms, 5, "How long a ready window may wait for a fuller batch");
-ABSL_FLAG(double, max_live_busy_share, 0.8,
-          "Admit a live stream only while the live streams' measured model time, one more included, stays within "
-          "this share of the device (0: off, --max_sessions alone)");
+ABSL_FLAG(double, max_live_busy_share, 0.65,
+          "Admit a live stream only while the open live streams, one more included, need at most this share of "
+          "the device's throughput (each priced at its profile's window cost measured at start; 0: off, "
+          "--max_sessions alone)");
 ABSL_FLAG(double, max_batch_wait_seconds, 10,
           "A Generate job's window waits behind live streams' windows at most this long, then takes its turn");
 ABSL_FLAG(int, max_queued_windows, 256, "Inference queue bound; beyond it sessions get RESOURCE_EXHAUSTED");

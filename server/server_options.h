@@ -35,7 +35,7 @@ struct ServerOptions {
   // Live windows go first; a batch (Generate) window waits at most this long.
   double max_batch_wait_seconds = 10;
   // Live streams are admitted by measured capacity up to this busy share.
-  double max_live_busy_share = 0.8;
+  double max_live_busy_share = 0.65;
   int max_queued_windows = 256;
   double max_buffered_audio_seconds = 30;
 

@@ -96,6 +96,7 @@ persona_add_tests(engine_tests
     core/engine/session_options_test.cc
     core/engine/speech_timeline_test.cc
     core/engine/transcript_window_test.cc
+    core/engine/window_cost_test.cc
     core/engine/window_plan_test.cc
     core/engine/window_scheduler_test.cc
   LIBS persona::engine persona_fake_model)

@@ -1,34 +1,27 @@
-// Admission by measured capacity: whether one more live session fits on the
+// Admission by measured capacity: whether one more live stream fits on the
 // device before the running ones fall behind.
 //
-// LoadMeter adds up, per traffic class over a sliding window, the model time
-// the worker spends and the audio those calls cover: their real-time factor
-// (model seconds per audio second) at the load of the moment, batching gains
-// included. A live stream delivers one second of audio per second, so it
-// keeps the device busy a real-time factor's share of the time.
-// LiveAdmission turns that into a decision: it admits a new live session
-// while the live busy share the meter measured, plus what it does not show
-// yet of the sessions opened within its window (a session opened `age` ago:
-// 1 - age / window of its price) and the new one, priced at the live
-// real-time factor, stays within the limit. With no live session open one
-// is always admitted. So the
-// sessions that have run are charged what they cost, batching gains
-// included (the device's load grows slower than the session count), and a
-// burst of new sessions is priced before its load shows. Both figures are
-// measured, not assumed, so they hold for any model, device and mix of
-// profiles the server sees (a mix is priced at its average); until live
-// windows have run nothing is known and only --max_sessions bounds
-// admission. Batch (Generate) sessions are not priced: they yield to live
-// ones.
+// What a stream costs is measured, not assumed (WindowCostModel, measured
+// when the engine starts): the share of the device one stream of a profile
+// keeps busy once the device is saturated, when the worker's batches have
+// grown to max_batch_size and each window costs c(B) / B. That is the
+// marginal price of a stream: below saturation the worker runs smaller
+// batches and looks busier than that, but it keeps up, and busy time then
+// says nothing about how many more streams fit (eight live-profile streams
+// keep this 2-core machine 98 % busy; sixteen still keep up). LiveAdmission
+// adds up the open live streams' shares and the new one's, scales them by
+// how much slower (or faster) the live calls run now than the calibration
+// said (CostMeter: other threads on the cores, a shared device, or just a
+// noisy calibration: prices measured at start vary by about 8 % from run to
+// run here), and admits while that stays within max_live_busy_share. With no live
+// stream open one is always admitted. Batch (Generate) sessions are not
+// priced: they yield to live ones.
 //
-// Thread-safe; both classes take explicit times, so tests drive them.
+// Thread-safe; CostMeter takes explicit times, so tests drive it.
 #ifndef PERSONA_CORE_ENGINE_ADMISSION_H_
 #define PERSONA_CORE_ENGINE_ADMISSION_H_
 
-#include <array>
 #include <deque>
-#include <set>
-#include <string>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
@@ -38,29 +31,25 @@
 
 namespace persona::engine {
 
-class LoadMeter {
+// Over a sliding window, per traffic class: the model seconds the worker's
+// window calls took against the seconds the calibration expected of them.
+class CostMeter {
  public:
-  explicit LoadMeter(absl::Duration window) : window_(window) {}
+  explicit CostMeter(absl::Duration window) : window_(window) {}
 
-  // A model call of `traffic` windows covering `audio_seconds` of their
-  // streams ended at `end`, taking `seconds`.
-  void AddCall(TrafficClass traffic, absl::Time end, double seconds, double audio_seconds);
-  // Other work for `traffic` (a style-encoding slice): busy time, but no
-  // part of the real-time factor, which prices a stream's windows.
-  void AddOtherWork(TrafficClass traffic, absl::Time end, double seconds);
-  // Share of [now - window, now] spent in `traffic`'s calls (0..1). Calls
-  // straddling the window's start count in full: a slight overestimate.
-  double BusyShare(TrafficClass traffic, absl::Time now) const;
-  // Model seconds per audio second of `traffic`'s window calls in the
-  // window; 0 when none ran.
-  double RealtimeFactor(TrafficClass traffic, absl::Time now) const;
+  // A model call of `traffic` windows ended at `end`, taking `seconds`
+  // where the calibration expected `expected_seconds` (0: not calibrated).
+  void AddCall(TrafficClass traffic, absl::Time end, double seconds, double expected_seconds);
+  // Seconds taken / seconds expected over the window's calibrated calls of
+  // `traffic`; 0 with fewer than min_calls of them (too few to tell).
+  double CostRatio(TrafficClass traffic, absl::Time now, int min_calls = 10) const;
   absl::Duration window() const { return window_; }
 
  private:
   struct Call {
     absl::Time end;
     double seconds;
-    double audio_seconds;  // Negative: not a window call.
+    double expected_seconds;
     TrafficClass traffic;
   };
   const absl::Duration window_;
@@ -69,36 +58,35 @@ class LoadMeter {
 };
 
 struct AdmissionOptions {
-  // The live busy share the live sessions may reach together; 0 turns
-  // admission by capacity off (only --max_sessions then bounds it).
-  double max_live_busy_share = 0.8;
+  // The share of the device's throughput the live streams may need
+  // together; 0 turns admission by capacity off (only --max_sessions then
+  // bounds it, and the engine measures no costs). The server's default is
+  // 0.65 (on a CPU the server's own threads share the cores with the model).
+  double max_live_busy_share = 0;
+  // How long measuring each profile's window costs may take at start
+  // (WindowCostModel::Measure).
+  absl::Duration calibration_budget_per_profile = absl::Seconds(1);
 };
 
 class LiveAdmission {
  public:
-  // `window`: the LoadMeter's, whose readings Admit is given.
-  LiveAdmission(const AdmissionOptions& options, absl::Duration window) : options_(options), window_(window) {}
+  explicit LiveAdmission(const AdmissionOptions& options) : options_(options) {}
 
-  // A live session opened at `now`; closed (`opened_at` as given to OnOpened).
-  void OnOpened(absl::Time now);
-  void OnClosed(absl::Time opened_at);
-  // The meter's live readings now: its busy share and real-time factor.
-  struct LiveLoad {
-    double busy_share = 0;
-    double realtime_factor = 0;  // 0: no live window in the window (the last known is kept).
-  };
-  // OK when a live session may open now; RESOURCE_EXHAUSTED saying what the
-  // load is otherwise.
-  absl::Status Admit(const LiveLoad& load, absl::Time now);
-  // What one new live session costs, the share of the device (0: not yet known).
-  double cost_per_session() const;
+  // OK when a live stream needing `share` of the device may open beside the
+  // open ones, all scaled by `cost_ratio` (CostMeter; 0 = unknown, taken as
+  // 1). RESOURCE_EXHAUSTED saying what the load is otherwise.
+  absl::Status Admit(double share, double cost_ratio) const;
+  // A live stream of `share` opened; closed (the share it opened with).
+  void OnOpened(double share);
+  void OnClosed(double share);
+  int open_streams() const;
+  double open_share() const;
 
  private:
   const AdmissionOptions options_;
-  const absl::Duration window_;
   mutable absl::Mutex mu_;
-  std::multiset<absl::Time> opened_ ABSL_GUARDED_BY(mu_);  // Open live sessions' start times.
-  double cost_per_session_ ABSL_GUARDED_BY(mu_) = 0;
+  int open_streams_ ABSL_GUARDED_BY(mu_) = 0;
+  double open_share_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 }  // namespace persona::engine

@@ -1,5 +1,7 @@
 #include "core/engine/engine.h"
 
+#include <algorithm>
+
 #include "absl/strings/str_cat.h"
 #include "core/util/status_macros.h"
 
@@ -40,16 +42,27 @@ absl::StatusOr<std::unique_ptr<Engine>> Engine::Create(std::unique_ptr<model::Ge
   for (const StreamProfile& profile : BuiltInProfiles(model->config())) {
     PERSONA_RETURN_IF_ERROR(Annotate(profile.plan.Validate(), absl::StrCat("profile ", profile.name())));
   }
-  auto worker = std::make_shared<InferenceWorker>(std::move(model), options.worker, observer);
-  return std::unique_ptr<Engine>(new Engine(std::move(worker), options, observer));
+  std::shared_ptr<const WindowCostModel> costs;
+  if (options.admission.max_live_busy_share > 0) {
+    // Here, while no worker owns the model yet.
+    PERSONA_ASSIGN_OR_RETURN(WindowCostModel measured,
+                             WindowCostModel::Measure(*model, BuiltInProfiles(model->config()),
+                                                      options.worker.max_batch_size,
+                                                      options.admission.calibration_budget_per_profile));
+    costs = std::make_shared<const WindowCostModel>(std::move(measured));
+  }
+  auto worker = std::make_shared<InferenceWorker>(std::move(model), options.worker, observer, costs);
+  return std::unique_ptr<Engine>(new Engine(std::move(worker), std::move(costs), options, observer));
 }
 
-Engine::Engine(std::shared_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer)
+Engine::Engine(std::shared_ptr<InferenceWorker> worker, std::shared_ptr<const WindowCostModel> costs,
+               const EngineOptions& options, EngineObserver* observer)
     : options_(options),
       observer_(observer),
       worker_(std::move(worker)),
+      costs_(std::move(costs)),
       profiles_(BuiltInProfiles(worker_->model_config())),
-      registry_(std::make_shared<Registry>(options.admission, options.worker.load_window)) {}
+      registry_(std::make_shared<Registry>(options.admission)) {}
 
 Engine::~Engine() {
   std::vector<std::shared_ptr<Session>> open;
@@ -78,7 +91,7 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
                                                               std::shared_ptr<FrameSink> sink) {
   PERSONA_RETURN_IF_ERROR(ValidateSessionOptions(options, model_config()));
   const bool live = options.traffic == TrafficClass::kLive;
-  const absl::Time opened_at = absl::Now();
+  const double share = live ? LiveStreamShare(options.profile) : 0.0;
   uint64_t id = 0;
   {
     absl::MutexLock lock(&registry_->mu);
@@ -88,8 +101,9 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
           absl::StrCat("session limit reached (", options_.max_sessions, " active)"));
     }
     if (live) {
-      PERSONA_RETURN_IF_ERROR(registry_->admission.Admit(LiveLoad(), opened_at));
-      registry_->admission.OnOpened(opened_at);
+      PERSONA_RETURN_IF_ERROR(registry_->admission.Admit(share, worker_->CostRatio(TrafficClass::kLive)));
+      registry_->admission.OnOpened(share);
+      if (observer_ != nullptr) observer_->OnLiveStreamsShare(registry_->admission.open_share());
     }
     id = registry_->next_id++;
     const int active = ++registry_->active;
@@ -98,11 +112,14 @@ absl::StatusOr<std::shared_ptr<Session>> Engine::OpenSession(SessionOptions opti
   }
   std::weak_ptr<Registry> registry = registry_;
   EngineObserver* observer = observer_;
-  auto on_closed = [registry, observer, live, opened_at](uint64_t closed_id) {
+  auto on_closed = [registry, observer, live, share](uint64_t closed_id) {
     auto shared = registry.lock();
     if (shared == nullptr) return;
     absl::MutexLock lock(&shared->mu);
-    if (live) shared->admission.OnClosed(opened_at);
+    if (live) {
+      shared->admission.OnClosed(share);
+      if (observer != nullptr) observer->OnLiveStreamsShare(shared->admission.open_share());
+    }
     const int remaining = --shared->active;
     shared->open.erase(closed_id);
     if (observer != nullptr) observer->OnActiveSessions(remaining);
@@ -130,13 +147,18 @@ bool Engine::accepting_sessions() const {
   return registry_->accepting;
 }
 
-LiveAdmission::LiveLoad Engine::LiveLoad() const {
-  return {worker_->BusyShare(TrafficClass::kLive), worker_->RealtimeFactor(TrafficClass::kLive)};
+double Engine::LiveStreamShare(const StreamProfile& profile) const {
+  return costs_ == nullptr ? 0.0 : costs_->StreamShare(profile);
 }
 
 absl::Status Engine::LiveCapacity() const {
+  double cheapest = 0;
+  for (size_t i = 0; i < profiles_.size(); ++i) {
+    const double share = LiveStreamShare(profiles_[i]);
+    cheapest = i == 0 ? share : std::min(cheapest, share);
+  }
   absl::MutexLock lock(&registry_->mu);
-  return registry_->admission.Admit(LiveLoad(), absl::Now());
+  return registry_->admission.Admit(cheapest, worker_->CostRatio(TrafficClass::kLive));
 }
 
 int Engine::active_sessions() const {

@@ -23,6 +23,7 @@
 #include "core/engine/inference_worker.h"
 #include "core/engine/profile.h"
 #include "core/engine/session.h"
+#include "core/engine/window_cost.h"
 
 namespace persona::engine {
 
@@ -30,7 +31,8 @@ struct EngineOptions {
   int max_sessions = 64;
   WorkerOptions worker;
   SessionLimits session;
-  // Live sessions are admitted by measured capacity (admission.h).
+  // Live sessions are admitted by measured capacity (admission.h); when on,
+  // Create first measures the model's window costs (window_cost.h).
   AdmissionOptions admission;
 };
 
@@ -55,9 +57,16 @@ class Engine {
   void StopAcceptingSessions();
   bool accepting_sessions() const;
   int active_sessions() const;
-  // OK when a live session would be admitted now (readiness); the refusal
-  // OpenSession would give otherwise.
+  // OK when a live session of the cheapest built-in profile would be
+  // admitted now (readiness: the server can take some live stream); the
+  // refusal OpenSession would give otherwise.
   absl::Status LiveCapacity() const;
+  // The window costs admission prices streams from; null when admission is
+  // off.
+  const WindowCostModel* window_costs() const { return costs_.get(); }
+  // The share of the device a live stream of `profile` needs (0 when
+  // admission is off).
+  double LiveStreamShare(const StreamProfile& profile) const;
   int queue_depth() const { return worker_->queue_depth(); }
 
   const model::ModelConfig& model_config() const { return worker_->model_config(); }
@@ -73,16 +82,17 @@ class Engine {
   const EngineOptions& options() const { return options_; }
 
  private:
-  Engine(std::shared_ptr<InferenceWorker> worker, const EngineOptions& options, EngineObserver* observer);
-  LiveAdmission::LiveLoad LiveLoad() const;
+  Engine(std::shared_ptr<InferenceWorker> worker, std::shared_ptr<const WindowCostModel> costs,
+         const EngineOptions& options, EngineObserver* observer);
 
   const EngineOptions options_;
   EngineObserver* const observer_;
   const std::shared_ptr<InferenceWorker> worker_;
+  const std::shared_ptr<const WindowCostModel> costs_;  // Null: admission off.
   const std::vector<StreamProfile> profiles_;
   // Shared with the sessions' close callbacks, which may run after ~Engine.
   struct Registry {
-    Registry(const AdmissionOptions& options, absl::Duration window) : admission(options, window) {}
+    explicit Registry(const AdmissionOptions& options) : admission(options) {}
     absl::Mutex mu;
     int active ABSL_GUARDED_BY(mu) = 0;
     LiveAdmission admission;  // Its own lock; updated under mu.

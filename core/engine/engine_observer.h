@@ -41,6 +41,9 @@ class EngineObserver {
   // A window of a `traffic` session came back: its share of the model call.
   virtual void OnWindowCompute(TrafficClass traffic, double compute_seconds) {}
   virtual void OnActiveSessions(int count) {}
+  // The share of the device the open live streams need, as admission
+  // prices them (admission.h; 0 while admission is off).
+  virtual void OnLiveStreamsShare(double share) {}
   // A session ended; its audio and model seconds give the real-time factor.
   virtual void OnSessionEnded(SessionOutcome outcome, double audio_seconds, double compute_seconds) {}
 };

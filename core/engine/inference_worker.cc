@@ -16,10 +16,11 @@ constexpr absl::Duration kLiveActivityWindow = absl::Seconds(5);
 }  // namespace
 
 InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, const WorkerOptions& options,
-                                 EngineObserver* observer)
+                                 EngineObserver* observer, std::shared_ptr<const WindowCostModel> costs)
     : model_(std::move(model)),
       options_(options),
       observer_(observer),
+      costs_(std::move(costs)),
       load_(options.load_window),
       config_(model_->config()),
       device_(model_->device()),
@@ -75,12 +76,11 @@ absl::Status InferenceWorker::Enqueue(Job job) {
   return absl::OkStatus();
 }
 
-absl::Status InferenceWorker::SubmitWindow(uint64_t owner, WindowClass what, model::WindowRequest request,
+absl::Status InferenceWorker::SubmitWindow(uint64_t owner, TrafficClass traffic, model::WindowRequest request,
                                            WindowCallback done) {
   Job job;
   job.owner = owner;
-  job.traffic = what.traffic;
-  job.audio_seconds = what.audio_seconds;
+  job.traffic = traffic;
   job.request = std::move(request);
   job.window_done = std::move(done);
   return Enqueue(std::move(job));
@@ -229,12 +229,9 @@ void InferenceWorker::ServeStyle(Job job) {
     job.style_encoding = *std::move(encoding);
     std::vector<model::StyleReference>().swap(job.style_references);  // The encoding has what it needs.
   }
-  const absl::Time start = absl::Now();
   absl::StatusOr<bool> done = job.style_encoding->Advance(options_.style_slice_frames);
   absl::StatusOr<std::shared_ptr<const model::StyleCondition>> style;
   if (done.ok() && *done) style = job.style_encoding->Finish();
-  const absl::Time end = absl::Now();
-  load_.AddOtherWork(job.traffic, end, absl::ToDoubleSeconds(end - start));
   if (!done.ok()) return finish(done.status());
   if (*done) {
     if (style.ok() && options_.style_cache_entries > 0 && CachedStyle(&job) == nullptr) {
@@ -303,9 +300,10 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
   // The live calls served between this call's steps were charged by their
   // own RunWindows; this call keeps only its own time.
   const double compute = absl::ToDoubleSeconds(end - start) - (batch_call ? between_steps_seconds_ : 0.0);
-  double audio_seconds = 0;
-  for (const Job& job : jobs) audio_seconds += job.audio_seconds;
-  load_.AddCall(jobs.front().traffic, end, compute, audio_seconds);  // A call serves one class.
+  const double expected =
+      costs_ == nullptr ? 0.0
+                        : costs_->CallSeconds(jobs.front().request.decoding.steps, static_cast<int>(jobs.size()));
+  load_.AddCall(jobs.front().traffic, end, compute, expected);  // A call serves one class.
   if (observer_ != nullptr) observer_->OnBatch(static_cast<int>(jobs.size()), compute);
   std::vector<absl::StatusOr<model::WindowResult>> outcomes;
   std::vector<JobStats> stats(jobs.size());

@@ -37,6 +37,7 @@
 #include "absl/time/time.h"
 #include "core/engine/admission.h"
 #include "core/engine/engine_observer.h"
+#include "core/engine/window_cost.h"
 #include "core/model/gesture_model.h"
 
 namespace persona::engine {
@@ -62,7 +63,8 @@ struct WorkerOptions {
   // thread alone, so it can serve arriving live windows between its steps
   // (a split call of several runs on the intra-op pool and cannot).
   int max_batch_size_beside_live = 1;
-  // The window over which the worker's busy share is measured (admission).
+  // The window over which the live calls' cost against the calibration is
+  // measured (admission).
   absl::Duration load_window = absl::Seconds(10);
 };
 
@@ -73,12 +75,6 @@ struct JobStats {
   int batch_size = 0;
 };
 
-// What the worker needs to know of a window beyond the request: its class
-// (scheduling) and how much new audio it covers (load accounting).
-struct WindowClass {
-  TrafficClass traffic = TrafficClass::kLive;
-  double audio_seconds = 0;
-};
 
 using WindowCallback = std::function<void(absl::StatusOr<model::WindowResult>, const JobStats&)>;
 using StyleCallback =
@@ -87,8 +83,10 @@ using StyleCallback =
 class InferenceWorker {
  public:
   // Starts the worker thread. `observer` may be null and must outlive this.
+  // `costs` (may be null: nothing calibrated) is what each call is expected
+  // to take; the worker measures its calls against it (CostRatio).
   InferenceWorker(std::unique_ptr<model::GestureModel> model, const WorkerOptions& options,
-                  EngineObserver* observer);
+                  EngineObserver* observer, std::shared_ptr<const WindowCostModel> costs = nullptr);
   InferenceWorker(const InferenceWorker&) = delete;
   InferenceWorker& operator=(const InferenceWorker&) = delete;
   // Stop()s if not yet stopped.
@@ -101,7 +99,7 @@ class InferenceWorker {
 
   // Queues a window of session `owner`. RESOURCE_EXHAUSTED when the queue is
   // full, UNAVAILABLE when stopping; the callback is then never called.
-  absl::Status SubmitWindow(uint64_t owner, WindowClass what, model::WindowRequest request, WindowCallback done);
+  absl::Status SubmitWindow(uint64_t owner, TrafficClass traffic, model::WindowRequest request, WindowCallback done);
   // A style encoding is scheduled in its session's class, like its windows.
   absl::Status SubmitStyle(uint64_t owner, TrafficClass traffic, std::vector<model::StyleReference> references,
                            StyleCallback done);
@@ -111,10 +109,9 @@ class InferenceWorker {
   void CancelOwner(uint64_t owner);
 
   int queue_depth() const;
-  // Over the last load_window: the share spent in `traffic`'s model calls,
-  // and their model seconds per second of audio (0 when none ran).
-  double BusyShare(TrafficClass traffic) const { return load_.BusyShare(traffic, absl::Now()); }
-  double RealtimeFactor(TrafficClass traffic) const { return load_.RealtimeFactor(traffic, absl::Now()); }
+  // Over the last load_window: how much longer `traffic`'s window calls took
+  // than the calibration expected (0: nothing calibrated, or too few calls).
+  double CostRatio(TrafficClass traffic) const { return load_.CostRatio(traffic, absl::Now()); }
   const model::ModelConfig& model_config() const { return config_; }
   std::string device() const { return device_; }
   std::string precision() const { return precision_; }
@@ -129,7 +126,6 @@ class InferenceWorker {
     uint64_t owner = 0;
     bool is_style = false;
     TrafficClass traffic = TrafficClass::kLive;
-    double audio_seconds = 0;
     model::WindowRequest request;
     std::vector<model::StyleReference> style_references;  // Until encoding starts.
     std::unique_ptr<model::StyleEncoding> style_encoding;  // Once started.
@@ -185,7 +181,8 @@ class InferenceWorker {
   const std::unique_ptr<model::GestureModel> model_;
   const WorkerOptions options_;
   EngineObserver* const observer_;
-  LoadMeter load_;  // Its own lock.
+  const std::shared_ptr<const WindowCostModel> costs_;  // May be null.
+  CostMeter load_;  // Its own lock.
   const model::ModelConfig config_;
   const std::string device_;
   const std::string precision_;

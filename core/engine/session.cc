@@ -220,7 +220,7 @@ absl::Status Session::MaybeSubmitLocked() {
   if (submitted.ok()) {
     std::weak_ptr<Session> weak = self_;
     submitted =
-        worker_->SubmitWindow(id_, {options_.traffic, scheduler_.NextWindowNewAudioSeconds()}, *std::move(request),
+        worker_->SubmitWindow(id_, options_.traffic, *std::move(request),
                               [weak, k](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
                                 if (auto session = weak.lock()) session->OnWindowDone(k, std::move(result), stats);
                               });

@@ -37,12 +37,6 @@ bool WindowScheduler::NextWindowReady(int64_t frames_ready) const {
   return frames_ready >= plan_.WindowEnd(next_window_);
 }
 
-double WindowScheduler::NextWindowNewAudioSeconds() const {
-  const int64_t new_frames =
-      next_window_ == 0 ? std::max<int64_t>(0, plan_.WindowEnd(0)) : static_cast<int64_t>(plan_.hop_frames);
-  return static_cast<double>(new_frames) / audio::kMotionFrameRateHz;
-}
-
 void WindowScheduler::FillCarryOver(model::WindowRequest* request) const {
   request->seed = WindowSeed(session_seed_, next_window_);
   if (replaying_) {

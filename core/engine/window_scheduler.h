@@ -42,9 +42,6 @@ class WindowScheduler {
   bool NextWindowReady(int64_t frames_ready) const;
   // First frame of the next window (negative while it includes pre-roll).
   int64_t next_window_start() const { return plan_.WindowStart(next_window_); }
-  // Seconds of audio the next window adds to the stream (the first: all it
-  // covers), for the real-time accounting.
-  double NextWindowNewAudioSeconds() const;
   // The next window's seed and locked prefix (the whole window when it is
   // a resumed stream's replay).
   void FillCarryOver(model::WindowRequest* request) const;

@@ -601,7 +601,7 @@ TEST(InferenceWorkerTest, ALongStyleReferenceIsEncodedBetweenOtherSessionsWindow
   model::WindowRequest request;
   request.audio_features.assign(static_cast<size_t>(config.window_frames) * audio::kFrameFeatureDims, 0.0f);
   ASSERT_TRUE(worker
-                  .SubmitWindow(2, {TrafficClass::kLive, 3.2}, request,
+                  .SubmitWindow(2, TrafficClass::kLive, request,
                                 [&](absl::StatusOr<model::WindowResult> result, const JobStats&) {
                                   EXPECT_TRUE(result.ok());
                                   absl::MutexLock lock(&mu), log_lock(&log->mu);
@@ -654,7 +654,7 @@ std::vector<std::vector<uint64_t>> CallsServing(const WorkerOptions& options, co
     request.audio_features.assign(static_cast<size_t>(config.window_frames) * audio::kFrameFeatureDims, 0.0f);
     request.decoding.steps = steps;
     EXPECT_TRUE(worker
-                    .SubmitWindow(owner, {traffic, 3.2}, std::move(request),
+                    .SubmitWindow(owner, traffic, std::move(request),
                                   [&, owner = owner](absl::StatusOr<model::WindowResult>, const JobStats& stats) {
                                     absl::MutexLock lock(&mu);
                                     // A call's windows call back one after another.
@@ -729,7 +729,7 @@ TEST(InferenceWorkerTest, ALiveWindowArrivingDuringABatchCallIsServedBetweenItsS
   absl::Notification batch_done, live_done;
   JobStats live_stats;
   ASSERT_TRUE(worker
-                  .SubmitWindow(1, {TrafficClass::kBatch, 3.2}, request(18),
+                  .SubmitWindow(1, TrafficClass::kBatch, request(18),
                                 [&](absl::StatusOr<model::WindowResult> result, const JobStats&) {
                                   EXPECT_TRUE(result.ok());
                                   absl::MutexLock lock(&mu);
@@ -741,7 +741,7 @@ TEST(InferenceWorkerTest, ALiveWindowArrivingDuringABatchCallIsServedBetweenItsS
   const absl::Time deadline = absl::Now() + absl::Seconds(30);
   while (worker.queue_depth() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(1));
   ASSERT_TRUE(worker
-                  .SubmitWindow(2, {TrafficClass::kLive, 0.13}, request(1),
+                  .SubmitWindow(2, TrafficClass::kLive, request(1),
                                 [&](absl::StatusOr<model::WindowResult> result, const JobStats& stats) {
                                   EXPECT_TRUE(result.ok());
                                   absl::MutexLock lock(&mu);
@@ -794,6 +794,54 @@ TEST(EngineTest, SessionLimitAndDrainingRefuseNewSessions) {
   (*b)->Cancel();
   EXPECT_THAT(harness.engine->OpenSession(harness.Options(), std::make_shared<RecordingSink>()),
               StatusIs(absl::StatusCode::kUnavailable));
+}
+
+// Admission prices each live stream at its share of the device, measured
+// when the engine starts (a slow fake: one call costs about 40 ms whatever
+// its size, so a 1 s budget would find batching gains; 0.12 s measures one
+// batch size and prices windows without them).
+TEST(EngineTest, LiveStreamsAreAdmittedByTheirProfilesMeasuredShareOfTheDevice) {
+  FakeGestureModel::Options slow;
+  slow.latency_per_call = absl::Milliseconds(40);
+  EngineOptions options;
+  options.admission.max_live_busy_share = 0.8;
+  options.admission.calibration_budget_per_profile = absl::Milliseconds(120);
+  EngineHarness harness(slow, options);
+  Engine& engine = *harness.engine;
+  ASSERT_NE(engine.window_costs(), nullptr);
+  const double live_share = engine.LiveStreamShare(engine.Profile(ProfileKind::kLive));
+  const double quality_share = engine.LiveStreamShare(engine.Profile(ProfileKind::kQuality));
+  ASSERT_GT(quality_share, 0);
+  EXPECT_GT(live_share, 10 * quality_share) << "24 windows a quality hop where the live profile runs one";
+  // Live-profile streams until one is refused: as many as fit in 80 %.
+  std::vector<std::shared_ptr<Session>> open;
+  auto open_until_refused = [&](const std::string& profile) {
+    for (int n = 0;; ++n) {
+      auto session = engine.OpenSession(harness.Options(profile), std::make_shared<RecordingSink>());
+      if (!session.ok()) {
+        EXPECT_THAT(session.status(), StatusIs(absl::StatusCode::kResourceExhausted,
+                                               HasSubstr("no capacity for another live stream")));
+        return n;
+      }
+      open.push_back(*session);
+      if (open.size() >= 60) return n;
+    }
+  };
+  const int live = open_until_refused("live");
+  EXPECT_EQ(live, std::max(1, static_cast<int>(0.8 / live_share + 1e-9)));
+  // Readiness still says yes: a quality stream (the cheapest) fits.
+  PERSONA_EXPECT_OK(engine.LiveCapacity());
+  const int quality = open_until_refused("quality");
+  EXPECT_EQ(quality, static_cast<int>((0.8 - live * live_share) / quality_share + 1e-9));
+  EXPECT_THAT(engine.LiveCapacity(), StatusIs(absl::StatusCode::kResourceExhausted));
+  // Batch work yields to live streams, so it is not priced.
+  SessionOptions batch = harness.Options();
+  batch.traffic = TrafficClass::kBatch;
+  EXPECT_TRUE(engine.OpenSession(batch, std::make_shared<RecordingSink>()).ok());
+  // A closed stream gives its share back.
+  open.front()->Cancel();
+  PERSONA_EXPECT_OK(engine.LiveCapacity());
+  EXPECT_TRUE(engine.OpenSession(harness.Options("live"), std::make_shared<RecordingSink>()).ok());
 }
 
 TEST(EngineTest, NoSessionStarvesUnderLoad) {

@@ -34,7 +34,6 @@ TEST(WindowSchedulerTest, AWindowGoesOnceItsAudioIsInAndOneAtATime) {
   WindowScheduler scheduler(plan, /*session_seed=*/7);
   EXPECT_FALSE(scheduler.NextWindowReady(127));
   EXPECT_TRUE(scheduler.NextWindowReady(128));
-  EXPECT_NEAR(scheduler.NextWindowNewAudioSeconds(), 128 / 30.0, 1e-12);
   EXPECT_EQ(scheduler.OnSubmitted(), 96) << "window 1 reads from frame 96 on";
   EXPECT_TRUE(scheduler.in_flight());
   EXPECT_FALSE(scheduler.NextWindowReady(10000)) << "one window in the model at a time";
@@ -42,7 +41,6 @@ TEST(WindowSchedulerTest, AWindowGoesOnceItsAudioIsInAndOneAtATime) {
   EXPECT_EQ(scheduler.next_window(), 1);
   EXPECT_FALSE(scheduler.NextWindowReady(223));
   EXPECT_TRUE(scheduler.NextWindowReady(224));
-  EXPECT_NEAR(scheduler.NextWindowNewAudioSeconds(), 96 / 30.0, 1e-12) << "a hop of new audio";
 }
 
 TEST(WindowSchedulerTest, TheNextWindowLocksThePreviousOverlapsTokensAndStyle) {
@@ -110,7 +108,6 @@ TEST(WindowSchedulerTest, TheLowLatencyPlansFirstWindowIsMostlyPreroll) {
   WindowScheduler scheduler(plan, 7);
   EXPECT_EQ(scheduler.next_window_start(), -112);
   EXPECT_TRUE(scheduler.NextWindowReady(16));
-  EXPECT_NEAR(scheduler.NextWindowNewAudioSeconds(), 16 / 30.0, 1e-12);
   EXPECT_EQ(scheduler.OnSubmitted(), 0) << "window 1 starts in pre-roll too";
 }
 
