@@ -100,10 +100,12 @@ const WindowCostModel::Curve& WindowCostModel::CurveFor(int steps) const {
 
 double WindowCostModel::CallSeconds(int steps, int windows) const {
   const auto& points = CurveFor(steps).points;
-  if (points.size() == 1) return points[0].second * windows / points[0].first;
-  // The segment holding `windows`, or the last one to extend.
+  if (points.size() == 1 || windows >= points.back().first) {
+    return points.back().second * windows / points.back().first;
+  }
+  // The segment holding `windows` (below the first point: the first one).
   size_t i = 1;
-  while (i + 1 < points.size() && points[i].first < windows) ++i;
+  while (points[i].first < windows) ++i;
   const auto& [n0, t0] = points[i - 1];
   const auto& [n1, t1] = points[i];
   return std::max(0.0, t0 + (t1 - t0) * (windows - n0) / static_cast<double>(n1 - n0));

@@ -47,10 +47,11 @@ class WindowCostModel {
   static absl::StatusOr<WindowCostModel> FromCurves(std::vector<Curve> curves, int max_batch_size);
 
   // Expected seconds of a call of `windows` windows of `steps` decoding
-  // steps: piecewise linear through the curve's points, extended past the
-  // last along the last two (through one point: proportional). A step
-  // count not measured uses the nearest measured one above it, else the
-  // largest.
+  // steps: piecewise linear through the curve's points, and past the last
+  // at its cost per window (no batching gain beyond what was measured: the
+  // curve's slope is no guide, since one window and two divide the threads
+  // differently). A step count not measured uses the nearest measured one
+  // above it, else the largest.
   double CallSeconds(int steps, int windows) const;
   // The share of the device one stream of `profile` keeps busy at
   // saturation: c(B) / B for each of the windows a second of its audio

@@ -27,7 +27,7 @@ TEST(WindowCostModelTest, CallsCostWhatTheirCurveSaysBetweenAndBeyondItsPoints) 
       Costs({{18, {{1, 0.5}}}, {1, {{1, 0.020}, {2, 0.030}, {8, 0.070}}}}, /*max_batch_size=*/16);
   EXPECT_NEAR(costs.CallSeconds(1, 1), 0.020, 1e-12);
   EXPECT_NEAR(costs.CallSeconds(1, 5), 0.050, 1e-12) << "between 2 and 8";
-  EXPECT_NEAR(costs.CallSeconds(1, 16), 0.070 + 8 * 0.040 / 6, 1e-12) << "on along the last segment";
+  EXPECT_NEAR(costs.CallSeconds(1, 16), 2 * 0.070, 1e-12) << "past the last point: its cost per window";
   EXPECT_NEAR(costs.CallSeconds(18, 3), 1.5, 1e-12) << "one point: no batching gain";
   EXPECT_NEAR(costs.CallSeconds(4, 1), 0.5, 1e-12) << "an unmeasured step count takes the next above";
   EXPECT_NEAR(costs.CallSeconds(30, 1), 0.5, 1e-12) << "or the largest";
