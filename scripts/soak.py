@@ -126,13 +126,14 @@ def process_status(pid):
 
 
 def lag_buckets(metrics_port):
-    """Cumulative live-traffic lag histogram: [(upper bound, count)], and the total count."""
+    """Cumulative live-traffic lag histogram, all profiles summed: [(upper bound, count)]."""
     text = urllib.request.urlopen(f"http://127.0.0.1:{metrics_port}/metrics", timeout=10).read().decode()
-    buckets = []
+    buckets = {}
     for le, value in re.findall(rf'^{LAG_METRIC}_bucket{{(?=[^}}]*traffic="live")[^}}]*le="([^"]+)"[^}}]*}} (\S+)$',
                                 text, re.MULTILINE):
-        buckets.append((math.inf if le == "+Inf" else float(le), float(value)))
-    return sorted(buckets)
+        bound = math.inf if le == "+Inf" else float(le)
+        buckets[bound] = buckets.get(bound, 0.0) + float(value)
+    return sorted(buckets.items())
 
 
 def quantile(buckets, q):

@@ -68,11 +68,11 @@ ServerMetrics::ServerMetrics(std::shared_ptr<prometheus::Registry> registry, con
                               .Register(*registry_);
   auto& first_frame = BuildHistogram()
                           .Name("persona_first_frame_latency_seconds")
-                          .Help("First audio received to first frame delivered, per session, by traffic.")
+                          .Help("First audio received to first frame delivered, per session, by traffic and profile.")
                           .Register(*registry_);
   auto& lag = BuildHistogram()
                   .Name("persona_audio_to_frame_lag_seconds")
-                  .Help("Per frame: arrival of the audio completing it to its delivery, by traffic.")
+                  .Help("Per frame: arrival of the audio completing it to its delivery, by traffic and profile.")
                   .Register(*registry_);
   auto& realtime = BuildGauge()
                        .Name("persona_realtime_factor")
@@ -83,8 +83,12 @@ ServerMetrics::ServerMetrics(std::shared_ptr<prometheus::Registry> registry, con
     const prometheus::Labels labels = {{"traffic", engine::TrafficClassName(traffic)}};
     audio_seconds_[i] = &audio.Add(labels);
     session_compute_seconds_[i] = &session_compute.Add(labels);
-    first_frame_latency_[i] = &first_frame.Add(labels, Buckets{0.1, 0.25, 0.5, 1, 2, 3, 4, 5, 7.5, 10});
-    lag_[i] = &lag.Add(labels, Buckets{0.05, 0.1, 0.2, 0.25, 0.5, 0.75, 1, 2, 3, 4, 5, 8, 12, 20});
+    for (int k = 0; k < engine::kNumProfileKinds; ++k) {
+      const prometheus::Labels by_profile = {{"traffic", engine::TrafficClassName(traffic)},
+                                             {"profile", std::string(engine::ProfileName(engine::ProfileKind(k)))}};
+      first_frame_latency_[i][k] = &first_frame.Add(by_profile, Buckets{0.1, 0.25, 0.5, 1, 2, 3, 4, 5, 7.5, 10});
+      lag_[i][k] = &lag.Add(by_profile, Buckets{0.05, 0.1, 0.2, 0.25, 0.5, 0.75, 1, 2, 3, 4, 5, 8, 12, 20});
+    }
     realtime_factor_[i] = &realtime.Add(labels);
   }
   BuildGauge()
@@ -124,11 +128,11 @@ void ServerMetrics::OnBatch(int batch_size, double compute_seconds) {
 void ServerMetrics::OnQueueWait(double seconds) { queue_wait_.Observe(seconds); }
 void ServerMetrics::OnQueueDepth(int depth) { queue_depth_.Set(depth); }
 void ServerMetrics::OnFramesEmitted(int64_t count) { frames_.Increment(static_cast<double>(count)); }
-void ServerMetrics::OnFrameLag(engine::TrafficClass traffic, double lag_seconds) {
-  lag_[static_cast<int>(traffic)]->Observe(lag_seconds);
+void ServerMetrics::OnFrameLag(engine::TrafficClass traffic, engine::ProfileKind profile, double lag_seconds) {
+  lag_[static_cast<int>(traffic)][static_cast<int>(profile)]->Observe(lag_seconds);
 }
-void ServerMetrics::OnFirstFrame(engine::TrafficClass traffic, double latency_seconds) {
-  first_frame_latency_[static_cast<int>(traffic)]->Observe(latency_seconds);
+void ServerMetrics::OnFirstFrame(engine::TrafficClass traffic, engine::ProfileKind profile, double latency_seconds) {
+  first_frame_latency_[static_cast<int>(traffic)][static_cast<int>(profile)]->Observe(latency_seconds);
 }
 void ServerMetrics::OnAudioReceived(engine::TrafficClass traffic, double seconds) {
   audio_seconds_[static_cast<int>(traffic)]->Increment(seconds);

@@ -22,6 +22,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "core/engine/engine_observer.h"
+#include "core/engine/profile.h"
 
 namespace persona::server {
 
@@ -38,8 +39,8 @@ class ServerMetrics : public engine::EngineObserver {
   void OnQueueWait(double seconds) override;
   void OnQueueDepth(int depth) override;
   void OnFramesEmitted(int64_t count) override;
-  void OnFrameLag(engine::TrafficClass traffic, double lag_seconds) override;
-  void OnFirstFrame(engine::TrafficClass traffic, double latency_seconds) override;
+  void OnFrameLag(engine::TrafficClass traffic, engine::ProfileKind profile, double lag_seconds) override;
+  void OnFirstFrame(engine::TrafficClass traffic, engine::ProfileKind profile, double latency_seconds) override;
   void OnAudioReceived(engine::TrafficClass traffic, double seconds) override;
   void OnWindowCompute(engine::TrafficClass traffic, double compute_seconds) override;
   void OnActiveSessions(int count) override;
@@ -72,8 +73,9 @@ class ServerMetrics : public engine::EngineObserver {
   // One per TrafficClass, indexed by it (the `traffic` label).
   std::array<prometheus::Counter*, 2> audio_seconds_{};
   std::array<prometheus::Counter*, 2> session_compute_seconds_{};
-  std::array<prometheus::Histogram*, 2> first_frame_latency_{};
-  std::array<prometheus::Histogram*, 2> lag_{};
+  // By traffic, then profile.
+  std::array<std::array<prometheus::Histogram*, engine::kNumProfileKinds>, 2> first_frame_latency_{};
+  std::array<std::array<prometheus::Histogram*, engine::kNumProfileKinds>, 2> lag_{};
   std::array<prometheus::Gauge*, 2> realtime_factor_{};
   prometheus::Histogram& window_compute_;
   prometheus::Histogram& queue_wait_;

@@ -23,6 +23,10 @@ inline const char* TrafficClassName(TrafficClass traffic) {
   return traffic == TrafficClass::kLive ? "live" : "batch";
 }
 
+// profile.h: quality, low_latency, live (the metrics' `profile` label; their
+// lags differ 30-fold, so dashboards show them apart).
+enum class ProfileKind;
+
 class EngineObserver {
  public:
   virtual ~EngineObserver() = default;
@@ -34,9 +38,9 @@ class EngineObserver {
   // Frames delivered to a sink, with the lag of each: time since the audio
   // that completes the frame arrived.
   virtual void OnFramesEmitted(int64_t count) {}
-  virtual void OnFrameLag(TrafficClass traffic, double lag_seconds) {}
+  virtual void OnFrameLag(TrafficClass traffic, ProfileKind profile, double lag_seconds) {}
   // First audio received -> first frame delivered.
-  virtual void OnFirstFrame(TrafficClass traffic, double latency_seconds) {}
+  virtual void OnFirstFrame(TrafficClass traffic, ProfileKind profile, double latency_seconds) {}
   virtual void OnAudioReceived(TrafficClass traffic, double seconds) {}
   // A window of a `traffic` session came back: its share of the model call.
   virtual void OnWindowCompute(TrafficClass traffic, double compute_seconds) {}

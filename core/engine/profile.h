@@ -25,6 +25,7 @@ namespace persona::engine {
 
 // The built-in profiles; the RPC's Profile enum maps onto these one to one.
 enum class ProfileKind { kQuality, kLowLatency, kLive };
+inline constexpr int kNumProfileKinds = 3;
 
 // "quality", "low_latency" or "live": the name in flags, logs and metric
 // labels.

@@ -342,7 +342,7 @@ void Session::EmitFinalLocked() {
     ReportFramesLocked(out.frames, now);
     if (first_frames && timeline_.first_audio_time() != absl::InfinitePast()) {
       first_frame_latency_ = absl::ToDoubleSeconds(now - timeline_.first_audio_time());
-      if (observer_ != nullptr) observer_->OnFirstFrame(options_.traffic, first_frame_latency_);
+      if (observer_ != nullptr) observer_->OnFirstFrame(options_.traffic, options_.profile.kind, first_frame_latency_);
     }
     outbox_.push_back(std::move(out));
   }
@@ -363,7 +363,7 @@ void Session::ReportFramesLocked(const std::vector<OutputFrame>& frames, absl::T
     // Lag: since the arrival of the audio that completes the frame.
     const absl::Time arrived = timeline_.FrameCompletedAt(frame.index);
     if (observer_ != nullptr && arrived != absl::InfinitePast()) {
-      observer_->OnFrameLag(options_.traffic, absl::ToDoubleSeconds(now - arrived));
+      observer_->OnFrameLag(options_.traffic, options_.profile.kind, absl::ToDoubleSeconds(now - arrived));
     }
   }
   timeline_.ReleaseFramesBefore(frames.back().index + 1);

@@ -501,7 +501,9 @@ def check_metrics():
                 used.add(base)
         for name, labels in lib.promql_selectors(expr):
             if ":" in name:
-                allowed = {"job", "instance"}
+                # level:metric:operations, the level naming the labels kept
+                # (job_profile: job and profile).
+                allowed = {"job", "instance"} | set(name.split(":")[0].split("_"))
             elif name in SCRAPE_SERIES:
                 allowed = TARGET_LABELS
             else:

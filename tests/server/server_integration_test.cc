@@ -591,9 +591,16 @@ TEST_F(ServerIntegrationTest, MetricsParseAndCountWhatHappened) {
   EXPECT_EQ(delta("persona_sessions_total{outcome=\"failed\"}"), 2) << "NaN, bad word times; the refused call opened none";
   EXPECT_EQ(delta("persona_sessions_total{outcome=\"cancelled\"}"), 0);
   // Streams are live traffic; Generate jobs (none here) would count as batch.
-  EXPECT_EQ(delta("persona_first_frame_latency_seconds_count{traffic=\"live\"}"), 1);
-  EXPECT_EQ(delta("persona_audio_to_frame_lag_seconds_count{traffic=\"live\"}"), 120);
-  EXPECT_EQ(delta("persona_audio_to_frame_lag_seconds_count{traffic=\"batch\"}"), 0);
+  // By profile too: the quality profile's lag is 30 times the live one's.
+  EXPECT_EQ(delta("persona_first_frame_latency_seconds_count{profile=\"quality\",traffic=\"live\"}"), 1);
+  EXPECT_EQ(delta("persona_audio_to_frame_lag_seconds_count{profile=\"quality\",traffic=\"live\"}"), 120);
+  for (const char* profile : {"low_latency", "live"}) {
+    const std::string series = absl::StrCat("persona_audio_to_frame_lag_seconds_count{profile=\"", profile,
+                                            "\",traffic=\"live\"}");
+    EXPECT_EQ(after.count(series), 1u) << series << " exists before its first frame";
+    EXPECT_EQ(delta(series), 0);
+  }
+  EXPECT_EQ(delta("persona_audio_to_frame_lag_seconds_count{profile=\"quality\",traffic=\"batch\"}"), 0);
   EXPECT_NEAR(delta("persona_audio_seconds_total{traffic=\"live\"}"), 4.5, 1e-6)
       << "the good stream's 4 s and the bad words' 0.5 s";
   EXPECT_GT(delta("persona_session_compute_seconds_total{traffic=\"live\"}"), 0);

@@ -34,6 +34,22 @@ groups:
         (traffic="live"; Generate jobs excluded). Look at PersonaModelSaturated and
         persona_queue_depth.
 
+  - alert: PersonaLiveProfileLagHigh
+    # The live profile's frames normally arrive about 0.15 s after their audio
+    # (p95 within 0.25 s while admission keeps the pod within capacity); 0.4 s
+    # is where a one-way delay stops being acceptable in conversation (ITU-T
+    # G.114), and the lips visibly trail the voice.
+    expr: job_profile:persona_audio_to_frame_lag_seconds:p95_rate5m{profile="live"} > 0.4
+    for: 5m
+    labels:
+      severity: warning
+    annotations:
+      summary: "Live-profile persona streams lag {{ $value | printf \"%.2f\" }} s behind their audio (p95)"
+      description: >-
+        The p95 of live-profile streams' audio-to-frame lag has stayed above 0.4 s for 5 minutes.
+        Admission may be letting in more than the pod carries (lower --max_live_busy_share), or
+        other work shares its cores; look at persona_live_streams_share and PersonaModelSaturated.
+
   - alert: PersonaQueueBacklog
     expr: instance:persona_queue:per_session_ratio > 0.5
     for: 5m

@@ -22,6 +22,15 @@ groups:
     expr: histogram_quantile(0.95, sum by (job, le) (rate(persona_audio_to_frame_lag_seconds_bucket{traffic="live"}[5m])))
   - record: job:persona_audio_to_frame_lag_seconds:p99_rate5m
     expr: histogram_quantile(0.99, sum by (job, le) (rate(persona_audio_to_frame_lag_seconds_bucket{traffic="live"}[5m])))
+  # The same per profile: quality frames arrive about 4.3 s after their
+  # audio, low_latency ones about 1 s and live ones about 0.15 s, so the
+  # job-wide quantiles above are those of the mix a job serves.
+  - record: job_profile:persona_first_frame_latency_seconds:p95_rate5m
+    expr: histogram_quantile(0.95, sum by (job, profile, le) (rate(persona_first_frame_latency_seconds_bucket{traffic="live"}[5m])))
+  - record: job_profile:persona_audio_to_frame_lag_seconds:p50_rate5m
+    expr: histogram_quantile(0.50, sum by (job, profile, le) (rate(persona_audio_to_frame_lag_seconds_bucket{traffic="live"}[5m])))
+  - record: job_profile:persona_audio_to_frame_lag_seconds:p95_rate5m
+    expr: histogram_quantile(0.95, sum by (job, profile, le) (rate(persona_audio_to_frame_lag_seconds_bucket{traffic="live"}[5m])))
 
 - name: persona-throughput
   rules:

@@ -255,6 +255,53 @@ tests:
           streams should have been cancelled and the process should have exited; it is stuck in
           shutdown and will be killed (SIGKILL) at terminationGracePeriodSeconds.
 
+# Live-profile frames all between 0.25 s and 0.5 s late: p95 interpolates to
+# 0.4875 s. Quality-profile frames 3-4 s late are normal for that profile
+# and must not fire it.
+- name: the live profile's lag alert, per profile
+  interval: 1m
+  input_series:
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",profile="live",le="0.25"}'
+    values: '0+0x20'
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",profile="live",le="0.5"}'
+    values: '0+600x20'
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",profile="live",le="+Inf"}'
+    values: '0+600x20'
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",profile="quality",le="3"}'
+    values: '0+0x20'
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",profile="quality",le="4"}'
+    values: '0+600x20'
+  - series: 'persona_audio_to_frame_lag_seconds_bucket{job="persona-server",instance="a:9464",traffic="live",profile="quality",le="+Inf"}'
+    values: '0+600x20'
+  promql_expr_test:
+  - expr: job_profile:persona_audio_to_frame_lag_seconds:p95_rate5m
+    eval_time: 10m
+    exp_samples:
+    - labels: 'job_profile:persona_audio_to_frame_lag_seconds:p95_rate5m{job="persona-server",profile="live"}'
+      value: 0.4875
+    - labels: 'job_profile:persona_audio_to_frame_lag_seconds:p95_rate5m{job="persona-server",profile="quality"}'
+      value: 3.95
+  alert_rule_test:
+  - alertname: PersonaLiveProfileLagHigh
+    eval_time: 4m
+    exp_alerts: []
+  - alertname: PersonaLiveProfileLagHigh
+    eval_time: 10m
+    exp_alerts:
+    - exp_labels:
+        severity: warning
+        job: persona-server
+        profile: live
+      exp_annotations:
+        summary: "Live-profile persona streams lag 0.49 s behind their audio (p95)"
+        description: >-
+          The p95 of live-profile streams' audio-to-frame lag has stayed above 0.4 s for 5 minutes.
+          Admission may be letting in more than the pod carries (lower --max_live_busy_share), or
+          other work shares its cores; look at persona_live_streams_share and PersonaModelSaturated.
+  - alertname: PersonaLiveLagHigh
+    eval_time: 10m
+    exp_alerts: []
+
 - name: a saturated model, live lag and a queue backlog alert; batch lag does not
   interval: 1m
   input_series:
