@@ -62,7 +62,12 @@ StreamProfile LiveProfile(const model::ModelConfig& config) {
   plan.hop_frames = plan.downsample;
   plan.preroll_frames = plan.window_frames - plan.hop_frames;
   plan.body_delay_frames = std::min(plan.body_delay_frames, plan.window_frames - plan.hop_frames - 2);
+  plan.redecoded_tokens = std::min(plan.redecoded_tokens, (plan.window_frames - plan.hop_frames) / plan.downsample);
   StreamProfile profile{ProfileKind::kLive, plan, config.generation};
+  // The new token and the one decoded again in one step: a step each cost
+  // 20-28 % more per window (a second CMT pass) for motion the evaluation
+  // could not tell apart (FGD 3344 against 3698 within the runs' spread,
+  // the same jitter and joins; docs/performance.md, "The live profile").
   profile.decoding.steps = 1;
   return profile;
 }

@@ -5,9 +5,11 @@
 //                tokens, 4 decoding steps, a 12-frame crossfade; a frame is
 //                final about 0.93 s after its audio plus compute.
 //   live         for meetings that need the avatar to move with the voice:
-//                hop 4 frames (one new token), 31 locked tokens, one
-//                decoding step, no crossfade (a handover offset instead);
-//                a frame waits at most 0.13 s for its audio plus compute.
+//                hop 4 frames (one new token), 30 locked tokens (the last
+//                overlapping one is decoded again), one decoding step, no
+//                crossfade (a handover offset instead), the body 16 frames
+//                behind the face; a frame waits at most 0.13 s for its
+//                audio plus compute.
 // Value type; thread-safe.
 #ifndef PERSONA_CORE_ENGINE_PROFILE_H_
 #define PERSONA_CORE_ENGINE_PROFILE_H_

@@ -36,6 +36,9 @@ absl::Status WindowPlan::Validate() const {
       (body_delay_frames > 0 && body_delay_frames > window_frames - hop_frames - crossfade_frames - 2)) {
     return fail("body_delay_frames must be in [0, window_frames - hop_frames - crossfade_frames - 2]");
   }
+  if (redecoded_tokens < 0 || redecoded_tokens > (window_frames - hop_frames) / downsample) {
+    return fail("redecoded_tokens must be in [0, (window_frames - hop_frames) / downsample]");
+  }
   return absl::OkStatus();
 }
 
@@ -72,13 +75,20 @@ WindowPlan QualityPlan() { return WindowPlan{128, 96, 32, 0, 4}; }
 
 WindowPlan LowLatencyPlan() { return WindowPlan{128, 16, 12, 112, 4}; }
 
-// The body 12 frames (0.4 s) behind the face, and tau 2 frames: the
-// offset is 41 % of its start after a hop (4 frames), 9 % after two. On the
-// held-out tails a delay of 8 frames left joins at 1.24x (12: 1.07, 16:
-// 1.07; tau 4: 1.06); docs/performance.md, "The live profile".
+// The last overlapping token decoded again, the body 16 frames (0.53 s)
+// behind the face, and tau 2 frames: the offset is 41 % of its start after
+// a hop (4 frames), 9 % after two. On the held-out tails, with every
+// overlapping token locked, the motion was small (L1 diversity 3.5 against
+// the quality profile's 6.1, FGD 7063 against 2737): each token was drawn
+// alone at the window's end. Decoding the last one again beside the new
+// one doubled its size (5.4, FGD 3344); then the body needs 16 frames of
+// right context (12: joins 1.27x elsewhere, 16: 1.06) and two re-decoded
+// tokens twitch (wrists' 3-8 Hz share 6.8 %); docs/performance.md, "The
+// live profile".
 WindowPlan LivePlan() {
   WindowPlan plan{128, 4, 0, 124, 4, 2.0};
-  plan.body_delay_frames = 12;
+  plan.body_delay_frames = 16;
+  plan.redecoded_tokens = 1;
   return plan;
 }
 

@@ -20,8 +20,9 @@
 // hop: acceleration in the band 1.6-1.9x elsewhere; 12 frames: 1.03-1.06,
 // docs/training.md "Smooth motion").
 // The live profile takes the low-latency layout to one new token a window
-// (S = 4, 31 locked tokens, no crossfade): a frame is final as soon as the
-// window that decodes it is, so it waits for at most a hop of audio. The
+// (S = 4, no crossfade; of the 31 overlapping tokens the last is decoded
+// again beside the new one, so 30 are locked): a frame is final as soon as
+// the window that decodes it is, so it waits for at most a hop of audio. The
 // face runs ahead of the body: the motion decoder sees about 13 tokens on
 // each side, and a window's last frames, decoded without right context,
 // move little and twitch (upper-body jitter 20 against the capture's 9), so
@@ -59,6 +60,10 @@ struct WindowPlan {
   // How far the body features trail the face's: frame t's body is the
   // window's frame t - body_delay_frames (0: the same frame).
   int body_delay_frames = 0;
+  // Tokens at the end of window k - 1's overlap that window k decodes again
+  // instead of locking: a lookahead, so each token is decided beside that
+  // many later ones (and their audio) rather than alone at the window's end.
+  int redecoded_tokens = 0;
 
   absl::Status Validate() const;
 
@@ -71,7 +76,7 @@ struct WindowPlan {
   // reaches the end (at least one).
   int64_t WindowCount(int64_t total_frames) const;
   // Content tokens window k > 0 takes, locked, from window k - 1.
-  int locked_prefix_tokens() const { return (window_frames - hop_frames) / downsample; }
+  int locked_prefix_tokens() const { return (window_frames - hop_frames) / downsample - redecoded_tokens; }
   // Token offset of window k's first token inside window k - 1.
   int hop_tokens() const { return hop_frames / downsample; }
   // Blend weight of window k at frame t (t inside its contribution span).

@@ -525,9 +525,9 @@ TEST_F(ServerIntegrationTest, ModelInfoAndHealthDescribeTheServer) {
   EXPECT_EQ(live.profile(), persona::v1::PROFILE_LIVE);
   EXPECT_EQ(live.name(), "live");
   EXPECT_EQ(live.hop_frames(), 4u);
-  EXPECT_EQ(live.locked_prefix_tokens(), 31u);
+  EXPECT_EQ(live.locked_prefix_tokens(), 30u);
   EXPECT_EQ(live.decoding_steps(), 1u);
-  EXPECT_EQ(live.body_delay_frames(), 12u);
+  EXPECT_EQ(live.body_delay_frames(), 16u);
   EXPECT_NEAR(live.algorithmic_latency_seconds(), 4 / 30.0, 1e-9);
   EXPECT_EQ(info.limits().max_chunk_bytes(), 64u << 10);
   auto health = grpc::health::v1::Health::NewStub(channel_);

@@ -42,8 +42,9 @@ TEST(ProfileTest, EachBuiltInProfileCarriesItsKindAndPlan) {
   EXPECT_EQ(live.plan.hop_frames, 4) << "one new token a window";
   EXPECT_EQ(live.plan.crossfade_frames, 0);
   EXPECT_GT(live.plan.handover_decay_frames, 0);
-  EXPECT_EQ(live.plan.locked_prefix_tokens(), config.tokens_per_window() - 1);
-  EXPECT_EQ(live.decoding.steps, 1);
+  EXPECT_EQ(live.plan.locked_prefix_tokens(), config.tokens_per_window() - 2)
+      << "one new token, and the one before it decoded again";
+  EXPECT_EQ(live.decoding.steps, 1) << "both in one pass";
   const std::vector<StreamProfile> all = BuiltInProfiles(config);
   ASSERT_EQ(all.size(), 3u);
   EXPECT_EQ(all[0].kind, ProfileKind::kQuality);

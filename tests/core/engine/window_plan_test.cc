@@ -48,7 +48,8 @@ TEST(WindowPlanTest, LowLatencyPlanPutsNewFramesAtTheWindowEnd) {
 TEST(WindowPlanTest, LivePlanMakesEachWindowsNewTokenFinalAtOnce) {
   const WindowPlan plan = LivePlan();
   EXPECT_TRUE(plan.Validate().ok());
-  EXPECT_EQ(plan.locked_prefix_tokens(), 31);
+  EXPECT_EQ(plan.redecoded_tokens, 1);
+  EXPECT_EQ(plan.locked_prefix_tokens(), 30) << "of the 31 overlapping tokens, the last is decoded again";
   EXPECT_EQ(plan.hop_tokens(), 1);
   EXPECT_EQ(plan.WindowStart(0), -124);
   EXPECT_EQ(plan.WindowEnd(0), 4) << "the first frames are final after 4 frames of audio";
@@ -86,6 +87,13 @@ TEST(WindowPlanTest, RejectsInconsistentPlans) {
   plan = LivePlan();
   plan.handover_decay_frames = -1;
   EXPECT_FALSE(plan.Validate().ok());
+  plan = LivePlan();
+  plan.redecoded_tokens = 32;  // more than the 31 overlapping tokens
+  EXPECT_FALSE(plan.Validate().ok());
+  plan.redecoded_tokens = -1;
+  EXPECT_FALSE(plan.Validate().ok());
+  plan.redecoded_tokens = 31;  // nothing locked: allowed
+  EXPECT_TRUE(plan.Validate().ok());
 }
 
 TEST(ShiftedHannTest, IsStrictlyPositiveAndSymmetric) {
