@@ -139,6 +139,9 @@ class ResumeTest : public ::testing::Test {
       options.port = 0;
       options.metrics_port = replica == 1 ? 0 : -1;
       options.idle_timeout_seconds = 10;
+      // A resume opens a live stream beside the one it replaces; admission
+      // (the engine tests' subject) must not refuse it on a loaded machine.
+      options.max_live_busy_share = 0;
       // Replicas 0, 1 and 3 share a key; replica 2 resumes nothing; replica
       // 3 holds one session at a time.
       if (replica != 2) options.resume_key_file = key_file;

@@ -176,6 +176,10 @@ class ServerIntegrationTest : public ::testing::Test {
     options.max_sessions = 16;
     options.max_upload_bytes = 768 << 10;
     options.max_total_upload_bytes = 1 << 20;
+    // Admission by capacity is the engine tests' subject; here eight streams
+    // open at once, which a loaded CI machine, measuring this model slow at
+    // start, would rightly refuse in part.
+    options.max_live_busy_share = 0;
     auto app = ServerApp::Start(options, *std::move(model));
     ASSERT_TRUE(app.ok()) << app.status();
     app_ = app->release();
