@@ -62,7 +62,12 @@ Engine::Engine(std::shared_ptr<InferenceWorker> worker, std::shared_ptr<const Wi
       worker_(std::move(worker)),
       costs_(std::move(costs)),
       profiles_(BuiltInProfiles(worker_->model_config())),
-      registry_(std::make_shared<Registry>(options.admission)) {}
+      registry_(std::make_shared<Registry>(options.admission)) {
+  for (size_t i = 0; i < profiles_.size(); ++i) {
+    const double share = LiveStreamShare(profiles_[i]);
+    cheapest_live_share_ = i == 0 ? share : std::min(cheapest_live_share_, share);
+  }
+}
 
 Engine::~Engine() {
   std::vector<std::shared_ptr<Session>> open;
@@ -152,13 +157,8 @@ double Engine::LiveStreamShare(const StreamProfile& profile) const {
 }
 
 absl::Status Engine::LiveCapacity() const {
-  double cheapest = 0;
-  for (size_t i = 0; i < profiles_.size(); ++i) {
-    const double share = LiveStreamShare(profiles_[i]);
-    cheapest = i == 0 ? share : std::min(cheapest, share);
-  }
   absl::MutexLock lock(&registry_->mu);
-  return registry_->admission.Admit(cheapest, worker_->CostRatio(TrafficClass::kLive));
+  return registry_->admission.Admit(cheapest_live_share_, worker_->CostRatio(TrafficClass::kLive));
 }
 
 int Engine::active_sessions() const {

@@ -90,6 +90,7 @@ class Engine {
   const std::shared_ptr<InferenceWorker> worker_;
   const std::shared_ptr<const WindowCostModel> costs_;  // Null: admission off.
   const std::vector<StreamProfile> profiles_;
+  double cheapest_live_share_ = 0;  // Of profiles_ (readiness); set once.
   // Shared with the sessions' close callbacks, which may run after ~Engine.
   struct Registry {
     explicit Registry(const AdmissionOptions& options) : admission(options) {}

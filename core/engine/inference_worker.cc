@@ -21,7 +21,7 @@ InferenceWorker::InferenceWorker(std::unique_ptr<model::GestureModel> model, con
       options_(options),
       observer_(observer),
       costs_(std::move(costs)),
-      load_(options.load_window),
+      call_costs_(options.load_window),
       config_(model_->config()),
       device_(model_->device()),
       precision_(model_->precision()),
@@ -303,7 +303,7 @@ void InferenceWorker::RunWindows(std::vector<Job> jobs) {
   const double expected =
       costs_ == nullptr ? 0.0
                         : costs_->CallSeconds(jobs.front().request.decoding.steps, static_cast<int>(jobs.size()));
-  load_.AddCall(jobs.front().traffic, end, compute, expected);  // A call serves one class.
+  call_costs_.AddCall(jobs.front().traffic, end, compute, expected);  // A call serves one class.
   if (observer_ != nullptr) observer_->OnBatch(static_cast<int>(jobs.size()), compute);
   std::vector<absl::StatusOr<model::WindowResult>> outcomes;
   std::vector<JobStats> stats(jobs.size());

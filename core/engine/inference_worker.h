@@ -111,7 +111,7 @@ class InferenceWorker {
   int queue_depth() const;
   // Over the last load_window: how much longer `traffic`'s window calls took
   // than the calibration expected (0: nothing calibrated, or too few calls).
-  double CostRatio(TrafficClass traffic) const { return load_.CostRatio(traffic, absl::Now()); }
+  double CostRatio(TrafficClass traffic) const { return call_costs_.CostRatio(traffic, absl::Now()); }
   const model::ModelConfig& model_config() const { return config_; }
   std::string device() const { return device_; }
   std::string precision() const { return precision_; }
@@ -182,7 +182,7 @@ class InferenceWorker {
   const WorkerOptions options_;
   EngineObserver* const observer_;
   const std::shared_ptr<const WindowCostModel> costs_;  // May be null.
-  CostMeter load_;  // Its own lock.
+  CostMeter call_costs_;  // Its own lock.
   const model::ModelConfig config_;
   const std::string device_;
   const std::string precision_;
